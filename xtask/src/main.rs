@@ -1,0 +1,29 @@
+//! Project tasks, run as `cargo xtask <task>`. With no task, lists the tasks.
+
+mod ci;
+
+use anyhow::{Result, bail};
+
+const TASKS: &[(&str, &str)] = &[("ci", "run every check CI runs: fmt, clippy, tests, docs, benches compile")];
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.first().map(String::as_str) {
+        Some("ci") => ci::run(),
+        None | Some("help" | "--help" | "-h") => {
+            print_tasks();
+            Ok(())
+        }
+        Some(other) => {
+            print_tasks();
+            bail!("unknown task `{other}`; run one of the tasks above, e.g. `cargo xtask ci`")
+        }
+    }
+}
+
+fn print_tasks() {
+    println!("cargo xtask <task>\n\ntasks:");
+    for (name, what) in TASKS {
+        println!("  {name:<10} {what}");
+    }
+}
