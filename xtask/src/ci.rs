@@ -8,7 +8,15 @@ use anyhow::{Context, Result, bail};
 const STEPS: &[(&[&str], &[(&str, &str)])] = &[
     (&["cargo", "fmt", "--all", "--", "--check"], &[]),
     (
-        &["cargo", "clippy", "--workspace", "--all-targets", "--", "-D", "warnings"],
+        &[
+            "cargo",
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--",
+            "-D",
+            "warnings",
+        ],
         &[],
     ),
     (&["cargo", "test", "--workspace", "--all-targets"], &[]),

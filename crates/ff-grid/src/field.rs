@@ -204,7 +204,11 @@ impl Field {
     }
 
     /// A field from row-major data (row 0 at the bottom).
-    pub fn from_vec(shape: GridShape, lattice: Lattice, data: Vec<Real>) -> Result<Self, GridError> {
+    pub fn from_vec(
+        shape: GridShape,
+        lattice: Lattice,
+        data: Vec<Real>,
+    ) -> Result<Self, GridError> {
         let (width, height) = lattice.dims(&shape);
         if data.len() != width * height {
             return Err(GridError::BadLength {
@@ -332,7 +336,9 @@ impl Field {
     pub fn min_max(&self) -> (Real, Real) {
         self.data
             .iter()
-            .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)))
+            .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), &x| {
+                (lo.min(x), hi.max(x))
+            })
     }
 
     #[inline]

@@ -81,7 +81,11 @@ impl MacGrid {
 
     /// Divergence of every cell into `out` (a centre field of the same grid).
     pub fn divergence_into(&self, out: &mut Field) {
-        assert_eq!(out.lattice(), Lattice::Centre, "divergence goes to cell centres");
+        assert_eq!(
+            out.lattice(),
+            Lattice::Centre,
+            "divergence goes to cell centres"
+        );
         let (nx, ny) = (self.shape.nx(), self.shape.ny());
         for j in 0..ny {
             for i in 0..nx {
@@ -113,7 +117,12 @@ impl MacGrid {
     #[must_use]
     pub fn kinetic_energy(&self) -> f64 {
         let h2 = f64::from(self.shape.h()) * f64::from(self.shape.h());
-        let sq = |f: &Field| f.as_slice().iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>();
+        let sq = |f: &Field| {
+            f.as_slice()
+                .iter()
+                .map(|&x| f64::from(x) * f64::from(x))
+                .sum::<f64>()
+        };
         0.5 * (sq(&self.u) + sq(&self.v)) * h2
     }
 }

@@ -1,0 +1,91 @@
+//! Chaotic advection for fireflake: the stochastic term of Kim 2023 (eqs. 13-16) that
+//! scatters sparks off the smooth flow.
+//!
+//! # What it does
+//!
+//! Once per step, after the forces have updated each spark's velocity `v_i`, the solver
+//! adds (eq. 13)
+//!
+//! ```text
+//! s_i = phi (1 - T_i) v_i + delta g_i
+//! ```
+//!
+//! to it, where `T_i` is the spark's normalised temperature, `delta` is 50, 5 or 0 by the
+//! spark's speed and acceleration ([`ChaosConfig::delta`]), and `g_i` is a 2D offset of
+//! two bounded Gaussian draws divided by the grid width minus one (eq. 14, so `g_i` is in
+//! domain units). Each draw is an Irwin-Hall sum of `zeta = 4` uniforms (eqs. 15-16,
+//! [`IrwinHall`]). A spark whose term outweighs the velocity it had is flagged as
+//! *dispersed* (`|s_i| > |v_i|`, the rule of the paper's Fig. 4). Cool sparks thus keep
+//! a share of their own motion and fast ones jitter, which is what makes the flakes
+//! spread.
+//!
+//! # Design
+//!
+//! - **Counter-based random streams.** Every spark's draws at every step come from its
+//!   own xoshiro128++ generator, seeded by mixing `(scene seed, spark id, step)`
+//!   ([`spark_rng`]). No generator is shared or advanced across sparks, so
+//!   [`ChaoticAdvection::apply`] runs in parallel with rayon and is bit-identical at any
+//!   thread count, in any spark order, and with any set of other sparks alive.
+//! - **Irwin-Hall, not Box-Muller.** The paper specifies the Irwin-Hall sum, and it is
+//!   bounded: `|g| <= sqrt(3 zeta)` exactly, so one draw can never fling a spark across
+//!   the domain. The sum has `zeta` terms, not the `zeta + 1` the paper's index range
+//!   literally gives, so that it has mean 0 and variance 1 (see [`IrwinHall`]).
+//! - **Own float conversion.** Uniforms are built from the top 24 bits of each `u32`
+//!   here rather than through a `rand` distribution, so results depend only on the
+//!   xoshiro128++ stream; tests pin exact values.
+//!
+//! What is deliberately absent: the forces, the position update and any speed limit (the
+//! caller's step does those, before and after this term); a global or thread-local
+//! generator; other noise distributions; and a 3D variant beyond what the
+//! [`Vector`](ff_grid::Vector) alias provides.
+//!
+//! # Example
+//!
+//! ```
+//! use ff_chaos::{ChaosConfig, ChaosSparks, ChaoticAdvection};
+//! use ff_grid::Vector;
+//!
+//! let chaos = ChaoticAdvection::new(ChaosConfig::default(), 42)?;
+//! let ids = [0_u64, 1, 2];
+//! let temperature = [1.0, 0.5, 0.0];
+//! let accel = [Vector::ZERO, Vector::new(0.0, 1.0), Vector::ZERO];
+//! let before = [Vector::new(0.0, 0.05), Vector::new(0.0, 0.05), Vector::new(0.5, 0.0)];
+//! let mut velocity = before;
+//! let mut dispersed = [false; 3];
+//! chaos.apply(
+//!     7, // step
+//!     128, // grid width in cells
+//!     ChaosSparks {
+//!         ids: &ids,
+//!         temperature: &temperature,
+//!         accel: &accel,
+//!         velocity: &mut velocity,
+//!         dispersed: &mut dispersed,
+//!     },
+//! );
+//! // A hot, slow, unaccelerated spark is untouched.
+//! assert_eq!(velocity[0], before[0]);
+//! // Every other spark got exactly the term `spark_term` reports for it.
+//! for i in 1..3 {
+//!     let s = chaos.spark_term(7, 128, ids[i], temperature[i], accel[i], before[i]);
+//!     assert_eq!(velocity[i], before[i] + s);
+//!     assert_eq!(dispersed[i], s.length() > before[i].length());
+//! }
+//! // The cold, fast spark keeps phi * v of its own motion plus a bounded kick.
+//! let bound = chaos.distribution().bound() / 127.0 * 50.0;
+//! let kick = velocity[2] - before[2] * 1.25;
+//! assert!(kick.x.abs() <= bound && kick.y.abs() <= bound);
+//! # Ok::<(), ff_chaos::ChaosError>(())
+//! ```
+
+mod config;
+mod error;
+mod irwin_hall;
+mod solver;
+mod stream;
+
+pub use config::ChaosConfig;
+pub use error::ChaosError;
+pub use irwin_hall::IrwinHall;
+pub use solver::{CHUNK_SIZE, ChaosSparks, ChaoticAdvection, chaos_term};
+pub use stream::spark_rng;

@@ -1,0 +1,364 @@
+//! The chaotic-advection term of eq. 13 (Kim 2023), applied to a batch of sparks.
+
+use ff_grid::{Real, Vector};
+use rayon::prelude::*;
+
+use crate::{ChaosConfig, ChaosError, IrwinHall, spark_rng};
+
+/// Sparks per parallel work item of [`ChaoticAdvection::apply`]. Results do not depend
+/// on it: every spark's draws come from its own stream.
+pub const CHUNK_SIZE: usize = 4096;
+
+/// The chaotic-advection term of eq. 13 (Kim 2023),
+/// `s = phi (1 - T) v + delta g`, for one spark of normalised temperature `T`, velocity
+/// `v` and Gaussian offset `g` (eq. 14, in domain units).
+///
+/// `T` is clamped to `[0, 1]` first (a guard the paper does not need, since its `T` is
+/// normalised): a spark hotter than the normalisation keeps `s = delta g`, it does not
+/// get a term against its motion. A NaN `T` propagates. Pure and allocation-free.
+#[inline]
+#[must_use]
+pub fn chaos_term(
+    phi: Real,
+    temperature: Real,
+    velocity: Vector,
+    delta: Real,
+    g: Vector,
+) -> Vector {
+    let t = temperature.clamp(0.0, 1.0);
+    (phi * (1.0 - t)) * velocity + delta * g
+}
+
+/// The spark attributes [`ChaoticAdvection::apply`] reads and writes, as parallel slices
+/// indexed by spark (structure of arrays). All five must have the same length.
+#[derive(Debug)]
+pub struct ChaosSparks<'a> {
+    /// A stable id per spark, the key of its random stream (see [`spark_rng`]).
+    pub ids: &'a [u64],
+    /// Normalised temperature `T_i` of eq. 13 (Kim 2023), nominally in `[0, 1]`.
+    pub temperature: &'a [Real],
+    /// This step's acceleration `a_i`, whose magnitude selects `delta` (eq. 13).
+    pub accel: &'a [Vector],
+    /// Velocity `v_i`, already updated by this step's forces; `s_i` is added in place.
+    pub velocity: &'a mut [Vector],
+    /// Set to whether the spark was dispersed this step: `|s_i| > |v_i|`.
+    pub dispersed: &'a mut [bool],
+}
+
+/// The stochastic chaotic-advection solver of Kim 2023 (eqs. 13-16): for every spark,
+/// `v_i += phi (1 - T_i) v_i + delta g_i`, with `g_i` two bounded Gaussian draws per
+/// spark per step from the spark's own random stream.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChaoticAdvection {
+    config: ChaosConfig,
+    dist: IrwinHall,
+    seed: u64,
+}
+
+impl ChaoticAdvection {
+    /// A solver for `config` whose random streams are keyed by the scene `seed`.
+    ///
+    /// # Errors
+    ///
+    /// [`ChaosError::InvalidConfig`] naming every bad field, if
+    /// [`ChaosConfig::validate`] fails.
+    pub fn new(config: ChaosConfig, seed: u64) -> Result<Self, ChaosError> {
+        config.validate().map_err(ChaosError::InvalidConfig)?;
+        let dist = IrwinHall::new(config.zeta, config.nu)?;
+        Ok(Self { config, dist, seed })
+    }
+
+    /// The parameters (eq. 13 of Kim 2023).
+    #[must_use]
+    pub fn config(&self) -> &ChaosConfig {
+        &self.config
+    }
+
+    /// The Irwin-Hall distribution of the draws (eqs. 15-16 of Kim 2023).
+    #[must_use]
+    pub fn distribution(&self) -> &IrwinHall {
+        &self.dist
+    }
+
+    /// The scene seed that keys every spark's stream.
+    #[must_use]
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The offset `g = (g_rand_x, g_rand_y) / (n_grid - 1)` of eq. 14 (Kim 2023) for spark
+    /// `spark_id` at `step`: two independent draws (x first, then y) of eq. 16 from
+    /// [`spark_rng`]`(seed, spark_id, step)`. `n_grid` is the grid width in cells, so `g`
+    /// is in domain units (the domain is one unit wide) and each component is bounded by
+    /// `g_add / (n_grid - 1)`.
+    ///
+    /// # Panics
+    ///
+    /// If `n_grid < 2`.
+    #[must_use]
+    pub fn offset(&self, spark_id: u64, step: u64, n_grid: usize) -> Vector {
+        self.offset_scaled(spark_id, step, inv_spacing(n_grid))
+    }
+
+    #[inline]
+    fn offset_scaled(&self, spark_id: u64, step: u64, inv: Real) -> Vector {
+        let mut rng = spark_rng(self.seed, spark_id, step);
+        let x = self.dist.sample(&mut rng);
+        let y = self.dist.sample(&mut rng);
+        Vector::new(x, y) * inv
+    }
+
+    /// The term `s_i` of eq. 13 (Kim 2023) for one spark, exactly as
+    /// [`apply`](Self::apply) computes it: `delta` from `|velocity|` and `|accel|`
+    /// ([`ChaosConfig::delta`]), `g` from [`offset`](Self::offset), then [`chaos_term`].
+    /// When `delta` is 0 the draws are skipped (`g` is taken as zero): since `g` is
+    /// bounded, `0 * g` is zero anyway, so this changes no value (at most the sign of a
+    /// zero component).
+    ///
+    /// # Panics
+    ///
+    /// If `n_grid < 2`.
+    #[must_use]
+    pub fn spark_term(
+        &self,
+        step: u64,
+        n_grid: usize,
+        spark_id: u64,
+        temperature: Real,
+        accel: Vector,
+        velocity: Vector,
+    ) -> Vector {
+        self.term_scaled(
+            step,
+            inv_spacing(n_grid),
+            spark_id,
+            temperature,
+            accel,
+            velocity,
+        )
+    }
+
+    #[inline]
+    fn term_scaled(
+        &self,
+        step: u64,
+        inv: Real,
+        spark_id: u64,
+        temperature: Real,
+        accel: Vector,
+        velocity: Vector,
+    ) -> Vector {
+        let delta = self.config.delta(velocity.length(), accel.length());
+        let g = if delta == 0.0 {
+            Vector::ZERO
+        } else {
+            self.offset_scaled(spark_id, step, inv)
+        };
+        chaos_term(self.config.phi, temperature, velocity, delta, g)
+    }
+
+    /// Applies eq. 13 (Kim 2023) to every spark for `step`, on a grid `n_grid` cells wide
+    /// (eq. 14): `dispersed[i] = |s_i| > |v_i|` (the dispersal rule of the paper's Fig. 4,
+    /// against the velocity before the term), then `velocity[i] = v_i + s_i`.
+    ///
+    /// Runs in parallel on the current rayon pool over chunks of [`CHUNK_SIZE`] sparks and
+    /// allocates nothing itself. Each spark's result depends only on its own attributes and
+    /// on `(seed, ids[i], step)`, so it is bit-identical at any thread count and in any
+    /// spark order.
+    ///
+    /// # Panics
+    ///
+    /// If the five slices of `sparks` differ in length, or if `n_grid < 2`.
+    pub fn apply(&self, step: u64, n_grid: usize, sparks: ChaosSparks<'_>) {
+        let ChaosSparks {
+            ids,
+            temperature,
+            accel,
+            velocity,
+            dispersed,
+        } = sparks;
+        let n = ids.len();
+        assert!(
+            temperature.len() == n
+                && accel.len() == n
+                && velocity.len() == n
+                && dispersed.len() == n,
+            "ChaosSparks slices differ in length: ids {n}, temperature {}, accel {}, velocity {}, dispersed {}",
+            temperature.len(),
+            accel.len(),
+            velocity.len(),
+            dispersed.len()
+        );
+        let inv = inv_spacing(n_grid);
+        velocity
+            .par_chunks_mut(CHUNK_SIZE)
+            .zip(dispersed.par_chunks_mut(CHUNK_SIZE))
+            .enumerate()
+            .for_each(|(chunk, (vel, disp))| {
+                let range = chunk * CHUNK_SIZE..chunk * CHUNK_SIZE + vel.len();
+                let spark_in = ids[range.clone()]
+                    .iter()
+                    .zip(&temperature[range.clone()])
+                    .zip(&accel[range]);
+                for (((&id, &t), &a), (v, d)) in spark_in.zip(vel.iter_mut().zip(disp)) {
+                    let s = self.term_scaled(step, inv, id, t, a, *v);
+                    *d = s.length() > v.length();
+                    *v += s;
+                }
+            });
+    }
+}
+
+/// `1 / (n_grid - 1)` of eq. 14 (Kim 2023).
+#[inline]
+fn inv_spacing(n_grid: usize) -> Real {
+    assert!(
+        n_grid >= 2,
+        "eq. 14 needs a grid at least 2 cells wide, got {n_grid}"
+    );
+    1.0 / (n_grid - 1) as Real
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn solver() -> ChaoticAdvection {
+        ChaoticAdvection::new(ChaosConfig::default(), 42).unwrap()
+    }
+
+    #[test]
+    fn new_rejects_a_bad_config() {
+        let bad = ChaosConfig {
+            phi: -1.0,
+            zeta: 0,
+            ..ChaosConfig::default()
+        };
+        let err = ChaoticAdvection::new(bad, 0).unwrap_err();
+        let ChaosError::InvalidConfig(problems) = &err else {
+            panic!("unexpected error {err:?}");
+        };
+        assert_eq!(problems.len(), 2);
+        let text = err.to_string();
+        assert!(text.contains("phi") && text.contains("zeta"), "{text}");
+    }
+
+    #[test]
+    fn chaos_term_is_eq_13() {
+        let v = Vector::new(2.0, -4.0);
+        let g = Vector::new(0.5, 0.25);
+        let s = chaos_term(0.25, 0.5, v, 10.0, g);
+        assert_eq!(
+            s,
+            Vector::new(0.25 * 0.5 * 2.0 + 5.0, 0.25 * 0.5 * -4.0 + 2.5)
+        );
+        // Hot spark, no randomness: nothing.
+        assert_eq!(chaos_term(0.25, 1.0, v, 0.0, g), Vector::ZERO);
+        // Cold spark: phi v.
+        assert_eq!(chaos_term(0.25, 0.0, v, 0.0, g), 0.25 * v);
+        // Out-of-range temperatures clamp.
+        assert_eq!(chaos_term(0.25, 1.5, v, 1.0, g), g);
+        assert_eq!(chaos_term(0.25, -3.0, v, 0.0, g), 0.25 * v);
+    }
+
+    #[test]
+    fn offset_is_eq_14() {
+        let c = solver();
+        let mut rng = spark_rng(42, 11, 5);
+        let gx = c.distribution().sample(&mut rng);
+        let gy = c.distribution().sample(&mut rng);
+        assert_eq!(c.offset(11, 5, 65), Vector::new(gx, gy) / 64.0);
+        assert_ne!(gx, gy);
+    }
+
+    #[test]
+    fn spark_term_matches_its_parts() {
+        let c = solver();
+        let (v, a) = (Vector::new(0.3, 0.4), Vector::new(0.0, 1.0));
+        let s = c.spark_term(8, 128, 3, 0.2, a, v);
+        let expect = chaos_term(0.25, 0.2, v, 50.0, c.offset(3, 8, 128));
+        assert_eq!(s, expect);
+        // Slow spark, strong acceleration: delta_slow.
+        let v = Vector::new(0.01, 0.0);
+        let s = c.spark_term(8, 128, 3, 0.2, a, v);
+        assert_eq!(s, chaos_term(0.25, 0.2, v, 5.0, c.offset(3, 8, 128)));
+        // Slow and unaccelerated: no randomness at all.
+        let s = c.spark_term(8, 128, 3, 0.2, Vector::ZERO, v);
+        assert_eq!(s, 0.25 * 0.8 * v);
+    }
+
+    #[test]
+    fn apply_matches_spark_term_and_sets_dispersed() {
+        let c = solver();
+        let n = CHUNK_SIZE + 37; // more than one chunk, a ragged last one
+        let ids: Vec<u64> = (0..n as u64).map(|i| i * 3 + 1).collect();
+        let temperature: Vec<Real> = (0..n).map(|i| (i % 11) as Real / 10.0).collect();
+        let accel: Vec<Vector> = (0..n)
+            .map(|i| Vector::new(0.0, (i % 3) as Real * 0.15))
+            .collect();
+        let v0: Vec<Vector> = (0..n)
+            .map(|i| Vector::new(((i % 7) as Real - 3.0) * 0.04, 0.05))
+            .collect();
+        let mut velocity = v0.clone();
+        let mut dispersed = vec![false; n];
+        c.apply(
+            9,
+            64,
+            ChaosSparks {
+                ids: &ids,
+                temperature: &temperature,
+                accel: &accel,
+                velocity: &mut velocity,
+                dispersed: &mut dispersed,
+            },
+        );
+        let mut n_dispersed = 0;
+        for i in 0..n {
+            let s = c.spark_term(9, 64, ids[i], temperature[i], accel[i], v0[i]);
+            assert_eq!(velocity[i], v0[i] + s, "spark {i}");
+            assert_eq!(dispersed[i], s.length() > v0[i].length(), "spark {i}");
+            n_dispersed += usize::from(dispersed[i]);
+        }
+        // The mix above has fast, accelerated and quiet sparks: both outcomes occur.
+        assert!(n_dispersed > 0 && n_dispersed < n, "{n_dispersed} of {n}");
+    }
+
+    #[test]
+    fn apply_on_nothing_is_fine() {
+        solver().apply(
+            0,
+            2,
+            ChaosSparks {
+                ids: &[],
+                temperature: &[],
+                accel: &[],
+                velocity: &mut [],
+                dispersed: &mut [],
+            },
+        );
+    }
+
+    #[test]
+    #[should_panic(expected = "differ in length")]
+    fn apply_panics_on_unequal_lengths() {
+        let mut v = [Vector::ZERO; 2];
+        let mut d = [false; 2];
+        solver().apply(
+            0,
+            64,
+            ChaosSparks {
+                ids: &[1, 2],
+                temperature: &[0.0],
+                accel: &[Vector::ZERO; 2],
+                velocity: &mut v,
+                dispersed: &mut d,
+            },
+        );
+    }
+
+    #[test]
+    #[should_panic(expected = "at least 2 cells")]
+    fn offset_panics_on_a_one_cell_grid() {
+        let _ = solver().offset(0, 0, 1);
+    }
+}

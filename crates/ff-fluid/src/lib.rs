@@ -1,0 +1,59 @@
+//! A 2D Stable Fluids flame for fireflake: temperature, Boussinesq buoyancy, vorticity
+//! confinement and an exact pressure projection on a MAC grid.
+//!
+//! # Design
+//!
+//! [`FluidSim::step`] follows Stam's splitting (Kim 2023, eqs. 1-2): sources, forces
+//! (buoyancy `alpha (T - T_amb) y_hat` and vorticity confinement), semi-Lagrangian
+//! advection of `u`, `v` and `T` with an RK2 back-trace (MacCormack optional), exponential
+//! cooling, optional implicit viscosity, projection. Walls left, right and bottom, an open
+//! top, optional solid cells.
+//!
+//! The key decision is the projection. It is solved to a *relative residual*
+//! (`max|b - A p| <= tol max|b|`, default `1e-6`), not for a fixed number of sweeps, so a
+//! step's divergence does not depend on the grid size or the flow. The default
+//! [`Mgpcg`] (conjugate gradient with a multigrid V-cycle as preconditioner) needs a
+//! near-constant number of iterations at any resolution; [`Jacobi`] is the classic
+//! baseline, kept behind the same [`PressureSolver`] trait for comparison. The solve runs
+//! in `f64` over `f32` fields: pressure differences across a 256-cell domain lose too many
+//! digits in `f32` to meet the tolerance.
+//!
+//! A step whose fastest face would cross more than `max_cfl` cells is split into equal
+//! substeps ([`StepStats::substeps`]); semi-Lagrangian advection is stable at any CFL, the
+//! split keeps it accurate.
+//!
+//! Every kernel writes each value from inputs nobody else writes, and every reduction sums
+//! fixed blocks of rows in order, so the same configuration gives bit-identical fields on
+//! any number of threads.
+//!
+//! What is deliberately absent: a generic scalar type, adaptive grids, and any allocation
+//! inside a step once the simulation is built.
+//!
+//! # Example
+//!
+//! ```
+//! use ff_fluid::{FluidConfig, FluidSim};
+//!
+//! let config = FluidConfig { nx: 48, ny: 64, ..FluidConfig::default() };
+//! let mut flame = FluidSim::new(config)?;
+//! let mut stats = flame.step();
+//! for _ in 0..20 {
+//!     stats = flame.step();
+//! }
+//! assert!(stats.converged && stats.residual <= 1e-6);
+//! // The inlet heats the bottom centre and the hot gas rises.
+//! let t = flame.temperature();
+//! assert!(t.sample(ff_grid::Vector::new(0.5, 0.06)) > 4.0);
+//! assert!(flame.velocity().sample(ff_grid::Vector::new(0.5, 0.3)).y > 0.0);
+//! # Ok::<(), ff_fluid::FluidError>(())
+//! ```
+
+mod advect;
+mod config;
+mod par;
+mod poisson;
+mod sim;
+
+pub use config::{Advection, ConfigProblem, FluidConfig, SolverKind, Source, SourceShape};
+pub use poisson::{CellKind, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolveStats};
+pub use sim::{FluidError, FluidSim, StepStats};

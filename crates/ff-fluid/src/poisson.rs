@@ -1,0 +1,701 @@
+//! The pressure Poisson problem and the solvers behind [`PressureSolver`].
+//!
+//! Unknowns live in *padded* vectors of `(nx + 2) x (ny + 2)` values: the ring of ghost
+//! cells around the grid is always zero, as is every value at a cell that is not an
+//! unknown (solid, or pinned to zero). That makes the 5-point operator branch-free:
+//!
+//! `(A x)_c = m_c (d_c x_c - x_left - x_right - x_down - x_up)`
+//!
+//! with `m_c = 1` at unknowns and `d_c` the number of neighbours that are not walls or
+//! solids. It is `h^2` times the negative Laplacian: Neumann at walls and solids
+//! (the neighbour is left out of `d_c`), Dirichlet `x = 0` above the open top and at
+//! pinned cells (counted in `d_c`, their value is zero). The matrix is symmetric positive
+//! definite because every connected region of fluid reaches a Dirichlet cell: regions
+//! closed off from the top get one *pinned* cell (see [`PoissonProblem::new`]).
+
+use crate::par::{for_rows, max_rows, sum_rows};
+
+/// What a cell is for the pressure solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellKind {
+    /// An unknown.
+    Fluid,
+    /// Solid: Neumann boundary, no unknown.
+    Solid,
+    /// Held at zero: the one cell of an enclosed fluid region that fixes its free constant.
+    Pinned,
+}
+
+/// The operator of one grid level, in padded layout.
+#[derive(Debug, Clone)]
+pub(crate) struct Operator {
+    pub(crate) nx: usize,
+    pub(crate) ny: usize,
+    pub(crate) stride: usize,
+    /// 1.0 at unknowns, 0.0 elsewhere (ghosts included).
+    pub(crate) mask: Vec<f64>,
+    /// `d_c` at unknowns, 0.0 elsewhere.
+    pub(crate) diag: Vec<f64>,
+    /// `1 / d_c` at unknowns, 0.0 elsewhere.
+    pub(crate) inv_diag: Vec<f64>,
+    pub(crate) kinds: Vec<CellKind>,
+}
+
+impl Operator {
+    fn new(nx: usize, ny: usize, kinds: Vec<CellKind>) -> Self {
+        let stride = nx + 2;
+        let len = stride * (ny + 2);
+        let mut mask = vec![0.0; len];
+        let mut diag = vec![0.0; len];
+        let mut inv_diag = vec![0.0; len];
+        let kind = |i: usize, j: usize| kinds[j * nx + i];
+        for j in 0..ny {
+            for i in 0..nx {
+                if kind(i, j) != CellKind::Fluid {
+                    continue;
+                }
+                let open = |k: CellKind| (k != CellKind::Solid) as u8 as f64;
+                let mut d = 0.0;
+                if i > 0 {
+                    d += open(kind(i - 1, j));
+                }
+                if i + 1 < nx {
+                    d += open(kind(i + 1, j));
+                }
+                if j > 0 {
+                    d += open(kind(i, j - 1));
+                }
+                d += if j + 1 < ny {
+                    open(kind(i, j + 1))
+                } else {
+                    1.0
+                };
+                let c = (j + 1) * stride + i + 1;
+                if d > 0.0 {
+                    mask[c] = 1.0;
+                    diag[c] = d;
+                    inv_diag[c] = 1.0 / d;
+                }
+            }
+        }
+        Self {
+            nx,
+            ny,
+            stride,
+            mask,
+            diag,
+            inv_diag,
+            kinds,
+        }
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.stride * (self.ny + 2)
+    }
+
+    /// `out = A x` (every non-unknown entry of `out` is left at zero).
+    pub(crate) fn apply(&self, x: &[f64], out: &mut [f64]) {
+        let s = self.stride;
+        for_rows(out, s, self.ny, |j, row| {
+            let (xm, x0, xp) = (
+                &x[(j - 1) * s..j * s],
+                &x[j * s..(j + 1) * s],
+                &x[(j + 1) * s..(j + 2) * s],
+            );
+            let (m, d) = (
+                &self.mask[j * s..(j + 1) * s],
+                &self.diag[j * s..(j + 1) * s],
+            );
+            for i in 1..=self.nx {
+                row[i] = m[i] * (d[i] * x0[i] - x0[i - 1] - x0[i + 1] - xm[i] - xp[i]);
+            }
+        });
+    }
+
+    /// `out = b - A x`.
+    pub(crate) fn residual(&self, b: &[f64], x: &[f64], out: &mut [f64]) {
+        let s = self.stride;
+        for_rows(out, s, self.ny, |j, row| {
+            let (xm, x0, xp) = (
+                &x[(j - 1) * s..j * s],
+                &x[j * s..(j + 1) * s],
+                &x[(j + 1) * s..(j + 2) * s],
+            );
+            let (m, d, bb) = (
+                &self.mask[j * s..(j + 1) * s],
+                &self.diag[j * s..(j + 1) * s],
+                &b[j * s..(j + 1) * s],
+            );
+            for i in 1..=self.nx {
+                row[i] = m[i] * (bb[i] - (d[i] * x0[i] - x0[i - 1] - x0[i + 1] - xm[i] - xp[i]));
+            }
+        });
+    }
+
+    /// One damped-Jacobi sweep `out = x + w D^-1 (b - A x)`.
+    pub(crate) fn jacobi(&self, b: &[f64], x: &[f64], out: &mut [f64], w: f64) {
+        let s = self.stride;
+        for_rows(out, s, self.ny, |j, row| {
+            let (xm, x0, xp) = (
+                &x[(j - 1) * s..j * s],
+                &x[j * s..(j + 1) * s],
+                &x[(j + 1) * s..(j + 2) * s],
+            );
+            let (inv, bb) = (&self.inv_diag[j * s..(j + 1) * s], &b[j * s..(j + 1) * s]);
+            for i in 1..=self.nx {
+                let sum = bb[i] + x0[i - 1] + x0[i + 1] + xm[i] + xp[i];
+                row[i] = (1.0 - w) * x0[i] + w * inv[i] * sum;
+            }
+        });
+    }
+}
+
+/// The Poisson problem of one grid and solid mask: what a [`PressureSolver`] solves.
+#[derive(Debug, Clone)]
+pub struct PoissonProblem {
+    pub(crate) op: Operator,
+    generation: u64,
+}
+
+impl PoissonProblem {
+    /// The problem for an `nx x ny` grid whose cells are solid where `solid[j * nx + i]`
+    /// (an empty slice: no solids). Walls left, right and bottom, open top.
+    ///
+    /// Every connected region of fluid cells that does not reach the open top would make
+    /// the system singular (its pressure is defined up to a constant); its first cell in
+    /// row-major order is pinned to zero instead. Because no fluid can cross a wall, the
+    /// divergence of such a region sums to zero, so the pinned cell's equation holds as
+    /// soon as all the others do.
+    #[must_use]
+    pub fn new(nx: usize, ny: usize, solid: &[bool]) -> Self {
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        assert!(
+            solid.is_empty() || solid.len() == nx * ny,
+            "solid mask has the wrong length"
+        );
+        let is_solid = |c: usize| !solid.is_empty() && solid[c];
+        let mut kinds: Vec<CellKind> = (0..nx * ny)
+            .map(|c| {
+                if is_solid(c) {
+                    CellKind::Solid
+                } else {
+                    CellKind::Fluid
+                }
+            })
+            .collect();
+        // Flood-fill from the open top; anything unreached belongs to an enclosed region.
+        let mut reached = vec![false; nx * ny];
+        let mut stack: Vec<usize> = (0..nx)
+            .map(|i| (ny - 1) * nx + i)
+            .filter(|&c| !is_solid(c))
+            .collect();
+        for &c in &stack {
+            reached[c] = true;
+        }
+        let flood = |stack: &mut Vec<usize>, reached: &mut Vec<bool>| {
+            while let Some(c) = stack.pop() {
+                let (i, j) = (c % nx, c / nx);
+                let mut visit = |n: usize| {
+                    if !is_solid(n) && !reached[n] {
+                        reached[n] = true;
+                        stack.push(n);
+                    }
+                };
+                if i > 0 {
+                    visit(c - 1);
+                }
+                if i + 1 < nx {
+                    visit(c + 1);
+                }
+                if j > 0 {
+                    visit(c - nx);
+                }
+                if j + 1 < ny {
+                    visit(c + nx);
+                }
+            }
+        };
+        flood(&mut stack, &mut reached);
+        for c in 0..nx * ny {
+            if !is_solid(c) && !reached[c] {
+                kinds[c] = CellKind::Pinned;
+                reached[c] = true;
+                stack.push(c);
+                flood(&mut stack, &mut reached);
+            }
+        }
+        Self {
+            op: Operator::new(nx, ny, kinds),
+            generation: NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+        }
+    }
+
+    /// Cells along x.
+    #[must_use]
+    pub fn nx(&self) -> usize {
+        self.op.nx
+    }
+
+    /// Cells along y.
+    #[must_use]
+    pub fn ny(&self) -> usize {
+        self.op.ny
+    }
+
+    /// Row length of the padded vectors, `nx + 2`.
+    #[must_use]
+    pub fn stride(&self) -> usize {
+        self.op.stride
+    }
+
+    /// Length of a padded vector, `(nx + 2) (ny + 2)`.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.op.len()
+    }
+
+    /// Always false: a grid has at least 2 x 2 cells.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Padded index of cell `(i, j)`.
+    #[inline]
+    #[must_use]
+    pub fn index(&self, i: usize, j: usize) -> usize {
+        (j + 1) * self.op.stride + i + 1
+    }
+
+    /// The kind of cell `(i, j)`.
+    #[must_use]
+    pub fn kind(&self, i: usize, j: usize) -> CellKind {
+        self.op.kinds[j * self.op.nx + i]
+    }
+
+    /// Whether the padded entry `c` is an unknown.
+    #[inline]
+    #[must_use]
+    pub fn is_unknown(&self, c: usize) -> bool {
+        self.op.mask[c] != 0.0
+    }
+
+    /// A number unique to this problem's structure; solvers cache work keyed on it.
+    #[must_use]
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// `out = A x`.
+    pub fn apply(&self, x: &[f64], out: &mut [f64]) {
+        self.op.apply(x, out);
+    }
+
+    /// Largest `|b - A x|` over the unknowns.
+    #[must_use]
+    pub fn residual_max(&self, b: &[f64], x: &[f64], scratch: &mut [f64]) -> f64 {
+        self.op.residual(b, x, scratch);
+        max_abs(scratch, self.op.stride, self.op.ny)
+    }
+}
+
+/// Largest absolute interior value of a padded vector.
+pub(crate) fn max_abs(v: &[f64], stride: usize, ny: usize) -> f64 {
+    max_rows(ny, stride, |j| {
+        v[j * stride..(j + 1) * stride]
+            .iter()
+            .fold(0.0, |m, x| m.max(x.abs()))
+    })
+}
+
+/// What one solve did.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct SolveStats {
+    /// Iterations taken.
+    pub iterations: usize,
+    /// Final relative residual `max|b - A x| / max|b|` (0 when `b = 0`).
+    pub relative_residual: f64,
+    /// Whether the tolerance was reached within the iteration limit.
+    pub converged: bool,
+}
+
+/// Solves the pressure Poisson problem `A x = b` (see [`PoissonProblem`]).
+///
+/// Implementations must be deterministic: the same problem, `b` and starting `x` give the
+/// same bits at any thread count.
+pub trait PressureSolver: Send + Sync {
+    /// A short name for logs and benchmarks.
+    fn name(&self) -> &str;
+
+    /// Solves `A x = b` until `max|b - A x| <= tol * max|b|`, or `max_iters` iterations.
+    /// `x` holds the starting guess (the previous step's pressure, usually) and receives the
+    /// solution; its ghost and non-unknown entries must be zero and stay zero.
+    fn solve(
+        &mut self,
+        problem: &PoissonProblem,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iters: usize,
+    ) -> SolveStats;
+}
+
+/// One level of the multigrid hierarchy: its operator and work vectors.
+#[derive(Debug, Clone)]
+struct Level {
+    op: Operator,
+    x: Vec<f64>,
+    b: Vec<f64>,
+    t: Vec<f64>,
+}
+
+impl Level {
+    fn new(op: Operator) -> Self {
+        let len = op.len();
+        Self {
+            op,
+            x: vec![0.0; len],
+            b: vec![0.0; len],
+            t: vec![0.0; len],
+        }
+    }
+
+    /// The next coarser level: `ceil(n / 2)` cells per axis; a coarse cell is fluid when any
+    /// of its children is, else pinned when any child is, else solid.
+    fn coarsen(op: &Operator) -> Operator {
+        let (nx, ny) = (op.nx.div_ceil(2), op.ny.div_ceil(2));
+        let mut kinds = vec![CellKind::Solid; nx * ny];
+        for jc in 0..ny {
+            for ic in 0..nx {
+                let mut k = CellKind::Solid;
+                for (di, dj) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let (i, j) = (2 * ic + di, 2 * jc + dj);
+                    if i < op.nx && j < op.ny {
+                        match op.kinds[j * op.nx + i] {
+                            CellKind::Fluid => k = CellKind::Fluid,
+                            CellKind::Pinned if k == CellKind::Solid => k = CellKind::Pinned,
+                            _ => {}
+                        }
+                    }
+                }
+                kinds[jc * nx + ic] = k;
+            }
+        }
+        Operator::new(nx, ny, kinds)
+    }
+}
+
+/// Conjugate gradient preconditioned with one multigrid V-cycle: the default solver.
+///
+/// The V-cycle coarsens by two per axis down to at most 64 cells, restricts by summing the
+/// four children (the transpose of piecewise-constant prolongation), re-discretises the
+/// operator on every level and smooths with `pre_smooth` damped-Jacobi sweeps before and as
+/// many after the coarse correction, so the preconditioner is symmetric and CG applies.
+/// The iteration count to a relative residual stays nearly flat as the grid grows
+/// (measured in the crate's tests), which plain Jacobi or unpreconditioned CG cannot offer.
+#[derive(Debug, Clone)]
+pub struct Mgpcg {
+    /// Damped-Jacobi sweeps before (and after) each coarse correction.
+    pub pre_smooth: usize,
+    /// Jacobi damping factor (4/5 smooths the 5-point Laplacian best).
+    pub omega: f64,
+    /// Jacobi sweeps on the coarsest level.
+    pub coarse_sweeps: usize,
+    levels: Vec<Level>,
+    generation: u64,
+    r: Vec<f64>,
+    z: Vec<f64>,
+    p: Vec<f64>,
+    q: Vec<f64>,
+    partials: Vec<f64>,
+}
+
+impl Default for Mgpcg {
+    fn default() -> Self {
+        Self {
+            pre_smooth: 2,
+            omega: 0.8,
+            coarse_sweeps: 48,
+            levels: Vec::new(),
+            generation: 0,
+            r: Vec::new(),
+            z: Vec::new(),
+            p: Vec::new(),
+            q: Vec::new(),
+            partials: Vec::new(),
+        }
+    }
+}
+
+impl Mgpcg {
+    /// The default configuration.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn prepare(&mut self, problem: &PoissonProblem) {
+        if self.generation == problem.generation() && !self.levels.is_empty() {
+            return;
+        }
+        self.levels.clear();
+        let mut op = problem.op.clone();
+        loop {
+            let coarse = (op.nx * op.ny > 64).then(|| Level::coarsen(&op));
+            self.levels.push(Level::new(op));
+            match coarse {
+                Some(c) => op = c,
+                None => break,
+            }
+        }
+        let len = problem.len();
+        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
+            v.clear();
+            v.resize(len, 0.0);
+        }
+        self.generation = problem.generation();
+    }
+
+    /// `z = M r`: one V-cycle from a zero guess.
+    fn precondition(&mut self) {
+        self.levels[0].b.copy_from_slice(&self.r);
+        let n = self.levels.len();
+        let (nu, w) = (self.pre_smooth, self.omega);
+        for k in 0..n {
+            let lvl = &mut self.levels[k];
+            if k + 1 == n {
+                lvl.x.fill(0.0);
+                smooth(lvl, self.coarse_sweeps, w);
+                break;
+            }
+            lvl.x.fill(0.0);
+            smooth(lvl, nu, w);
+            lvl.op.residual(&lvl.b, &lvl.x, &mut lvl.t);
+            let (fine, coarse) = self.levels.split_at_mut(k + 1);
+            restrict(&fine[k], &mut coarse[0]);
+        }
+        for k in (0..n - 1).rev() {
+            let (fine, coarse) = self.levels.split_at_mut(k + 1);
+            prolong_add(&coarse[0], &mut fine[k]);
+            smooth(&mut fine[k], nu, w);
+        }
+        self.z.copy_from_slice(&self.levels[0].x);
+    }
+}
+
+/// `n` damped-Jacobi sweeps on `lvl.x` (ping-ponging through `lvl.t`).
+fn smooth(lvl: &mut Level, n: usize, w: f64) {
+    for _ in 0..n {
+        lvl.op.jacobi(&lvl.b, &lvl.x, &mut lvl.t, w);
+        std::mem::swap(&mut lvl.x, &mut lvl.t);
+    }
+}
+
+/// Coarse right-hand side = the sum of the four children's residuals (held in `fine.t`).
+fn restrict(fine: &Level, coarse: &mut Level) {
+    let (fs, cs) = (fine.op.stride, coarse.op.stride);
+    let r = &fine.t;
+    let mask = &coarse.op.mask;
+    for_rows(&mut coarse.b, cs, coarse.op.ny, |jc, row| {
+        let (j0, j1) = (2 * jc - 1, 2 * jc);
+        for ic in 1..=coarse.op.nx {
+            let (i0, i1) = (2 * ic - 1, 2 * ic);
+            let s = r[j0 * fs + i0] + r[j0 * fs + i1] + r[j1 * fs + i0] + r[j1 * fs + i1];
+            row[ic] = mask[jc * cs + ic] * s;
+        }
+    });
+}
+
+/// `fine.x += P coarse.x` (piecewise constant), at the fine unknowns only.
+fn prolong_add(coarse: &Level, fine: &mut Level) {
+    let (fs, cs) = (fine.op.stride, coarse.op.stride);
+    let xc = &coarse.x;
+    let mask = &fine.op.mask;
+    for_rows(&mut fine.x, fs, fine.op.ny, |j, row| {
+        let jc = (j + 1) / 2;
+        for i in 1..=fine.op.nx {
+            row[i] += mask[j * fs + i] * xc[jc * cs + (i + 1) / 2];
+        }
+    });
+}
+
+impl PressureSolver for Mgpcg {
+    fn name(&self) -> &str {
+        "mgpcg"
+    }
+
+    fn solve(
+        &mut self,
+        problem: &PoissonProblem,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iters: usize,
+    ) -> SolveStats {
+        self.prepare(problem);
+        let (s, ny) = (problem.stride(), problem.ny());
+        let b_max = max_abs(b, s, ny);
+        if b_max == 0.0 {
+            x.fill(0.0);
+            return SolveStats {
+                iterations: 0,
+                relative_residual: 0.0,
+                converged: true,
+            };
+        }
+        problem.op.residual(b, x, &mut self.r);
+        let mut rel = max_abs(&self.r, s, ny) / b_max;
+        if rel <= tol {
+            return SolveStats {
+                iterations: 0,
+                relative_residual: rel,
+                converged: true,
+            };
+        }
+        self.precondition();
+        self.p.copy_from_slice(&self.z);
+        let mut rz = dot(&self.r, &self.z, s, ny, &mut self.partials);
+        for it in 1..=max_iters {
+            problem.op.apply(&self.p, &mut self.q);
+            let pq = dot(&self.p, &self.q, s, ny, &mut self.partials);
+            if !(pq > 0.0 && rz.is_finite()) {
+                return SolveStats {
+                    iterations: it,
+                    relative_residual: rel,
+                    converged: false,
+                };
+            }
+            let alpha = rz / pq;
+            axpy_pair(x, &mut self.r, &self.p, &self.q, alpha, s, ny);
+            rel = max_abs(&self.r, s, ny) / b_max;
+            if rel <= tol {
+                return SolveStats {
+                    iterations: it,
+                    relative_residual: rel,
+                    converged: true,
+                };
+            }
+            self.precondition();
+            let rz_new = dot(&self.r, &self.z, s, ny, &mut self.partials);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            let z = &self.z;
+            for_rows(&mut self.p, s, ny, |j, row| {
+                let zr = &z[j * s..(j + 1) * s];
+                for i in 1..s - 1 {
+                    row[i] = zr[i] + beta * row[i];
+                }
+            });
+        }
+        SolveStats {
+            iterations: max_iters,
+            relative_residual: rel,
+            converged: false,
+        }
+    }
+}
+
+/// Dot product over the interior, reduced in fixed blocks (deterministic).
+fn dot(a: &[f64], b: &[f64], s: usize, ny: usize, partials: &mut Vec<f64>) -> f64 {
+    sum_rows(ny, s, partials, |j| {
+        let (ar, br) = (
+            &a[j * s + 1..(j + 1) * s - 1],
+            &b[j * s + 1..(j + 1) * s - 1],
+        );
+        ar.iter().zip(br).map(|(x, y)| x * y).sum::<f64>()
+    })
+}
+
+/// `x += alpha p; r -= alpha q` in one pass.
+fn axpy_pair(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f64, s: usize, ny: usize) {
+    for_rows(x, s, ny, |j, row| {
+        let pr = &p[j * s..(j + 1) * s];
+        for i in 1..s - 1 {
+            row[i] += alpha * pr[i];
+        }
+    });
+    for_rows(r, s, ny, |j, row| {
+        let qr = &q[j * s..(j + 1) * s];
+        for i in 1..s - 1 {
+            row[i] -= alpha * qr[i];
+        }
+    });
+}
+
+/// Plain Jacobi iteration: the baseline of the classic Stable Fluids codes.
+///
+/// Checks the residual every `check_every` sweeps. It needs on the order of `n^2` sweeps on
+/// an `n x n` grid to reach a small relative residual, which is why it is not the default.
+#[derive(Debug, Clone)]
+pub struct Jacobi {
+    /// Damping factor (1.0 = plain Jacobi).
+    pub omega: f64,
+    /// Sweeps between residual checks.
+    pub check_every: usize,
+    t: Vec<f64>,
+    r: Vec<f64>,
+}
+
+impl Default for Jacobi {
+    fn default() -> Self {
+        Self {
+            omega: 1.0,
+            check_every: 10,
+            t: Vec::new(),
+            r: Vec::new(),
+        }
+    }
+}
+
+impl Jacobi {
+    /// The default configuration.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+impl PressureSolver for Jacobi {
+    fn name(&self) -> &str {
+        "jacobi"
+    }
+
+    fn solve(
+        &mut self,
+        problem: &PoissonProblem,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iters: usize,
+    ) -> SolveStats {
+        let (s, ny) = (problem.stride(), problem.ny());
+        self.t.resize(problem.len(), 0.0);
+        self.r.resize(problem.len(), 0.0);
+        self.t.fill(0.0);
+        let b_max = max_abs(b, s, ny);
+        if b_max == 0.0 {
+            x.fill(0.0);
+            return SolveStats {
+                iterations: 0,
+                relative_residual: 0.0,
+                converged: true,
+            };
+        }
+        let mut rel = problem.residual_max(b, x, &mut self.r) / b_max;
+        let mut it = 0;
+        while rel > tol && it < max_iters {
+            let n = self.check_every.max(1).min(max_iters - it);
+            for _ in 0..n {
+                problem.op.jacobi(b, x, &mut self.t, self.omega);
+                x.copy_from_slice(&self.t);
+            }
+            it += n;
+            rel = problem.residual_max(b, x, &mut self.r) / b_max;
+        }
+        SolveStats {
+            iterations: it,
+            relative_residual: rel,
+            converged: rel <= tol,
+        }
+    }
+}

@@ -1,0 +1,665 @@
+//! The flame simulation: one Stable Fluids step and its statistics.
+
+use ff_grid::{Field, GridShape, Lattice, MacGrid, Real, Vector};
+use serde::{Deserialize, Serialize};
+
+use crate::advect::{field_rows, maccormack, semi_lagrangian};
+use crate::config::{Advection, ConfigProblem, FluidConfig, SolverKind};
+use crate::poisson::{Jacobi, Mgpcg, PoissonProblem, PressureSolver};
+
+/// Errors of building or configuring a [`FluidSim`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FluidError {
+    /// The configuration has problems; every one is listed.
+    #[error("invalid fluid configuration: {}", list(.0))]
+    Invalid(Vec<ConfigProblem>),
+    /// A solid mask or state of the wrong size.
+    #[error("{what} has {got} values, the grid needs {expected}")]
+    BadLength {
+        /// What was being set.
+        what: &'static str,
+        /// Values needed.
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
+}
+
+fn list(p: &[ConfigProblem]) -> String {
+    p.iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// What one [`FluidSim::step`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct StepStats {
+    /// Pressure-solver iterations, summed over substeps.
+    pub pressure_iterations: usize,
+    /// Relative residual of the last pressure solve.
+    pub residual: f64,
+    /// Whether every pressure solve reached the tolerance.
+    pub converged: bool,
+    /// Largest `|div u|` (1/s) after the last projection.
+    pub max_divergence: Real,
+    /// Largest face speed times `dt / h` at the start of the step, in cells.
+    pub max_cfl: Real,
+    /// Substeps the step was split into (1 when the CFL limit held).
+    pub substeps: usize,
+}
+
+/// Smooth seeded noise for the inlet flicker: a sum of travelling sine modes.
+#[derive(Debug, Clone)]
+struct Flicker {
+    /// (wavenumber, angular frequency, phase) per mode.
+    modes: Vec<(Real, Real, Real)>,
+}
+
+impl Flicker {
+    fn new(seed: u64, salt: u64) -> Self {
+        let mut state = seed ^ salt.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let mut next = || {
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 40) as Real / (1u64 << 24) as Real
+        };
+        let modes = (0..6)
+            .map(|k| {
+                let wavenumber = std::f32::consts::TAU * (4.0 + 10.0 * k as Real + 8.0 * next());
+                let freq = std::f32::consts::TAU * (0.4 + 1.6 * next());
+                (wavenumber, freq, std::f32::consts::TAU * next())
+            })
+            .collect();
+        Self { modes }
+    }
+
+    /// Roughly unit-RMS noise at position `x`, time `t`.
+    fn at(&self, x: Real, t: Real) -> Real {
+        let s: Real = self
+            .modes
+            .iter()
+            .map(|&(k, w, ph)| (k * x + w * t + ph).sin())
+            .sum();
+        s * (2.0 / self.modes.len() as Real).sqrt()
+    }
+}
+
+/// Forward and backward intermediates of MacCormack advection for `u`, `v` and `T`.
+#[derive(Debug, Clone)]
+struct MacCormackScratch {
+    u: (Field, Field),
+    v: (Field, Field),
+    t: (Field, Field),
+}
+
+/// A 2D Stable Fluids flame: velocity on a MAC grid, temperature at cell centres.
+///
+/// One [`step`](FluidSim::step) is: sources, forces (Boussinesq buoyancy, vorticity
+/// confinement), advection of `u`, `v`, `T`, cooling, optional implicit viscosity,
+/// projection. Walls left, right and bottom; open top; optional solid cells.
+pub struct FluidSim {
+    config: FluidConfig,
+    shape: GridShape,
+    vel: MacGrid,
+    vel_next: MacGrid,
+    temp: Field,
+    temp_next: Field,
+    /// MacCormack intermediates (allocated only for that scheme).
+    aux: Option<Box<MacCormackScratch>>,
+    /// Right-hand side of the viscosity solve (allocated only when viscosity > 0).
+    visc_rhs: Option<MacGrid>,
+    vort: Field,
+    conf_x: Field,
+    conf_y: Field,
+    solid: Vec<bool>,
+    problem: PoissonProblem,
+    solver: Box<dyn PressureSolver>,
+    pressure: Vec<f64>,
+    rhs: Vec<f64>,
+    flicker: Vec<(Flicker, Flicker)>,
+    time: f64,
+    steps: u64,
+}
+
+impl std::fmt::Debug for FluidSim {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FluidSim")
+            .field("shape", &self.shape)
+            .field("solver", &self.solver.name())
+            .field("steps", &self.steps)
+            .finish_non_exhaustive()
+    }
+}
+
+impl FluidSim {
+    /// A flame at rest (zero velocity, ambient temperature) for a validated `config`.
+    pub fn new(config: FluidConfig) -> Result<Self, FluidError> {
+        let problems = config.problems();
+        if !problems.is_empty() {
+            return Err(FluidError::Invalid(problems));
+        }
+        let shape = GridShape::new(config.nx, config.ny).map_err(|e| {
+            FluidError::Invalid(vec![ConfigProblem {
+                field: "nx, ny".into(),
+                problem: e.to_string(),
+            }])
+        })?;
+        let solver: Box<dyn PressureSolver> = match config.solver {
+            SolverKind::Mgpcg => Box::new(Mgpcg::new()),
+            SolverKind::Jacobi => Box::new(Jacobi::new()),
+        };
+        let problem = PoissonProblem::new(shape.nx(), shape.ny(), &[]);
+        let centre = |v: Real| Field::filled(shape, Lattice::Centre, v);
+        let pair = |l: Lattice| (Field::zeros(shape, l), Field::zeros(shape, l));
+        let aux = (config.advection == Advection::MacCormack).then(|| {
+            Box::new(MacCormackScratch {
+                u: pair(Lattice::FaceX),
+                v: pair(Lattice::FaceY),
+                t: pair(Lattice::Centre),
+            })
+        });
+        let visc_rhs = (config.viscosity > 0.0).then(|| MacGrid::zeros(shape));
+        let flicker = (0..config.sources.len() as u64)
+            .map(|k| {
+                (
+                    Flicker::new(config.seed, 2 * k),
+                    Flicker::new(config.seed, 2 * k + 1),
+                )
+            })
+            .collect();
+        Ok(Self {
+            shape,
+            vel: MacGrid::zeros(shape),
+            vel_next: MacGrid::zeros(shape),
+            temp: centre(config.ambient_temperature),
+            temp_next: centre(config.ambient_temperature),
+            aux,
+            visc_rhs,
+            vort: centre(0.0),
+            conf_x: centre(0.0),
+            conf_y: centre(0.0),
+            solid: Vec::new(),
+            pressure: vec![0.0; problem.len()],
+            rhs: vec![0.0; problem.len()],
+            problem,
+            solver,
+            flicker,
+            time: 0.0,
+            steps: 0,
+            config,
+        })
+    }
+
+    /// Replaces the pressure solver (e.g. a user implementation of [`PressureSolver`]).
+    pub fn set_solver(&mut self, solver: Box<dyn PressureSolver>) {
+        self.solver = solver;
+    }
+
+    /// Marks cells solid where `solid[j * nx + i]` (an empty slice clears all solids).
+    /// Solid cells hold zero velocity on their faces.
+    pub fn set_solid_mask(&mut self, solid: &[bool]) -> Result<(), FluidError> {
+        if !solid.is_empty() && solid.len() != self.shape.n_cells() {
+            return Err(FluidError::BadLength {
+                what: "solid mask",
+                expected: self.shape.n_cells(),
+                got: solid.len(),
+            });
+        }
+        self.solid = solid.to_vec();
+        self.problem = PoissonProblem::new(self.shape.nx(), self.shape.ny(), &self.solid);
+        self.pressure.fill(0.0);
+        self.enforce_boundaries();
+        Ok(())
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &FluidConfig {
+        &self.config
+    }
+
+    /// The grid.
+    #[must_use]
+    pub fn shape(&self) -> &GridShape {
+        &self.shape
+    }
+
+    /// Velocity field.
+    #[must_use]
+    pub fn velocity(&self) -> &MacGrid {
+        &self.vel
+    }
+
+    /// Mutable velocity (to set an initial state; call [`FluidSim::project`] after to make
+    /// it divergence-free).
+    pub fn velocity_mut(&mut self) -> &mut MacGrid {
+        &mut self.vel
+    }
+
+    /// Temperature at cell centres.
+    #[must_use]
+    pub fn temperature(&self) -> &Field {
+        &self.temp
+    }
+
+    /// Mutable temperature.
+    pub fn temperature_mut(&mut self) -> &mut Field {
+        &mut self.temp
+    }
+
+    /// The Poisson problem of the current grid and solids.
+    #[must_use]
+    pub fn poisson(&self) -> &PoissonProblem {
+        &self.problem
+    }
+
+    /// The last pressure solution (padded layout of [`PoissonProblem`]), used as the
+    /// starting guess of the next solve. Part of the state a checkpoint must keep.
+    #[must_use]
+    pub fn pressure(&self) -> &[f64] {
+        &self.pressure
+    }
+
+    /// Forgets the last pressure solution, so the next solve starts from zero.
+    pub fn reset_pressure(&mut self) {
+        self.pressure.fill(0.0);
+    }
+
+    /// Simulated time, seconds.
+    #[must_use]
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Steps taken.
+    #[must_use]
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Restores a state saved from [`FluidSim::velocity`], [`FluidSim::temperature`],
+    /// [`FluidSim::pressure`], [`FluidSim::time`] and [`FluidSim::steps`].
+    pub fn restore(
+        &mut self,
+        velocity: MacGrid,
+        temperature: Field,
+        pressure: Vec<f64>,
+        time: f64,
+        steps: u64,
+    ) -> Result<(), FluidError> {
+        let check = |what, expected: usize, got: usize| {
+            if expected == got {
+                Ok(())
+            } else {
+                Err(FluidError::BadLength {
+                    what,
+                    expected,
+                    got,
+                })
+            }
+        };
+        check(
+            "velocity u",
+            self.vel.u.as_slice().len(),
+            velocity.u.as_slice().len(),
+        )?;
+        check(
+            "velocity v",
+            self.vel.v.as_slice().len(),
+            velocity.v.as_slice().len(),
+        )?;
+        check(
+            "temperature",
+            self.temp.as_slice().len(),
+            temperature.as_slice().len(),
+        )?;
+        check("pressure", self.pressure.len(), pressure.len())?;
+        if velocity.shape() != &self.shape || temperature.shape() != &self.shape {
+            return Err(FluidError::BadLength {
+                what: "grid shape",
+                expected: self.shape.n_cells(),
+                got: temperature.shape().n_cells(),
+            });
+        }
+        self.vel = velocity;
+        self.temp = temperature;
+        self.pressure = pressure;
+        self.time = time;
+        self.steps = steps;
+        Ok(())
+    }
+
+    /// Largest face speed times `dt / h`: how many cells the fastest flow moves in a step.
+    #[must_use]
+    pub fn cfl(&self) -> Real {
+        self.vel.max_abs() * self.config.dt / self.shape.h()
+    }
+
+    /// Advances one time step of `config.dt`, split into substeps when the CFL limit
+    /// requires it.
+    pub fn step(&mut self) -> StepStats {
+        let cfl = self.cfl();
+        let wanted = if cfl.is_finite() {
+            (cfl / self.config.max_cfl).ceil().max(1.0) as usize
+        } else {
+            self.config.max_substeps
+        };
+        let substeps = wanted.clamp(1, self.config.max_substeps);
+        let dt = self.config.dt / substeps as Real;
+        let mut stats = StepStats {
+            max_cfl: cfl,
+            substeps,
+            converged: true,
+            ..StepStats::default()
+        };
+        for _ in 0..substeps {
+            self.apply_sources(dt);
+            self.apply_buoyancy(dt);
+            self.apply_vorticity_confinement(dt);
+            self.enforce_boundaries();
+            self.advect(dt);
+            self.cool(dt);
+            if self.config.viscosity > 0.0 {
+                self.diffuse(dt);
+            }
+            let solve = self.project();
+            stats.pressure_iterations += solve.iterations;
+            stats.residual = solve.relative_residual;
+            stats.converged &= solve.converged;
+            self.time += f64::from(dt);
+        }
+        stats.max_divergence = self.max_divergence();
+        self.steps += 1;
+        stats
+    }
+
+    /// Largest `|div u|` over fluid cells.
+    #[must_use]
+    pub fn max_divergence(&self) -> Real {
+        let (nx, ny) = (self.shape.nx(), self.shape.ny());
+        let mut m: Real = 0.0;
+        for j in 0..ny {
+            for i in 0..nx {
+                if !self.is_solid(i, j) {
+                    m = m.max(self.vel.divergence(i, j).abs());
+                }
+            }
+        }
+        m
+    }
+
+    fn is_solid(&self, i: usize, j: usize) -> bool {
+        !self.solid.is_empty() && self.solid[j * self.shape.nx() + i]
+    }
+
+    fn apply_sources(&mut self, dt: Real) {
+        let t = self.time as Real + dt;
+        let h = self.shape.h();
+        for (src, (fx, fy)) in self.config.sources.iter().zip(&self.flicker) {
+            let (lo, hi) = src.region.bounds();
+            let cells = |a: Real, n: usize| ((a / h).floor().max(0.0) as usize).min(n);
+            let (i0, i1) = (
+                cells(lo.x, self.shape.nx()),
+                cells(hi.x, self.shape.nx() - 1) + 1,
+            );
+            let (j0, j1) = (
+                cells(lo.y, self.shape.ny()),
+                cells(hi.y, self.shape.ny() - 1) + 1,
+            );
+            let base = Vector::from(src.velocity);
+            let speed = base.length();
+            for j in j0..j1 {
+                for i in i0..i1 {
+                    let c = self.shape.cell_centre(i, j);
+                    if !src.region.contains(c) || self.is_solid(i, j) {
+                        continue;
+                    }
+                    self.temp.set(i, j, src.temperature);
+                    let along = base.y * (1.0 + src.turbulence * fy.at(c.x, t));
+                    let side = base.x + 0.5 * src.turbulence * speed * fx.at(c.x, t);
+                    self.vel.v.set(i, j + 1, along);
+                    self.vel.v.set(i, j, along);
+                    self.vel.u.set(i, j, side);
+                    self.vel.u.set(i + 1, j, side);
+                }
+            }
+        }
+    }
+
+    /// Boussinesq buoyancy on the `v` faces, from the temperature averaged to the face.
+    fn apply_buoyancy(&mut self, dt: Real) {
+        let (alpha, amb) = (self.config.buoyancy, self.config.ambient_temperature);
+        if alpha == 0.0 {
+            return;
+        }
+        let ny = self.shape.ny();
+        let temp = &self.temp;
+        field_rows(&mut self.vel.v, |j, row| {
+            for (i, v) in row.iter_mut().enumerate() {
+                let below = if j > 0 {
+                    temp.get(i, j - 1)
+                } else {
+                    temp.get(i, 0)
+                };
+                let above = if j < ny {
+                    temp.get(i, j)
+                } else {
+                    temp.get(i, ny - 1)
+                };
+                *v += dt * alpha * (0.5 * (below + above) - amb);
+            }
+        });
+    }
+
+    /// Vorticity confinement `f = eps h (N x w)`, `N = grad|w| / |grad|w||`, computed at
+    /// cell centres and averaged onto the faces.
+    fn apply_vorticity_confinement(&mut self, dt: Real) {
+        let eps = self.config.vorticity;
+        if eps == 0.0 {
+            return;
+        }
+        let (nx, ny, h) = (self.shape.nx(), self.shape.ny(), self.shape.h());
+        let vel = &self.vel;
+        // Cell-centred velocity components.
+        let uc = |i: usize, j: usize| 0.5 * (vel.u.get(i, j) + vel.u.get(i + 1, j));
+        let vc = |i: usize, j: usize| 0.5 * (vel.v.get(i, j) + vel.v.get(i, j + 1));
+        let inv2h = 0.5 / h;
+        field_rows(&mut self.vort, |j, row| {
+            for (i, w) in row.iter_mut().enumerate() {
+                let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
+                let (jd, ju) = (j.saturating_sub(1), (j + 1).min(ny - 1));
+                let dvdx = (vc(ir, j) - vc(il, j)) * inv2h * 2.0 / (ir - il) as Real;
+                let dudy = (uc(i, ju) - uc(i, jd)) * inv2h * 2.0 / (ju - jd) as Real;
+                *w = dvdx - dudy;
+            }
+        });
+        let vort = &self.vort;
+        let force = |i: usize, j: usize| -> Vector {
+            let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
+            let (jd, ju) = (j.saturating_sub(1), (j + 1).min(ny - 1));
+            let gx = (vort.get(ir, j).abs() - vort.get(il, j).abs()) / ((ir - il) as Real * h);
+            let gy = (vort.get(i, ju).abs() - vort.get(i, jd).abs()) / ((ju - jd) as Real * h);
+            let g = Vector::new(gx, gy);
+            let n = g * (1.0 / (g.length() + 1e-20));
+            let w = vort.get(i, j);
+            eps * h * Vector::new(n.y * w, -n.x * w)
+        };
+        field_rows(&mut self.conf_x, |j, row| {
+            for (i, f) in row.iter_mut().enumerate() {
+                *f = force(i, j).x;
+            }
+        });
+        field_rows(&mut self.conf_y, |j, row| {
+            for (i, f) in row.iter_mut().enumerate() {
+                *f = force(i, j).y;
+            }
+        });
+        let (fx, fy) = (&self.conf_x, &self.conf_y);
+        field_rows(&mut self.vel.u, |j, row| {
+            for i in 1..nx {
+                row[i] += dt * 0.5 * (fx.get(i - 1, j) + fx.get(i, j));
+            }
+        });
+        field_rows(&mut self.vel.v, |j, row| {
+            if j == 0 || j == ny {
+                return;
+            }
+            for (i, v) in row.iter_mut().enumerate() {
+                *v += dt * 0.5 * (fy.get(i, j - 1) + fy.get(i, j));
+            }
+        });
+    }
+
+    /// Zero normal velocity at the left, right and bottom walls and on solid faces.
+    fn enforce_boundaries(&mut self) {
+        let (nx, ny) = (self.shape.nx(), self.shape.ny());
+        for j in 0..ny {
+            self.vel.u.set(0, j, 0.0);
+            self.vel.u.set(nx, j, 0.0);
+        }
+        for i in 0..nx {
+            self.vel.v.set(i, 0, 0.0);
+        }
+        if self.solid.is_empty() {
+            return;
+        }
+        for j in 0..ny {
+            for i in 0..nx {
+                if self.is_solid(i, j) {
+                    self.vel.u.set(i, j, 0.0);
+                    self.vel.u.set(i + 1, j, 0.0);
+                    self.vel.v.set(i, j, 0.0);
+                    self.vel.v.set(i, j + 1, 0.0);
+                }
+            }
+        }
+    }
+
+    fn advect(&mut self, dt: Real) {
+        let vel = &self.vel;
+        let next = &mut self.vel_next;
+        match self.aux.as_deref_mut() {
+            Some(MacCormackScratch { u, v, t }) => {
+                maccormack(vel, &vel.u, &mut next.u, &mut u.0, &mut u.1, dt);
+                maccormack(vel, &vel.v, &mut next.v, &mut v.0, &mut v.1, dt);
+                maccormack(vel, &self.temp, &mut self.temp_next, &mut t.0, &mut t.1, dt);
+            }
+            None => {
+                semi_lagrangian(vel, &vel.u, &mut next.u, dt);
+                semi_lagrangian(vel, &vel.v, &mut next.v, dt);
+                semi_lagrangian(vel, &self.temp, &mut self.temp_next, dt);
+            }
+        }
+        std::mem::swap(&mut self.vel, &mut self.vel_next);
+        std::mem::swap(&mut self.temp, &mut self.temp_next);
+    }
+
+    fn cool(&mut self, dt: Real) {
+        let amb = self.config.ambient_temperature;
+        let decay = (-self.config.cooling * dt).exp();
+        for t in self.temp.as_mut_slice() {
+            *t = amb + (*t - amb) * decay;
+        }
+    }
+
+    /// Implicit viscosity `(I - nu dt lap) u = u*`, by Jacobi sweeps (the system is
+    /// strongly diagonally dominant, so a few dozen sweeps converge). Values beyond the
+    /// edge of a lattice repeat the edge value (no flux through the boundary); the walls
+    /// are re-imposed afterwards.
+    fn diffuse(&mut self, dt: Real) {
+        const SWEEPS: usize = 40;
+        let a = self.config.viscosity * dt / (self.shape.h() * self.shape.h());
+        let rhs = self
+            .visc_rhs
+            .get_or_insert_with(|| MacGrid::zeros(self.shape));
+        rhs.u.copy_from(&self.vel.u);
+        rhs.v.copy_from(&self.vel.v);
+        let pairs = [
+            (&mut self.vel.u, &mut self.vel_next.u, &rhs.u),
+            (&mut self.vel.v, &mut self.vel_next.v, &rhs.v),
+        ];
+        for (cur, tmp, rhs) in pairs {
+            let (w, ht) = (cur.width(), cur.height());
+            for _ in 0..SWEEPS {
+                let c = &*cur;
+                field_rows(tmp, |j, row| {
+                    let (jd, ju) = (j.saturating_sub(1), (j + 1).min(ht - 1));
+                    for (i, o) in row.iter_mut().enumerate() {
+                        let (il, ir) = (i.saturating_sub(1), (i + 1).min(w - 1));
+                        let nb = c.get(il, j) + c.get(ir, j) + c.get(i, jd) + c.get(i, ju);
+                        *o = (rhs.get(i, j) + a * nb) / (1.0 + 4.0 * a);
+                    }
+                });
+                std::mem::swap(cur, tmp);
+            }
+        }
+        self.enforce_boundaries();
+    }
+
+    /// Makes the velocity divergence-free: solves `A p = -h^2 div u` and subtracts the
+    /// pressure gradient from every face between two non-solid cells. Returns what the
+    /// solver did.
+    pub fn project(&mut self) -> crate::SolveStats {
+        self.enforce_boundaries();
+        let (nx, ny, h) = (self.shape.nx(), self.shape.ny(), self.shape.h());
+        let (hf, s) = (f64::from(h), self.problem.stride());
+        let vel = &self.vel;
+        let problem = &self.problem;
+        crate::par::for_rows(&mut self.rhs, s, ny, |jp, row| {
+            let j = jp - 1;
+            for i in 0..nx {
+                let c = jp * s + i + 1;
+                let flux = f64::from(vel.u.get(i + 1, j)) - f64::from(vel.u.get(i, j))
+                    + f64::from(vel.v.get(i, j + 1))
+                    - f64::from(vel.v.get(i, j));
+                row[i + 1] = if problem.is_unknown(c) {
+                    -hf * flux
+                } else {
+                    0.0
+                };
+            }
+        });
+        let stats = self.solver.solve(
+            &self.problem,
+            &self.rhs,
+            &mut self.pressure,
+            self.config.tolerance,
+            self.config.max_iterations,
+        );
+        let p = &self.pressure;
+        let solid = &self.solid;
+        let is_solid = |i: usize, j: usize| !solid.is_empty() && solid[j * nx + i];
+        let inv_h = 1.0 / hf;
+        field_rows(&mut self.vel.u, |j, row| {
+            for i in 1..nx {
+                row[i] = if is_solid(i - 1, j) || is_solid(i, j) {
+                    0.0
+                } else {
+                    let dp = p[(j + 1) * s + i + 1] - p[(j + 1) * s + i];
+                    (f64::from(row[i]) - dp * inv_h) as Real
+                };
+            }
+        });
+        field_rows(&mut self.vel.v, |j, row| {
+            if j == 0 {
+                return;
+            }
+            for (i, v) in row.iter_mut().enumerate() {
+                let below_solid = is_solid(i, j - 1);
+                let above_solid = j < ny && is_solid(i, j);
+                *v = if below_solid || above_solid {
+                    0.0
+                } else {
+                    // Above the top row the pressure is the open boundary's zero.
+                    let above = if j < ny { p[(j + 1) * s + i + 1] } else { 0.0 };
+                    let dp = above - p[j * s + i + 1];
+                    (f64::from(*v) - dp * inv_h) as Real
+                };
+            }
+        });
+        stats
+    }
+}
