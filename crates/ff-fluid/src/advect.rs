@@ -3,13 +3,13 @@
 use ff_grid::{Field, MacGrid, Real, Vector};
 use rayon::prelude::*;
 
-use crate::par::PAR_MIN_CELLS;
+use crate::par::parallel;
 
 /// Calls `f(j, row)` for every row of a field, in parallel for large fields.
 pub(crate) fn field_rows(field: &mut Field, f: impl Fn(usize, &mut [Real]) + Sync + Send) {
     let w = field.width();
     let data = field.as_mut_slice();
-    if data.len() < PAR_MIN_CELLS {
+    if !parallel(data.len()) {
         data.chunks_mut(w)
             .enumerate()
             .for_each(|(j, row)| f(j, row));

@@ -75,7 +75,7 @@ fn default_source_temperature() -> Real {
     5.0
 }
 fn default_source_velocity() -> [Real; 2] {
-    [0.0, 0.5]
+    [0.0, 0.25]
 }
 fn default_turbulence() -> Real {
     0.6
@@ -169,16 +169,16 @@ impl Default for FluidConfig {
             nx: 256,
             ny: 256,
             dt: 0.1,
-            buoyancy: 0.12,
+            buoyancy: 0.03,
             ambient_temperature: 0.0,
-            vorticity: 0.35,
-            cooling: 0.35,
+            vorticity: 0.2,
+            cooling: 0.6,
             viscosity: 0.0,
             advection: Advection::SemiLagrangian,
             solver: SolverKind::Mgpcg,
             tolerance: 1e-6,
             max_iterations: 200,
-            max_cfl: 4.0,
+            max_cfl: 8.0,
             max_substeps: 16,
             seed: 1,
             sources: vec![Source::rising_flame()],

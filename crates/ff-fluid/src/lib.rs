@@ -43,7 +43,7 @@
 //! assert!(stats.converged && stats.residual <= 1e-6);
 //! // The inlet heats the bottom centre and the hot gas rises.
 //! let t = flame.temperature();
-//! assert!(t.sample(ff_grid::Vector::new(0.5, 0.06)) > 4.0);
+//! assert!(t.sample(ff_grid::Vector::new(0.5, 0.06)) > 1.0);
 //! assert!(flame.velocity().sample(ff_grid::Vector::new(0.5, 0.3)).y > 0.0);
 //! # Ok::<(), ff_fluid::FluidError>(())
 //! ```

@@ -9,7 +9,15 @@ use rayon::prelude::*;
 
 /// Grids with fewer cells than this run their kernels on the calling thread; the work is
 /// too small to pay for task hand-off.
-pub(crate) const PAR_MIN_CELLS: usize = 16 * 1024;
+pub(crate) const PAR_MIN_CELLS: usize = 32 * 1024;
+
+/// Whether a kernel over `cells` values should fan out to the thread pool. Sequential
+/// below [`PAR_MIN_CELLS`] and on a one-thread pool (no hand-off cost); both paths
+/// compute exactly the same values.
+#[inline]
+pub(crate) fn parallel(cells: usize) -> bool {
+    cells >= PAR_MIN_CELLS && rayon::current_num_threads() > 1
+}
 
 /// Rows per reduction block. Fixed, so the order of floating-point additions is too.
 pub(crate) const ROWS_PER_BLOCK: usize = 8;
@@ -23,7 +31,7 @@ pub(crate) fn for_rows<T: Send>(
     f: impl Fn(usize, &mut [T]) + Sync + Send,
 ) {
     let interior = &mut dst[stride..stride * (ny + 1)];
-    if stride * ny < PAR_MIN_CELLS {
+    if !parallel(stride * ny) {
         interior
             .chunks_mut(stride)
             .enumerate()
@@ -56,7 +64,7 @@ pub(crate) fn sum_rows(
         }
         *out = s;
     };
-    if stride * ny < PAR_MIN_CELLS {
+    if !parallel(stride * ny) {
         partials.iter_mut().enumerate().for_each(block);
     } else {
         partials.par_iter_mut().enumerate().for_each(block);
@@ -66,7 +74,7 @@ pub(crate) fn sum_rows(
 
 /// Largest `f(j)` over interior rows (max is exact, so any order gives the same result).
 pub(crate) fn max_rows(ny: usize, stride: usize, f: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
-    if stride * ny < PAR_MIN_CELLS {
+    if !parallel(stride * ny) {
         (1..=ny).map(f).fold(0.0, f64::max)
     } else {
         (1..=ny).into_par_iter().map(f).reduce(|| 0.0, f64::max)

@@ -8,8 +8,9 @@
 //!
 //! with `m_c = 1` at unknowns and `d_c` the number of neighbours that are not walls or
 //! solids. It is `h^2` times the negative Laplacian: Neumann at walls and solids
-//! (the neighbour is left out of `d_c`), Dirichlet `x = 0` above the open top and at
-//! pinned cells (counted in `d_c`, their value is zero). The matrix is symmetric positive
+//! (the neighbour is left out of `d_c`), Dirichlet `x = 0` at pinned cells (counted in
+//! `d_c`, their value is zero) and on the open top *face* (the ghost above the top row
+//! mirrors `-x_c`, which adds 2 to `d_c`: second-order accurate). The matrix is symmetric positive
 //! definite because every connected region of fluid reaches a Dirichlet cell: regions
 //! closed off from the top get one *pinned* cell (see [`PoissonProblem::new`]).
 
@@ -65,10 +66,12 @@ impl Operator {
                 if j > 0 {
                     d += open(kind(i, j - 1));
                 }
+                // Above the top row: Dirichlet zero on the top *face*, i.e. a ghost value of
+                // `-x_c`, which puts the open boundary exactly at `y = ny h` (second order).
                 d += if j + 1 < ny {
                     open(kind(i, j + 1))
                 } else {
-                    1.0
+                    2.0
                 };
                 let c = (j + 1) * stride + i + 1;
                 if d > 0.0 {
@@ -512,9 +515,9 @@ fn prolong_add(coarse: &Level, fine: &mut Level) {
     let xc = &coarse.x;
     let mask = &fine.op.mask;
     for_rows(&mut fine.x, fs, fine.op.ny, |j, row| {
-        let jc = (j + 1) / 2;
+        let jc = j.div_ceil(2);
         for i in 1..=fine.op.nx {
-            row[i] += mask[j * fs + i] * xc[jc * cs + (i + 1) / 2];
+            row[i] += mask[j * fs + i] * xc[jc * cs + i.div_ceil(2)];
         }
     });
 }

@@ -118,6 +118,7 @@ pub struct FluidSim {
     problem: PoissonProblem,
     solver: Box<dyn PressureSolver>,
     pressure: Vec<f64>,
+    correction: Vec<f64>,
     rhs: Vec<f64>,
     flicker: Vec<(Flicker, Flicker)>,
     time: f64,
@@ -183,6 +184,7 @@ impl FluidSim {
             conf_y: centre(0.0),
             solid: Vec::new(),
             pressure: vec![0.0; problem.len()],
+            correction: Vec::new(),
             rhs: vec![0.0; problem.len()],
             problem,
             solver,
@@ -499,8 +501,8 @@ impl FluidSim {
         });
         let (fx, fy) = (&self.conf_x, &self.conf_y);
         field_rows(&mut self.vel.u, |j, row| {
-            for i in 1..nx {
-                row[i] += dt * 0.5 * (fx.get(i - 1, j) + fx.get(i, j));
+            for (i, u) in row.iter_mut().enumerate().take(nx).skip(1) {
+                *u += dt * 0.5 * (fx.get(i - 1, j) + fx.get(i, j));
             }
         });
         field_rows(&mut self.vel.v, |j, row| {
@@ -602,10 +604,63 @@ impl FluidSim {
     /// Makes the velocity divergence-free: solves `A p = -h^2 div u` and subtracts the
     /// pressure gradient from every face between two non-solid cells. Returns what the
     /// solver did.
+    ///
+    /// The solve stops on a relative residual of the *right-hand side*; when the projected
+    /// field is much weaker than the input (most of it was gradient), that can leave
+    /// `max|div u| h / max|u|` above `10 tol`. Such a projection is refined by solving
+    /// again for the remaining divergence (at most twice), so the guarantee
+    /// `max|div u| h <= 10 tol max|u|` holds whenever the solver converges (with `max|u|`
+    /// floored at `f32::EPSILON` times the input's, where the projected field is zero to
+    /// working precision).
     pub fn project(&mut self) -> crate::SolveStats {
+        const REFINEMENTS: usize = 2;
         self.enforce_boundaries();
-        let (nx, ny, h) = (self.shape.nx(), self.shape.ny(), self.shape.h());
-        let (hf, s) = (f64::from(h), self.problem.stride());
+        // Below this the projected field is zero to f32 working precision.
+        let floor = Real::EPSILON * self.vel.max_abs();
+        self.build_rhs();
+        let mut stats = self.solver.solve(
+            &self.problem,
+            &self.rhs,
+            &mut self.pressure,
+            self.config.tolerance,
+            self.config.max_iterations,
+        );
+        subtract_gradient(&mut self.vel, &self.pressure, &self.problem, &self.solid);
+        for _ in 0..REFINEMENTS {
+            let h = f64::from(self.shape.h());
+            let limit = 10.0 * self.config.tolerance * f64::from(self.vel.max_abs().max(floor));
+            if f64::from(self.max_divergence()) * h <= limit {
+                break;
+            }
+            self.build_rhs();
+            // The correction starts from zero; it is added to the stored pressure so the
+            // next step's warm start stays the total.
+            let mut correction = std::mem::take(&mut self.correction);
+            correction.clear();
+            correction.resize(self.problem.len(), 0.0);
+            let more = self.solver.solve(
+                &self.problem,
+                &self.rhs,
+                &mut correction,
+                self.config.tolerance,
+                self.config.max_iterations,
+            );
+            subtract_gradient(&mut self.vel, &correction, &self.problem, &self.solid);
+            for (p, c) in self.pressure.iter_mut().zip(&correction) {
+                *p += c;
+            }
+            self.correction = correction;
+            stats.iterations += more.iterations;
+            stats.relative_residual = more.relative_residual;
+            stats.converged &= more.converged;
+        }
+        stats
+    }
+
+    /// `rhs = -h (net outflow of each unknown cell)`, zero elsewhere.
+    fn build_rhs(&mut self) {
+        let (nx, ny) = (self.shape.nx(), self.shape.ny());
+        let (hf, s) = (f64::from(self.shape.h()), self.problem.stride());
         let vel = &self.vel;
         let problem = &self.problem;
         crate::par::for_rows(&mut self.rhs, s, ny, |jp, row| {
@@ -622,44 +677,45 @@ impl FluidSim {
                 };
             }
         });
-        let stats = self.solver.solve(
-            &self.problem,
-            &self.rhs,
-            &mut self.pressure,
-            self.config.tolerance,
-            self.config.max_iterations,
-        );
-        let p = &self.pressure;
-        let solid = &self.solid;
-        let is_solid = |i: usize, j: usize| !solid.is_empty() && solid[j * nx + i];
-        let inv_h = 1.0 / hf;
-        field_rows(&mut self.vel.u, |j, row| {
-            for i in 1..nx {
-                row[i] = if is_solid(i - 1, j) || is_solid(i, j) {
-                    0.0
-                } else {
-                    let dp = p[(j + 1) * s + i + 1] - p[(j + 1) * s + i];
-                    (f64::from(row[i]) - dp * inv_h) as Real
-                };
-            }
-        });
-        field_rows(&mut self.vel.v, |j, row| {
-            if j == 0 {
-                return;
-            }
-            for (i, v) in row.iter_mut().enumerate() {
-                let below_solid = is_solid(i, j - 1);
-                let above_solid = j < ny && is_solid(i, j);
-                *v = if below_solid || above_solid {
-                    0.0
-                } else {
-                    // Above the top row the pressure is the open boundary's zero.
-                    let above = if j < ny { p[(j + 1) * s + i + 1] } else { 0.0 };
-                    let dp = above - p[j * s + i + 1];
-                    (f64::from(*v) - dp * inv_h) as Real
-                };
-            }
-        });
-        stats
     }
+}
+
+/// `u -= grad p` on every face between two non-solid cells; faces touching a solid get 0.
+fn subtract_gradient(vel: &mut MacGrid, p: &[f64], problem: &PoissonProblem, solid: &[bool]) {
+    let (nx, ny) = (problem.nx(), problem.ny());
+    let s = problem.stride();
+    let is_solid = |i: usize, j: usize| !solid.is_empty() && solid[j * nx + i];
+    let inv_h = nx as f64;
+    field_rows(&mut vel.u, |j, row| {
+        for i in 1..nx {
+            row[i] = if is_solid(i - 1, j) || is_solid(i, j) {
+                0.0
+            } else {
+                let dp = p[(j + 1) * s + i + 1] - p[(j + 1) * s + i];
+                (f64::from(row[i]) - dp * inv_h) as Real
+            };
+        }
+    });
+    field_rows(&mut vel.v, |j, row| {
+        if j == 0 {
+            return;
+        }
+        for (i, v) in row.iter_mut().enumerate() {
+            let below_solid = is_solid(i, j - 1);
+            let above_solid = j < ny && is_solid(i, j);
+            *v = if below_solid || above_solid {
+                0.0
+            } else {
+                // Above the top row: the ghost mirrors the top cell, so the pressure is
+                // zero exactly on the open top face (as in the operator).
+                let above = if j < ny {
+                    p[(j + 1) * s + i + 1]
+                } else {
+                    -p[j * s + i + 1]
+                };
+                let dp = above - p[j * s + i + 1];
+                (f64::from(*v) - dp * inv_h) as Real
+            };
+        }
+    });
 }

@@ -43,6 +43,7 @@ pub struct GridShape {
     nx: usize,
     ny: usize,
     h: Real,
+    inv_h: Real,
 }
 
 impl GridShape {
@@ -59,6 +60,7 @@ impl GridShape {
             nx,
             ny,
             h: 1.0 / nx as Real,
+            inv_h: nx as Real,
         })
     }
 
@@ -81,6 +83,13 @@ impl GridShape {
     #[must_use]
     pub fn h(&self) -> Real {
         self.h
+    }
+
+    /// Cells per domain unit, `1 / h = nx`.
+    #[inline]
+    #[must_use]
+    pub fn inv_h(&self) -> Real {
+        self.inv_h
     }
 
     /// Total number of cells.
@@ -109,7 +118,7 @@ impl GridShape {
     #[inline]
     #[must_use]
     pub fn cell_of(&self, p: Vector) -> (usize, usize) {
-        let inv_h = 1.0 / self.h;
+        let inv_h = self.inv_h;
         // `as usize` saturates (NaN -> 0, negatives -> 0); `min` keeps the index in range.
         let i = ((p.x * inv_h) as usize).min(self.nx - 1);
         let j = ((p.y * inv_h) as usize).min(self.ny - 1);
@@ -344,7 +353,7 @@ impl Field {
     #[inline]
     fn stencil(&self, p: Vector) -> Stencil {
         let (ox, oy) = self.lattice.offset();
-        let inv_h = 1.0 / self.shape.h();
+        let inv_h = self.shape.inv_h();
         let max_x = (self.width - 1) as Real;
         let max_y = (self.height - 1) as Real;
         // `max` returns the other operand for NaN, so a NaN coordinate becomes 0; infinities
@@ -391,7 +400,7 @@ impl Field {
     pub fn sample_with_gradient(&self, p: Vector) -> (Real, Vector) {
         let s = self.stencil(p);
         let [f00, f10, f01, f11] = self.corners(&s);
-        let inv_h = 1.0 / self.shape.h();
+        let inv_h = self.shape.inv_h();
         let a = f00 + (f10 - f00) * s.fx;
         let b = f01 + (f11 - f01) * s.fx;
         let dx0 = f10 - f00;

@@ -74,7 +74,7 @@ impl MacGrid {
     #[inline]
     #[must_use]
     pub fn divergence(&self, i: usize, j: usize) -> Real {
-        let inv_h = 1.0 / self.shape.h();
+        let inv_h = self.shape.inv_h();
         ((self.u.get(i + 1, j) - self.u.get(i, j)) + (self.v.get(i, j + 1) - self.v.get(i, j)))
             * inv_h
     }
