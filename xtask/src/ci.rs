@@ -7,24 +7,9 @@ use anyhow::{Context, Result, bail};
 /// Each step is a program and its arguments, plus extra environment variables.
 const STEPS: &[(&[&str], &[(&str, &str)])] = &[
     (&["cargo", "fmt", "--all", "--", "--check"], &[]),
-    (
-        &[
-            "cargo",
-            "clippy",
-            "--workspace",
-            "--all-targets",
-            "--",
-            "-D",
-            "warnings",
-        ],
-        &[],
-    ),
-    (&["cargo", "test", "--workspace", "--all-targets"], &[]),
-    (&["cargo", "test", "--workspace", "--doc"], &[]),
-    (
-        &["cargo", "doc", "--workspace", "--no-deps"],
-        &[("RUSTDOCFLAGS", "-D warnings")],
-    ),
+    (&["cargo", "clippy", "--workspace", "--all-targets", "--", "-D", "warnings"], &[]),
+    (&["cargo", "test", "--workspace"], &[]),
+    (&["cargo", "doc", "--workspace", "--no-deps"], &[("RUSTDOCFLAGS", "-D warnings")]),
     (&["cargo", "bench", "--workspace", "--no-run"], &[]),
 ];
 

@@ -4,10 +4,8 @@ mod ci;
 
 use anyhow::{Result, bail};
 
-const TASKS: &[(&str, &str)] = &[(
-    "ci",
-    "run every check CI runs: fmt, clippy, tests, docs, benches compile",
-)];
+const TASKS: &[(&str, &str)] =
+    &[("ci", "run every check CI runs: fmt, clippy, tests, docs, benches compile")];
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();

@@ -98,19 +98,9 @@ impl ChaosConfig {
             problems.push(("zeta", "must be at least 1".to_owned()));
         }
         if IrwinHall::new(self.zeta.max(1), self.nu).is_err() {
-            problems.push((
-                "nu",
-                format!(
-                    "{} is not a finite, positive (and not tiny) number",
-                    self.nu
-                ),
-            ));
+            problems.push(("nu", format!("{} is not a finite, positive (and not tiny) number", self.nu)));
         }
-        if problems.is_empty() {
-            Ok(())
-        } else {
-            Err(problems)
-        }
+        if problems.is_empty() { Ok(()) } else { Err(problems) }
     }
 }
 
@@ -154,17 +144,7 @@ mod tests {
             accel_threshold: -0.2,
         };
         let names: Vec<_> = c.validate().unwrap_err().into_iter().map(|p| p.0).collect();
-        assert_eq!(
-            names,
-            [
-                "phi",
-                "delta_fast",
-                "speed_threshold",
-                "accel_threshold",
-                "zeta",
-                "nu"
-            ]
-        );
+        assert_eq!(names, ["phi", "delta_fast", "speed_threshold", "accel_threshold", "zeta", "nu"]);
     }
 
     #[test]

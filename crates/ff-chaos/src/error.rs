@@ -19,9 +19,5 @@ pub enum ChaosError {
 }
 
 fn describe(problems: &[(&'static str, String)]) -> String {
-    problems
-        .iter()
-        .map(|(field, why)| format!("{field}: {why}"))
-        .collect::<Vec<_>>()
-        .join("; ")
+    problems.iter().map(|(field, why)| format!("{field}: {why}")).collect::<Vec<_>>().join("; ")
 }

@@ -64,12 +64,7 @@ impl IrwinHall {
         if !g_frac.is_finite() {
             return Err(ChaosError::InvalidNu(nu));
         }
-        Ok(Self {
-            zeta,
-            nu,
-            g_add: g_add as Real,
-            g_frac,
-        })
+        Ok(Self { zeta, nu, g_add: g_add as Real, g_frac })
     }
 
     /// The number of uniform draws per sample, `zeta` in eqs. 15-16 (Kim 2023).
@@ -141,14 +136,8 @@ mod tests {
         for nu in [0.0, -1.0, Real::INFINITY, Real::NEG_INFINITY] {
             assert_eq!(IrwinHall::new(4, nu), Err(ChaosError::InvalidNu(nu)));
         }
-        assert!(matches!(
-            IrwinHall::new(4, Real::NAN),
-            Err(ChaosError::InvalidNu(_))
-        ));
-        assert!(matches!(
-            IrwinHall::new(4, 1e-45),
-            Err(ChaosError::InvalidNu(_))
-        ));
+        assert!(matches!(IrwinHall::new(4, Real::NAN), Err(ChaosError::InvalidNu(_))));
+        assert!(matches!(IrwinHall::new(4, 1e-45), Err(ChaosError::InvalidNu(_))));
     }
 
     #[test]
@@ -169,10 +158,7 @@ mod tests {
                 assert_eq!(d.sample(&mut Const(0)), -d.bound());
                 let top = d.sample(&mut Const(u32::MAX));
                 assert!(top <= d.bound());
-                assert!(
-                    d.bound() - top < 1e-5 * d.bound(),
-                    "zeta {zeta} nu {nu}: {top}"
-                );
+                assert!(d.bound() - top < 1e-5 * d.bound(), "zeta {zeta} nu {nu}: {top}");
             }
         }
     }

@@ -18,13 +18,7 @@ pub const CHUNK_SIZE: usize = 4096;
 /// get a term against its motion. A NaN `T` propagates. Pure and allocation-free.
 #[inline]
 #[must_use]
-pub fn chaos_term(
-    phi: Real,
-    temperature: Real,
-    velocity: Vector,
-    delta: Real,
-    g: Vector,
-) -> Vector {
+pub fn chaos_term(phi: Real, temperature: Real, velocity: Vector, delta: Real, g: Vector) -> Vector {
     let t = temperature.clamp(0.0, 1.0);
     (phi * (1.0 - t)) * velocity + delta * g
 }
@@ -128,14 +122,7 @@ impl ChaoticAdvection {
         accel: Vector,
         velocity: Vector,
     ) -> Vector {
-        self.term_scaled(
-            step,
-            inv_spacing(n_grid),
-            spark_id,
-            temperature,
-            accel,
-            velocity,
-        )
+        self.term_scaled(step, inv_spacing(n_grid), spark_id, temperature, accel, velocity)
     }
 
     #[inline]
@@ -149,11 +136,7 @@ impl ChaoticAdvection {
         velocity: Vector,
     ) -> Vector {
         let delta = self.config.delta(velocity.length(), accel.length());
-        let g = if delta == 0.0 {
-            Vector::ZERO
-        } else {
-            self.offset_scaled(spark_id, step, inv)
-        };
+        let g = if delta == 0.0 { Vector::ZERO } else { self.offset_scaled(spark_id, step, inv) };
         chaos_term(self.config.phi, temperature, velocity, delta, g)
     }
 
@@ -170,19 +153,10 @@ impl ChaoticAdvection {
     ///
     /// If the five slices of `sparks` differ in length, or if `n_grid < 2`.
     pub fn apply(&self, step: u64, n_grid: usize, sparks: ChaosSparks<'_>) {
-        let ChaosSparks {
-            ids,
-            temperature,
-            accel,
-            velocity,
-            dispersed,
-        } = sparks;
+        let ChaosSparks { ids, temperature, accel, velocity, dispersed } = sparks;
         let n = ids.len();
         assert!(
-            temperature.len() == n
-                && accel.len() == n
-                && velocity.len() == n
-                && dispersed.len() == n,
+            temperature.len() == n && accel.len() == n && velocity.len() == n && dispersed.len() == n,
             "ChaosSparks slices differ in length: ids {n}, temperature {}, accel {}, velocity {}, dispersed {}",
             temperature.len(),
             accel.len(),
@@ -190,32 +164,24 @@ impl ChaoticAdvection {
             dispersed.len()
         );
         let inv = inv_spacing(n_grid);
-        velocity
-            .par_chunks_mut(CHUNK_SIZE)
-            .zip(dispersed.par_chunks_mut(CHUNK_SIZE))
-            .enumerate()
-            .for_each(|(chunk, (vel, disp))| {
+        velocity.par_chunks_mut(CHUNK_SIZE).zip(dispersed.par_chunks_mut(CHUNK_SIZE)).enumerate().for_each(
+            |(chunk, (vel, disp))| {
                 let range = chunk * CHUNK_SIZE..chunk * CHUNK_SIZE + vel.len();
-                let spark_in = ids[range.clone()]
-                    .iter()
-                    .zip(&temperature[range.clone()])
-                    .zip(&accel[range]);
+                let spark_in = ids[range.clone()].iter().zip(&temperature[range.clone()]).zip(&accel[range]);
                 for (((&id, &t), &a), (v, d)) in spark_in.zip(vel.iter_mut().zip(disp)) {
                     let s = self.term_scaled(step, inv, id, t, a, *v);
                     *d = s.length() > v.length();
                     *v += s;
                 }
-            });
+            },
+        );
     }
 }
 
 /// `1 / (n_grid - 1)` of eq. 14 (Kim 2023).
 #[inline]
 fn inv_spacing(n_grid: usize) -> Real {
-    assert!(
-        n_grid >= 2,
-        "eq. 14 needs a grid at least 2 cells wide, got {n_grid}"
-    );
+    assert!(n_grid >= 2, "eq. 14 needs a grid at least 2 cells wide, got {n_grid}");
     1.0 / (n_grid - 1) as Real
 }
 
@@ -229,11 +195,7 @@ mod tests {
 
     #[test]
     fn new_rejects_a_bad_config() {
-        let bad = ChaosConfig {
-            phi: -1.0,
-            zeta: 0,
-            ..ChaosConfig::default()
-        };
+        let bad = ChaosConfig { phi: -1.0, zeta: 0, ..ChaosConfig::default() };
         let err = ChaoticAdvection::new(bad, 0).unwrap_err();
         let ChaosError::InvalidConfig(problems) = &err else {
             panic!("unexpected error {err:?}");
@@ -248,10 +210,7 @@ mod tests {
         let v = Vector::new(2.0, -4.0);
         let g = Vector::new(0.5, 0.25);
         let s = chaos_term(0.25, 0.5, v, 10.0, g);
-        assert_eq!(
-            s,
-            Vector::new(0.25 * 0.5 * 2.0 + 5.0, 0.25 * 0.5 * -4.0 + 2.5)
-        );
+        assert_eq!(s, Vector::new(0.25 * 0.5 * 2.0 + 5.0, 0.25 * 0.5 * -4.0 + 2.5));
         // Hot spark, no randomness: nothing.
         assert_eq!(chaos_term(0.25, 1.0, v, 0.0, g), Vector::ZERO);
         // Cold spark: phi v.
@@ -293,12 +252,8 @@ mod tests {
         let n = CHUNK_SIZE + 37; // more than one chunk, a ragged last one
         let ids: Vec<u64> = (0..n as u64).map(|i| i * 3 + 1).collect();
         let temperature: Vec<Real> = (0..n).map(|i| (i % 11) as Real / 10.0).collect();
-        let accel: Vec<Vector> = (0..n)
-            .map(|i| Vector::new(0.0, (i % 3) as Real * 0.15))
-            .collect();
-        let v0: Vec<Vector> = (0..n)
-            .map(|i| Vector::new(((i % 7) as Real - 3.0) * 0.04, 0.05))
-            .collect();
+        let accel: Vec<Vector> = (0..n).map(|i| Vector::new(0.0, (i % 3) as Real * 0.15)).collect();
+        let v0: Vec<Vector> = (0..n).map(|i| Vector::new(((i % 7) as Real - 3.0) * 0.04, 0.05)).collect();
         let mut velocity = v0.clone();
         let mut dispersed = vec![false; n];
         c.apply(
@@ -328,13 +283,7 @@ mod tests {
         solver().apply(
             0,
             2,
-            ChaosSparks {
-                ids: &[],
-                temperature: &[],
-                accel: &[],
-                velocity: &mut [],
-                dispersed: &mut [],
-            },
+            ChaosSparks { ids: &[], temperature: &[], accel: &[], velocity: &mut [], dispersed: &mut [] },
         );
     }
 

@@ -63,11 +63,7 @@ fn check_moments(zeta: u32, m: &Moments, what: &str) {
     let mean_tol = 5.0 / n.sqrt();
     let mu4 = 3.0 - 6.0 / (5.0 * f64::from(zeta));
     let var_tol = 5.0 * ((mu4 - 1.0) / n).sqrt();
-    assert!(
-        m.mean().abs() < mean_tol,
-        "{what}, zeta {zeta}: mean {} exceeds {mean_tol}",
-        m.mean()
-    );
+    assert!(m.mean().abs() < mean_tol, "{what}, zeta {zeta}: mean {} exceeds {mean_tol}", m.mean());
     assert!(
         (m.variance() - 1.0).abs() < var_tol,
         "{what}, zeta {zeta}: variance {} not within {var_tol} of 1",
@@ -91,10 +87,7 @@ fn irwin_hall_has_unit_moments_and_a_hard_bound() {
         let mut m = Moments::default();
         for _ in 0..DRAWS {
             let g = dist.sample(&mut rng);
-            assert!(
-                (-bound..=bound).contains(&g),
-                "zeta {zeta}: {g} outside ±{bound}"
-            );
+            assert!((-bound..=bound).contains(&g), "zeta {zeta}: {g} outside ±{bound}");
             m.push(g);
         }
         check_moments(zeta, &m, "one long stream");
@@ -163,10 +156,7 @@ fn distinct_triples_give_distinct_streams() {
         for id in 0..64_u64 {
             for step in 0..64_u64 {
                 let first = spark_rng(seed, id, step).next_u64();
-                assert!(
-                    seen.insert(first),
-                    "({seed}, {id}, {step}) repeats a stream"
-                );
+                assert!(seen.insert(first), "({seed}, {id}, {step}) repeats a stream");
             }
         }
     }
@@ -229,8 +219,7 @@ impl Batch {
             b.ids.push(1_000 + 7 * i as u64);
             b.temperature.push(unit());
             b.accel.push(Vector::new(unit() - 0.5, unit() - 0.5) * 0.6);
-            b.velocity
-                .push(Vector::new(unit() - 0.5, unit() - 0.5) * 0.3);
+            b.velocity.push(Vector::new(unit() - 0.5, unit() - 0.5) * 0.3);
         }
         b
     }
@@ -266,10 +255,7 @@ fn bits(v: &[Vector]) -> Vec<[u32; 2]> {
 fn apply_is_bit_identical_at_any_thread_count() {
     let chaos = ChaoticAdvection::new(ChaosConfig::default(), 42).unwrap();
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         let mut b = Batch::new(10_000);
         pool.install(|| {
             for step in 0..3 {

@@ -91,30 +91,17 @@ impl fmt::Display for ConfigProblem {
 /// Pushes a problem unless `value` is finite and at least `min`.
 fn check_min(problems: &mut Vec<ConfigProblem>, field: &'static str, value: Real, min: Real) {
     if !value.is_finite() {
-        problems.push(ConfigProblem {
-            field,
-            problem: format!("must be finite, got {value}"),
-        });
+        problems.push(ConfigProblem { field, problem: format!("must be finite, got {value}") });
     } else if value < min {
-        let bound = if min == 0.0 {
-            "non-negative".to_owned()
-        } else {
-            format!(">= {min}")
-        };
-        problems.push(ConfigProblem {
-            field,
-            problem: format!("must be {bound}, got {value}"),
-        });
+        let bound = if min == 0.0 { "non-negative".to_owned() } else { format!(">= {min}") };
+        problems.push(ConfigProblem { field, problem: format!("must be {bound}, got {value}") });
     }
 }
 
 /// Pushes a problem unless `value` lies in `[0, 1]`.
 fn check_unit(problems: &mut Vec<ConfigProblem>, field: &'static str, value: Real) {
     if !(0.0..=1.0).contains(&value) {
-        problems.push(ConfigProblem {
-            field,
-            problem: format!("must be in [0, 1], got {value}"),
-        });
+        problems.push(ConfigProblem { field, problem: format!("must be in [0, 1], got {value}") });
     }
 }
 
@@ -153,10 +140,7 @@ impl EmitterConfig {
         } else if self.radius_min.is_finite() && self.radius_max < self.radius_min {
             p.push(ConfigProblem {
                 field: "radius_max",
-                problem: format!(
-                    "must be >= radius_min ({}), got {}",
-                    self.radius_min, self.radius_max
-                ),
+                problem: format!("must be >= radius_min ({}), got {}", self.radius_min, self.radius_max),
             });
         }
         check_min(&mut p, "eta_init", self.eta_init, 0.0);
@@ -169,11 +153,7 @@ mod tests {
     use super::*;
 
     fn fields(r: Result<(), Vec<ConfigProblem>>) -> Vec<&'static str> {
-        r.err()
-            .unwrap_or_default()
-            .into_iter()
-            .map(|p| p.field)
-            .collect()
+        r.err().unwrap_or_default().into_iter().map(|p| p.field).collect()
     }
 
     #[test]
@@ -183,11 +163,7 @@ mod tests {
 
     #[test]
     fn reports_every_problem_with_its_field() {
-        let c = EmitterConfig {
-            k_e: Real::NAN,
-            probability: -0.1,
-            ..EmitterConfig::default()
-        };
+        let c = EmitterConfig { k_e: Real::NAN, probability: -0.1, ..EmitterConfig::default() };
         let problems = c.validate().unwrap_err();
         let names: Vec<_> = problems.iter().map(|p| p.field).collect();
         assert_eq!(names, ["k_e", "probability"]);
@@ -200,86 +176,19 @@ mod tests {
         let d = EmitterConfig::default();
         let cases: [(EmitterConfig, &str); 14] = [
             (EmitterConfig { c_t: -1.0, ..d }, "c_t"),
-            (
-                EmitterConfig {
-                    rho: Real::INFINITY,
-                    ..d
-                },
-                "rho",
-            ),
+            (EmitterConfig { rho: Real::INFINITY, ..d }, "rho"),
             (EmitterConfig { k_t: -0.5, ..d }, "k_t"),
             (EmitterConfig { k_e: -0.5, ..d }, "k_e"),
-            (
-                EmitterConfig {
-                    probability: 1.5,
-                    ..d
-                },
-                "probability",
-            ),
-            (
-                EmitterConfig {
-                    probability: Real::NAN,
-                    ..d
-                },
-                "probability",
-            ),
-            (
-                EmitterConfig {
-                    position_jitter: 2.0,
-                    ..d
-                },
-                "position_jitter",
-            ),
-            (
-                EmitterConfig {
-                    velocity_jitter: -0.01,
-                    ..d
-                },
-                "velocity_jitter",
-            ),
-            (
-                EmitterConfig {
-                    radius_min: 0.0,
-                    ..d
-                },
-                "radius_min",
-            ),
-            (
-                EmitterConfig {
-                    radius_min: Real::NAN,
-                    ..d
-                },
-                "radius_min",
-            ),
-            (
-                EmitterConfig {
-                    radius_max: Real::NAN,
-                    ..d
-                },
-                "radius_max",
-            ),
-            (
-                EmitterConfig {
-                    radius_min: 0.01,
-                    radius_max: 0.005,
-                    ..d
-                },
-                "radius_max",
-            ),
-            (
-                EmitterConfig {
-                    eta_init: -1.0,
-                    ..d
-                },
-                "eta_init",
-            ),
-            (
-                EmitterConfig {
-                    eta_init: Real::NEG_INFINITY,
-                    ..d
-                },
-                "eta_init",
-            ),
+            (EmitterConfig { probability: 1.5, ..d }, "probability"),
+            (EmitterConfig { probability: Real::NAN, ..d }, "probability"),
+            (EmitterConfig { position_jitter: 2.0, ..d }, "position_jitter"),
+            (EmitterConfig { velocity_jitter: -0.01, ..d }, "velocity_jitter"),
+            (EmitterConfig { radius_min: 0.0, ..d }, "radius_min"),
+            (EmitterConfig { radius_min: Real::NAN, ..d }, "radius_min"),
+            (EmitterConfig { radius_max: Real::NAN, ..d }, "radius_max"),
+            (EmitterConfig { radius_min: 0.01, radius_max: 0.005, ..d }, "radius_max"),
+            (EmitterConfig { eta_init: -1.0, ..d }, "eta_init"),
+            (EmitterConfig { eta_init: Real::NEG_INFINITY, ..d }, "eta_init"),
         ];
         for (c, name) in cases {
             assert_eq!(fields(c.validate()), [name], "{c:?}");

@@ -32,11 +32,7 @@ pub enum EmitError {
 }
 
 fn join(problems: &[ConfigProblem]) -> String {
-    problems
-        .iter()
-        .map(ToString::to_string)
-        .collect::<Vec<_>>()
-        .join("; ")
+    problems.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
 }
 
 /// A spark to be born: what the emitter decides, for the spark store to take over.
@@ -167,11 +163,7 @@ impl Emitter {
     ///
     /// Fails with [`EmitError::FieldMismatch`], leaving the emitter unchanged, when the
     /// field is not a cell-centre field of this grid.
-    pub fn restore_state(
-        &mut self,
-        previous_energy: Option<Field>,
-        next_id: u64,
-    ) -> Result<(), EmitError> {
+    pub fn restore_state(&mut self, previous_energy: Option<Field>, next_id: u64) -> Result<(), EmitError> {
         match previous_energy {
             Some(field) => {
                 if field.lattice() != Lattice::Centre || *field.shape() != self.shape {
@@ -345,17 +337,10 @@ impl Emitter {
             }
             let kick = rng::in_disc(&mut rng, cfg.velocity_jitter);
             let span = cfg.radius_max - cfg.radius_min;
-            let radius =
-                (cfg.radius_min + span * rng::unit(&mut rng)).clamp(cfg.radius_min, cfg.radius_max);
+            let radius = (cfg.radius_min + span * rng::unit(&mut rng)).clamp(cfg.radius_min, cfg.radius_max);
             let id = self.next_id;
             self.next_id += 1;
-            out.push(Spawn {
-                id,
-                position,
-                velocity: gas + kick,
-                radius,
-                eta: cfg.eta_init,
-            });
+            out.push(Spawn { id, position, velocity: gas + kick, radius, eta: cfg.eta_init });
         }
         stats
     }
@@ -414,11 +399,7 @@ mod tests {
     #[test]
     fn energy_follows_eq_8_with_face_averages() {
         let s = shape();
-        let cfg = EmitterConfig {
-            c_t: 1.5,
-            rho: 0.8,
-            ..all_in()
-        };
+        let cfg = EmitterConfig { c_t: 1.5, rho: 0.8, ..all_in() };
         let mut em = Emitter::new(s, cfg).unwrap();
         let vel = MacGrid::from_fn(s, |p| Vector::new(3.0 * p.x, -2.0 * p.y + 1.0));
         let temp = Field::from_fn(s, Lattice::Centre, |p| 4.0 * p.x + p.y);
@@ -504,14 +485,7 @@ mod tests {
     fn nan_velocity_nearby_falls_back_to_cell_velocity() {
         let s = shape();
         let mut vel = MacGrid::zeros(s);
-        let mut em = Emitter::new(
-            s,
-            EmitterConfig {
-                velocity_jitter: 0.0,
-                ..all_in()
-            },
-        )
-        .unwrap();
+        let mut em = Emitter::new(s, EmitterConfig { velocity_jitter: 0.0, ..all_in() }).unwrap();
         let mut out = Vec::new();
         em.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut out);
         // NaN on the top face of cell (3, 2) poisons cells (3, 2) and (3, 3), and the
@@ -559,30 +533,10 @@ mod tests {
         let mut em = Emitter::new(s, all_in()).unwrap();
         em.allocate_id();
         let other = GridShape::new(6, 8).unwrap();
-        let err = em
-            .restore_state(Some(Field::zeros(other, Lattice::Centre)), 50)
-            .unwrap_err();
-        assert!(
-            matches!(
-                err,
-                EmitError::FieldMismatch {
-                    got_nx: 6,
-                    got_ny: 8,
-                    ..
-                }
-            ),
-            "{err}"
-        );
-        let err = em
-            .restore_state(Some(Field::zeros(s, Lattice::FaceX)), 50)
-            .unwrap_err();
-        assert!(matches!(
-            err,
-            EmitError::FieldMismatch {
-                got_lattice: Lattice::FaceX,
-                ..
-            }
-        ));
+        let err = em.restore_state(Some(Field::zeros(other, Lattice::Centre)), 50).unwrap_err();
+        assert!(matches!(err, EmitError::FieldMismatch { got_nx: 6, got_ny: 8, .. }), "{err}");
+        let err = em.restore_state(Some(Field::zeros(s, Lattice::FaceX)), 50).unwrap_err();
+        assert!(matches!(err, EmitError::FieldMismatch { got_lattice: Lattice::FaceX, .. }));
         // Unchanged on error.
         assert_eq!(em.next_id(), 1);
         assert!(em.previous_energy().is_none());
@@ -590,15 +544,9 @@ mod tests {
 
     #[test]
     fn new_and_set_config_reject_invalid() {
-        let bad = EmitterConfig {
-            k_e: Real::NAN,
-            probability: -1.0,
-            ..all_in()
-        };
+        let bad = EmitterConfig { k_e: Real::NAN, probability: -1.0, ..all_in() };
         let err = Emitter::new(shape(), bad).unwrap_err();
-        let EmitError::InvalidConfig(p) = &err else {
-            panic!("{err}")
-        };
+        let EmitError::InvalidConfig(p) = &err else { panic!("{err}") };
         assert_eq!(p.len(), 2);
         let msg = err.to_string();
         assert!(msg.contains("k_e") && msg.contains("probability"), "{msg}");
@@ -611,14 +559,7 @@ mod tests {
     fn warm_steps_do_not_grow_scratch() {
         let s = shape();
         let vel = MacGrid::zeros(s);
-        let mut em = Emitter::new(
-            s,
-            EmitterConfig {
-                budget_per_step: 5,
-                ..all_in()
-            },
-        )
-        .unwrap();
+        let mut em = Emitter::new(s, EmitterConfig { budget_per_step: 5, ..all_in() }).unwrap();
         let mut out = Vec::with_capacity(64);
         em.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut out);
         em.emit(&vel, &heating(s, 4.0), 0.1, 1, 4, 0, &mut out);
@@ -630,10 +571,7 @@ mod tests {
             assert_eq!(st.emitted, 5);
             assert_eq!(em.accepted.capacity(), cap);
             let now = (em.energy.as_slice().as_ptr(), em.prev.as_slice().as_ptr());
-            assert!(
-                now == ptrs || now == (ptrs.1, ptrs.0),
-                "energy buffers reallocated"
-            );
+            assert!(now == ptrs || now == (ptrs.1, ptrs.0), "energy buffers reallocated");
         }
     }
 
@@ -641,35 +579,18 @@ mod tests {
     fn stats_add_up() {
         let s = shape();
         let vel = MacGrid::zeros(s);
-        let cfg = EmitterConfig {
-            probability: 0.5,
-            budget_per_step: 10,
-            max_live: 100,
-            ..all_in()
-        };
+        let cfg = EmitterConfig { probability: 0.5, budget_per_step: 10, max_live: 100, ..all_in() };
         let mut em = Emitter::new(s, cfg).unwrap();
         let mut out = Vec::new();
         em.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut out);
         for (k, n_live) in [(1, 0), (2, 95), (3, 100), (4, 1000)] {
             out.clear();
-            let st = em.emit(
-                &vel,
-                &heating(s, 3.0 + k as Real),
-                0.1,
-                k,
-                4,
-                n_live,
-                &mut out,
-            );
+            let st = em.emit(&vel, &heating(s, 3.0 + k as Real), 0.1, k, 4, n_live, &mut out);
             assert_eq!(st.candidates, s.n_cells());
             assert!(st.accepted > 10 && st.accepted < s.n_cells(), "{st:?}");
             assert_eq!(st.accepted, st.emitted + st.dropped_budget + st.dropped_cap);
             assert_eq!(st.emitted, out.len());
-            assert_eq!(
-                st.emitted,
-                10.min(100usize.saturating_sub(n_live)),
-                "{st:?}"
-            );
+            assert_eq!(st.emitted, 10.min(100usize.saturating_sub(n_live)), "{st:?}");
             assert_eq!(st.dropped_budget, st.accepted - 10);
         }
     }
@@ -681,8 +602,7 @@ mod tests {
         let mut em = Emitter::new(s, all_in()).unwrap();
         let mut out = Vec::new();
         em.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut out);
-        em.restore_state(em.previous_energy().cloned(), u64::MAX - 3)
-            .unwrap();
+        em.restore_state(em.previous_energy().cloned(), u64::MAX - 3).unwrap();
         let st = em.emit(&vel, &heating(s, 8.0), 0.1, 1, 4, 0, &mut out);
         assert_eq!(st.emitted, 3);
         assert_eq!(st.dropped_cap, s.n_cells() - 3);

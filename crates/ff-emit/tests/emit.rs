@@ -36,11 +36,7 @@ fn step(
     let mut out = Vec::new();
     let st = em.emit(vel, temp, DT, k, seed, n_live, &mut out);
     assert_eq!(st.emitted, out.len());
-    assert_eq!(
-        st.accepted,
-        st.emitted + st.dropped_budget + st.dropped_cap,
-        "{st:?}"
-    );
+    assert_eq!(st.accepted, st.emitted + st.dropped_budget + st.dropped_cap, "{st:?}");
     (st, out)
 }
 
@@ -74,9 +70,7 @@ fn expected_candidates(
 
 /// A hot disc of temperature 5 and radius `r` about `c`.
 fn disc(s: GridShape, c: Vector, r: Real) -> Field {
-    Field::from_fn(s, Lattice::Centre, |p| {
-        if (p - c).length() < r { 5.0 } else { 0.0 }
-    })
+    Field::from_fn(s, Lattice::Centre, |p| if (p - c).length() < r { 5.0 } else { 0.0 })
 }
 
 #[test]
@@ -126,22 +120,8 @@ fn the_rate_threshold_divides_by_dt() {
     let vel = MacGrid::zeros(s);
     for (rise, emits) in [(0.05, false), (0.07, true)] {
         let mut em = Emitter::new(s, open_config()).unwrap();
-        step(
-            &mut em,
-            &vel,
-            &Field::filled(s, Lattice::Centre, 3.0),
-            0,
-            1,
-            0,
-        );
-        let (st, _) = step(
-            &mut em,
-            &vel,
-            &Field::filled(s, Lattice::Centre, 3.0 + rise),
-            1,
-            1,
-            0,
-        );
+        step(&mut em, &vel, &Field::filled(s, Lattice::Centre, 3.0), 0, 1, 0);
+        let (st, _) = step(&mut em, &vel, &Field::filled(s, Lattice::Centre, 3.0 + rise), 1, 1, 0);
         assert_eq!(st.candidates > 0, emits, "rise {rise}: {st:?}");
     }
 }
@@ -149,10 +129,7 @@ fn the_rate_threshold_divides_by_dt() {
 #[test]
 fn a_growing_front_emits_from_the_cells_it_reached() {
     let s = shape(32, 32);
-    let cfg = EmitterConfig {
-        velocity_jitter: 0.02,
-        ..open_config()
-    };
+    let cfg = EmitterConfig { velocity_jitter: 0.02, ..open_config() };
     let centre = Vector::new(0.45, 0.35);
     let v0 = MacGrid::from_fn(s, |p| Vector::new(0.3 * (p.x - 0.5), 0.6));
     let v1 = MacGrid::from_fn(s, |p| Vector::new(0.3 * (p.x - 0.5), 0.7));
@@ -194,10 +171,7 @@ fn a_growing_front_emits_from_the_cells_it_reached() {
 #[test]
 fn zero_position_jitter_spawns_at_cell_centres() {
     let s = shape(8, 8);
-    let cfg = EmitterConfig {
-        position_jitter: 0.0,
-        ..open_config()
-    };
+    let cfg = EmitterConfig { position_jitter: 0.0, ..open_config() };
     let vel = MacGrid::zeros(s);
     let mut em = Emitter::new(s, cfg).unwrap();
     step(&mut em, &vel, &disc(s, Vector::new(0.5, 0.5), 0.2), 0, 1, 0);
@@ -218,10 +192,7 @@ fn rising(s: GridShape, k: u64) -> Field {
 #[test]
 fn the_live_cap_holds_near_the_limit() {
     let s = shape(32, 32);
-    let cfg = EmitterConfig {
-        max_live: 500,
-        ..open_config()
-    };
+    let cfg = EmitterConfig { max_live: 500, ..open_config() };
     let vel = MacGrid::zeros(s);
     for n_live in [0, 1, 497, 499, 500, 501, 10_000] {
         let mut em = Emitter::new(s, cfg).unwrap();
@@ -237,20 +208,14 @@ fn the_live_cap_holds_near_the_limit() {
 #[test]
 fn budget_and_cap_hold_over_a_long_run() {
     let s = shape(24, 24);
-    let cfg = EmitterConfig {
-        probability: 0.3,
-        budget_per_step: 40,
-        max_live: 200,
-        ..EmitterConfig::default()
-    };
+    let cfg =
+        EmitterConfig { probability: 0.3, budget_per_step: 40, max_live: 200, ..EmitterConfig::default() };
     let vel = MacGrid::from_fn(s, |p| Vector::new(0.2 * p.y, 0.5));
     let mut em = Emitter::new(s, cfg).unwrap();
     // A flickering flame: each cell's temperature oscillates with its own phase, so a
     // shifting half of the flame is heating up at any step.
     let flicker = |k: u64| {
-        Field::from_fn(s, Lattice::Centre, |p| {
-            5.0 + 2.0 * (0.9 * k as Real + 13.0 * p.x + 7.0 * p.y).sin()
-        })
+        Field::from_fn(s, Lattice::Centre, |p| 5.0 + 2.0 * (0.9 * k as Real + 13.0 * p.x + 7.0 * p.y).sin())
     };
     // Simulated store: (id, step of death); lifetimes of 3..=12 steps.
     let mut live: VecDeque<(u64, u64)> = VecDeque::new();
@@ -262,10 +227,7 @@ fn budget_and_cap_hold_over_a_long_run() {
         out.clear();
         let st = em.emit(&vel, &flicker(k), DT, k, 77, n_live, &mut out);
         assert!(st.emitted <= cfg.budget_per_step, "step {k}: {st:?}");
-        assert!(
-            n_live + st.emitted <= cfg.max_live,
-            "step {k}: {n_live} + {st:?}"
-        );
+        assert!(n_live + st.emitted <= cfg.max_live, "step {k}: {n_live} + {st:?}");
         hit_cap |= st.dropped_cap > 0;
         hit_budget |= st.dropped_budget > 0;
         for sp in &out {
@@ -275,20 +237,13 @@ fn budget_and_cap_hold_over_a_long_run() {
         assert!(live.len() <= cfg.max_live);
     }
     assert!(total > 1000, "the flame must emit: {total}");
-    assert!(
-        hit_cap && hit_budget,
-        "both bounds must bind: cap {hit_cap}, budget {hit_budget}"
-    );
+    assert!(hit_cap && hit_budget, "both bounds must bind: cap {hit_cap}, budget {hit_budget}");
 }
 
 #[test]
 fn ids_are_unique_and_increasing_with_hand_placed_sparks() {
     let s = shape(16, 16);
-    let cfg = EmitterConfig {
-        probability: 0.4,
-        budget_per_step: 30,
-        ..EmitterConfig::default()
-    };
+    let cfg = EmitterConfig { probability: 0.4, budget_per_step: 30, ..EmitterConfig::default() };
     let vel = MacGrid::zeros(s);
     let mut em = Emitter::new(s, cfg).unwrap();
     let mut ids = Vec::new();
@@ -303,11 +258,7 @@ fn ids_are_unique_and_increasing_with_hand_placed_sparks() {
         let before = em.next_id();
         let (_, out) = step(&mut em, &vel, &rising(s, k), k, 11, 0);
         for (n, sp) in out.iter().enumerate() {
-            assert_eq!(
-                sp.id,
-                before + n as u64,
-                "ids are consecutive within a step"
-            );
+            assert_eq!(sp.id, before + n as u64, "ids are consecutive within a step");
         }
         ids.extend(out.iter().map(|sp| sp.id));
         assert_eq!(em.next_id(), before + out.len() as u64);
@@ -321,11 +272,7 @@ fn ids_are_unique_and_increasing_with_hand_placed_sparks() {
 /// Two steps of a moving front with probabilistic acceptance and a binding budget.
 fn run_front(seed: u64, k0: u64) -> Vec<Spawn> {
     let s = shape(32, 32);
-    let cfg = EmitterConfig {
-        probability: 0.6,
-        budget_per_step: 25,
-        ..EmitterConfig::default()
-    };
+    let cfg = EmitterConfig { probability: 0.6, budget_per_step: 25, ..EmitterConfig::default() };
     let vel = MacGrid::from_fn(s, |p| Vector::new((5.0 * p.y).sin(), 0.8));
     let mut em = Emitter::new(s, cfg).unwrap();
     let c = Vector::new(0.5, 0.3);
@@ -344,11 +291,8 @@ fn same_inputs_same_spawns_other_seed_other_spawns() {
     let c = run_front(2024, 11);
     assert_ne!(a, b, "another seed");
     assert_ne!(a, c, "another step");
-    let pos = |v: &[Spawn]| {
-        v.iter()
-            .map(|s| (s.position.x.to_bits(), s.position.y.to_bits()))
-            .collect::<Vec<_>>()
-    };
+    let pos =
+        |v: &[Spawn]| v.iter().map(|s| (s.position.x.to_bits(), s.position.y.to_bits())).collect::<Vec<_>>();
     assert_ne!(pos(&a), pos(&b));
 }
 
@@ -358,10 +302,7 @@ fn the_budget_takes_an_unbiased_subset() {
     // many steps the mean row of the kept cells must be the mean row of the grid, and the
     // top row must be reached as often as the bottom one.
     let s = shape(16, 16);
-    let cfg = EmitterConfig {
-        budget_per_step: 16,
-        ..open_config()
-    };
+    let cfg = EmitterConfig { budget_per_step: 16, ..open_config() };
     let vel = MacGrid::zeros(s);
     let mut em = Emitter::new(s, cfg).unwrap();
     step(&mut em, &vel, &rising(s, 0), 0, 5, 0);
@@ -379,26 +320,10 @@ fn the_budget_takes_an_unbiased_subset() {
         }
     }
     let n = (steps * 16) as f64;
-    let mean_row = rows
-        .iter()
-        .enumerate()
-        .map(|(j, &c)| j as f64 * c as f64)
-        .sum::<f64>()
-        / n;
-    let mean_col = cols
-        .iter()
-        .enumerate()
-        .map(|(i, &c)| i as f64 * c as f64)
-        .sum::<f64>()
-        / n;
-    assert!(
-        (mean_row - 7.5).abs() < 0.4,
-        "mean row {mean_row}: {rows:?}"
-    );
-    assert!(
-        (mean_col - 7.5).abs() < 0.4,
-        "mean column {mean_col}: {cols:?}"
-    );
+    let mean_row = rows.iter().enumerate().map(|(j, &c)| j as f64 * c as f64).sum::<f64>() / n;
+    let mean_col = cols.iter().enumerate().map(|(i, &c)| i as f64 * c as f64).sum::<f64>() / n;
+    assert!((mean_row - 7.5).abs() < 0.4, "mean row {mean_row}: {rows:?}");
+    assert!((mean_col - 7.5).abs() < 0.4, "mean column {mean_col}: {cols:?}");
     // Each row expects 400; a binomial spread is about 19.
     for &c in rows.iter().chain(&cols) {
         assert!((300..=500).contains(&c), "rows {rows:?} cols {cols:?}");
@@ -448,31 +373,22 @@ fn scene() -> impl Strategy<Value = Scene> {
         (1e-4f32..0.02, 0.0f32..0.02),
         (0.0f32..3.0, 0.0f32..2.0),
     )
-        .prop_map(
-            |((probability, budget, max_live), (pj, vj), (rmin, rspan), (k_t, k_e))| {
-                EmitterConfig {
-                    probability,
-                    budget_per_step: budget,
-                    max_live,
-                    position_jitter: pj,
-                    velocity_jitter: vj,
-                    radius_min: rmin,
-                    radius_max: rmin + rspan,
-                    k_t,
-                    k_e,
-                    ..EmitterConfig::default()
-                }
-            },
-        );
-    (
-        2usize..12,
-        2usize..12,
-        cfg,
-        1e-3f32..1.0,
-        0usize..250,
-        any::<u64>(),
-    )
-        .prop_flat_map(|(nx, ny, cfg, dt, n_live, seed)| {
+        .prop_map(|((probability, budget, max_live), (pj, vj), (rmin, rspan), (k_t, k_e))| {
+            EmitterConfig {
+                probability,
+                budget_per_step: budget,
+                max_live,
+                position_jitter: pj,
+                velocity_jitter: vj,
+                radius_min: rmin,
+                radius_max: rmin + rspan,
+                k_t,
+                k_e,
+                ..EmitterConfig::default()
+            }
+        });
+    (2usize..12, 2usize..12, cfg, 1e-3f32..1.0, 0usize..250, any::<u64>()).prop_flat_map(
+        |(nx, ny, cfg, dt, n_live, seed)| {
             let c = nx * ny;
             let t = || prop::collection::vec(-1.0f32..10.0, c);
             let u = || prop::collection::vec(-4.0f32..4.0, (nx + 1) * ny);
@@ -491,7 +407,8 @@ fn scene() -> impl Strategy<Value = Scene> {
                 n_live,
                 seed,
             })
-        })
+        },
+    )
 }
 
 proptest! {

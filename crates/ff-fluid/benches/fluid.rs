@@ -9,13 +9,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use ff_fluid::{FluidConfig, FluidSim, SolverKind};
 
 fn flame(n: usize, solver: SolverKind) -> FluidSim {
-    let config = FluidConfig {
-        nx: n,
-        ny: n,
-        solver,
-        max_iterations: 2_000_000,
-        ..FluidConfig::default()
-    };
+    let config = FluidConfig { nx: n, ny: n, solver, max_iterations: 2_000_000, ..FluidConfig::default() };
     let mut sim = FluidSim::new(config).expect("valid config");
     for _ in 0..40 {
         sim.step();
@@ -41,12 +35,9 @@ fn bench_step(c: &mut Criterion) {
                 continue;
             }
             let mut sim = flame(n, solver);
-            g.bench_function(
-                BenchmarkId::new(format!("{solver:?}").to_lowercase(), n),
-                |b| {
-                    b.iter(|| sim.step());
-                },
-            );
+            g.bench_function(BenchmarkId::new(format!("{solver:?}").to_lowercase(), n), |b| {
+                b.iter(|| sim.step());
+            });
         }
     }
     g.finish();
@@ -68,17 +59,14 @@ fn bench_projection(c: &mut Criterion) {
                     input.v.set(i, j, v + dt * t);
                 }
             }
-            g.bench_function(
-                BenchmarkId::new(format!("{solver:?}").to_lowercase(), n),
-                |b| {
-                    b.iter(|| {
-                        sim.velocity_mut().u.copy_from(&input.u);
-                        sim.velocity_mut().v.copy_from(&input.v);
-                        sim.reset_pressure();
-                        sim.project()
-                    });
-                },
-            );
+            g.bench_function(BenchmarkId::new(format!("{solver:?}").to_lowercase(), n), |b| {
+                b.iter(|| {
+                    sim.velocity_mut().u.copy_from(&input.u);
+                    sim.velocity_mut().v.copy_from(&input.v);
+                    sim.reset_pressure();
+                    sim.project()
+                });
+            });
         }
     }
     g.finish();

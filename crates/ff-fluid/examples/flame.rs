@@ -22,26 +22,18 @@ struct Args {
 }
 
 fn parse() -> Result<Args, String> {
-    let mut args = Args {
-        size: 256,
-        steps: 200,
-        out: PathBuf::from("out/flame"),
-    };
+    let mut args = Args { size: 256, steps: 200, out: PathBuf::from("out/flame") };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let mut value = |name: &str| it.next().ok_or_else(|| format!("{name} needs a value"));
         match flag.as_str() {
             "--size" => {
                 let v = value("--size")?;
-                args.size = v
-                    .parse()
-                    .map_err(|_| format!("--size: `{v}` is not a whole number"))?;
+                args.size = v.parse().map_err(|_| format!("--size: `{v}` is not a whole number"))?;
             }
             "--steps" => {
                 let v = value("--steps")?;
-                args.steps = v
-                    .parse()
-                    .map_err(|_| format!("--steps: `{v}` is not a whole number"))?;
+                args.steps = v.parse().map_err(|_| format!("--steps: `{v}` is not a whole number"))?;
             }
             "--out" => args.out = PathBuf::from(value("--out")?),
             "-h" | "--help" => {
@@ -66,14 +58,9 @@ fn write_field(dir: &Path, name: &str, field: &Field) -> Result<(), String> {
 
 fn run() -> Result<(), String> {
     let args = parse()?;
-    let config = FluidConfig {
-        nx: args.size,
-        ny: args.size,
-        ..FluidConfig::default()
-    };
+    let config = FluidConfig { nx: args.size, ny: args.size, ..FluidConfig::default() };
     let mut sim = FluidSim::new(config).map_err(|e| e.to_string())?;
-    fs::create_dir_all(&args.out)
-        .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+    fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
     let mut stats = None;
     for _ in 0..args.steps {
         stats = Some(sim.step());

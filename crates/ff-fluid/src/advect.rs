@@ -10,14 +10,9 @@ pub(crate) fn field_rows(field: &mut Field, f: impl Fn(usize, &mut [Real]) + Syn
     let w = field.width();
     let data = field.as_mut_slice();
     if !parallel(data.len()) {
-        data.chunks_mut(w)
-            .enumerate()
-            .for_each(|(j, row)| f(j, row));
+        data.chunks_mut(w).enumerate().for_each(|(j, row)| f(j, row));
     } else {
-        data.par_chunks_mut(w)
-            .enumerate()
-            .with_min_len(4)
-            .for_each(|(j, row)| f(j, row));
+        data.par_chunks_mut(w).enumerate().with_min_len(4).for_each(|(j, row)| f(j, row));
     }
 }
 

@@ -86,10 +86,7 @@ impl Source {
     #[must_use]
     pub fn rising_flame() -> Self {
         Self {
-            region: SourceShape::Rect {
-                centre: [0.5, 0.06],
-                size: [0.16, 0.04],
-            },
+            region: SourceShape::Rect { centre: [0.5, 0.06], size: [0.16, 0.04] },
             temperature: default_source_temperature(),
             velocity: default_source_velocity(),
             turbulence: default_turbulence(),
@@ -186,7 +183,7 @@ impl Default for FluidConfig {
     }
 }
 
-/// One problem found by [`FluidConfig::validate`]: the field's name and what is wrong.
+/// One problem found by [`FluidConfig::problems`]: the field's name and what is wrong.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ConfigProblem {
     /// Dotted path of the offending field, e.g. `sources[1].radius`.
@@ -202,13 +199,7 @@ impl std::fmt::Display for ConfigProblem {
 }
 
 /// Checks that a number is finite and within `[lo, hi]`, recording a problem otherwise.
-pub(crate) fn check_range(
-    out: &mut Vec<ConfigProblem>,
-    field: impl Into<String>,
-    x: f64,
-    lo: f64,
-    hi: f64,
-) {
+pub(crate) fn check_range(out: &mut Vec<ConfigProblem>, field: impl Into<String>, x: f64, lo: f64, hi: f64) {
     let problem = if !x.is_finite() {
         Some(format!("must be a finite number, got {x}"))
     } else if x < lo || x > hi {
@@ -217,10 +208,7 @@ pub(crate) fn check_range(
         None
     };
     if let Some(problem) = problem {
-        out.push(ConfigProblem {
-            field: field.into(),
-            problem,
-        });
+        out.push(ConfigProblem { field: field.into(), problem });
     }
 }
 
@@ -230,10 +218,7 @@ impl FluidConfig {
     pub fn problems(&self) -> Vec<ConfigProblem> {
         let mut out = Vec::new();
         if let Err(e) = GridShape::new(self.nx, self.ny) {
-            out.push(ConfigProblem {
-                field: "nx, ny".into(),
-                problem: e.to_string(),
-            });
+            out.push(ConfigProblem { field: "nx, ny".into(), problem: e.to_string() });
         }
         let r = |x: Real| f64::from(x);
         let big = 1e6;
@@ -246,13 +231,7 @@ impl FluidConfig {
             check_range(&mut out, "dt", r(self.dt), 0.0, 100.0);
         }
         check_range(&mut out, "buoyancy", r(self.buoyancy), -big, big);
-        check_range(
-            &mut out,
-            "ambient_temperature",
-            r(self.ambient_temperature),
-            -big,
-            big,
-        );
+        check_range(&mut out, "ambient_temperature", r(self.ambient_temperature), -big, big);
         check_range(&mut out, "vorticity", r(self.vorticity), 0.0, big);
         check_range(&mut out, "cooling", r(self.cooling), 0.0, big);
         check_range(&mut out, "viscosity", r(self.viscosity), 0.0, big);
@@ -263,10 +242,7 @@ impl FluidConfig {
             });
         }
         if self.max_iterations == 0 {
-            out.push(ConfigProblem {
-                field: "max_iterations".into(),
-                problem: "must be at least 1".into(),
-            });
+            out.push(ConfigProblem { field: "max_iterations".into(), problem: "must be at least 1".into() });
         }
         if !(self.max_cfl.is_finite() && self.max_cfl > 0.0) {
             out.push(ConfigProblem {

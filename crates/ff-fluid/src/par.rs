@@ -32,16 +32,9 @@ pub(crate) fn for_rows<T: Send>(
 ) {
     let interior = &mut dst[stride..stride * (ny + 1)];
     if !parallel(stride * ny) {
-        interior
-            .chunks_mut(stride)
-            .enumerate()
-            .for_each(|(k, row)| f(k + 1, row));
+        interior.chunks_mut(stride).enumerate().for_each(|(k, row)| f(k + 1, row));
     } else {
-        interior
-            .par_chunks_mut(stride)
-            .enumerate()
-            .with_min_len(4)
-            .for_each(|(k, row)| f(k + 1, row));
+        interior.par_chunks_mut(stride).enumerate().with_min_len(4).for_each(|(k, row)| f(k + 1, row));
     }
 }
 

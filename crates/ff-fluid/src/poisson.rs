@@ -68,11 +68,7 @@ impl Operator {
                 }
                 // Above the top row: Dirichlet zero on the top *face*, i.e. a ghost value of
                 // `-x_c`, which puts the open boundary exactly at `y = ny h` (second order).
-                d += if j + 1 < ny {
-                    open(kind(i, j + 1))
-                } else {
-                    2.0
-                };
+                d += if j + 1 < ny { open(kind(i, j + 1)) } else { 2.0 };
                 let c = (j + 1) * stride + i + 1;
                 if d > 0.0 {
                     mask[c] = 1.0;
@@ -81,15 +77,7 @@ impl Operator {
                 }
             }
         }
-        Self {
-            nx,
-            ny,
-            stride,
-            mask,
-            diag,
-            inv_diag,
-            kinds,
-        }
+        Self { nx, ny, stride, mask, diag, inv_diag, kinds }
     }
 
     pub(crate) fn len(&self) -> usize {
@@ -100,15 +88,8 @@ impl Operator {
     pub(crate) fn apply(&self, x: &[f64], out: &mut [f64]) {
         let s = self.stride;
         for_rows(out, s, self.ny, |j, row| {
-            let (xm, x0, xp) = (
-                &x[(j - 1) * s..j * s],
-                &x[j * s..(j + 1) * s],
-                &x[(j + 1) * s..(j + 2) * s],
-            );
-            let (m, d) = (
-                &self.mask[j * s..(j + 1) * s],
-                &self.diag[j * s..(j + 1) * s],
-            );
+            let (xm, x0, xp) = (&x[(j - 1) * s..j * s], &x[j * s..(j + 1) * s], &x[(j + 1) * s..(j + 2) * s]);
+            let (m, d) = (&self.mask[j * s..(j + 1) * s], &self.diag[j * s..(j + 1) * s]);
             for i in 1..=self.nx {
                 row[i] = m[i] * (d[i] * x0[i] - x0[i - 1] - x0[i + 1] - xm[i] - xp[i]);
             }
@@ -119,16 +100,9 @@ impl Operator {
     pub(crate) fn residual(&self, b: &[f64], x: &[f64], out: &mut [f64]) {
         let s = self.stride;
         for_rows(out, s, self.ny, |j, row| {
-            let (xm, x0, xp) = (
-                &x[(j - 1) * s..j * s],
-                &x[j * s..(j + 1) * s],
-                &x[(j + 1) * s..(j + 2) * s],
-            );
-            let (m, d, bb) = (
-                &self.mask[j * s..(j + 1) * s],
-                &self.diag[j * s..(j + 1) * s],
-                &b[j * s..(j + 1) * s],
-            );
+            let (xm, x0, xp) = (&x[(j - 1) * s..j * s], &x[j * s..(j + 1) * s], &x[(j + 1) * s..(j + 2) * s]);
+            let (m, d, bb) =
+                (&self.mask[j * s..(j + 1) * s], &self.diag[j * s..(j + 1) * s], &b[j * s..(j + 1) * s]);
             for i in 1..=self.nx {
                 row[i] = m[i] * (bb[i] - (d[i] * x0[i] - x0[i - 1] - x0[i + 1] - xm[i] - xp[i]));
             }
@@ -139,11 +113,7 @@ impl Operator {
     pub(crate) fn jacobi(&self, b: &[f64], x: &[f64], out: &mut [f64], w: f64) {
         let s = self.stride;
         for_rows(out, s, self.ny, |j, row| {
-            let (xm, x0, xp) = (
-                &x[(j - 1) * s..j * s],
-                &x[j * s..(j + 1) * s],
-                &x[(j + 1) * s..(j + 2) * s],
-            );
+            let (xm, x0, xp) = (&x[(j - 1) * s..j * s], &x[j * s..(j + 1) * s], &x[(j + 1) * s..(j + 2) * s]);
             let (inv, bb) = (&self.inv_diag[j * s..(j + 1) * s], &b[j * s..(j + 1) * s]);
             for i in 1..=self.nx {
                 let sum = bb[i] + x0[i - 1] + x0[i + 1] + xm[i] + xp[i];
@@ -172,26 +142,13 @@ impl PoissonProblem {
     #[must_use]
     pub fn new(nx: usize, ny: usize, solid: &[bool]) -> Self {
         static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
-        assert!(
-            solid.is_empty() || solid.len() == nx * ny,
-            "solid mask has the wrong length"
-        );
+        assert!(solid.is_empty() || solid.len() == nx * ny, "solid mask has the wrong length");
         let is_solid = |c: usize| !solid.is_empty() && solid[c];
-        let mut kinds: Vec<CellKind> = (0..nx * ny)
-            .map(|c| {
-                if is_solid(c) {
-                    CellKind::Solid
-                } else {
-                    CellKind::Fluid
-                }
-            })
-            .collect();
+        let mut kinds: Vec<CellKind> =
+            (0..nx * ny).map(|c| if is_solid(c) { CellKind::Solid } else { CellKind::Fluid }).collect();
         // Flood-fill from the open top; anything unreached belongs to an enclosed region.
         let mut reached = vec![false; nx * ny];
-        let mut stack: Vec<usize> = (0..nx)
-            .map(|i| (ny - 1) * nx + i)
-            .filter(|&c| !is_solid(c))
-            .collect();
+        let mut stack: Vec<usize> = (0..nx).map(|i| (ny - 1) * nx + i).filter(|&c| !is_solid(c)).collect();
         for &c in &stack {
             reached[c] = true;
         }
@@ -304,11 +261,7 @@ impl PoissonProblem {
 
 /// Largest absolute interior value of a padded vector.
 pub(crate) fn max_abs(v: &[f64], stride: usize, ny: usize) -> f64 {
-    max_rows(ny, stride, |j| {
-        v[j * stride..(j + 1) * stride]
-            .iter()
-            .fold(0.0, |m, x| m.max(x.abs()))
-    })
+    max_rows(ny, stride, |j| v[j * stride..(j + 1) * stride].iter().fold(0.0, |m, x| m.max(x.abs())))
 }
 
 /// What one solve did.
@@ -355,12 +308,7 @@ struct Level {
 impl Level {
     fn new(op: Operator) -> Self {
         let len = op.len();
-        Self {
-            op,
-            x: vec![0.0; len],
-            b: vec![0.0; len],
-            t: vec![0.0; len],
-        }
+        Self { op, x: vec![0.0; len], b: vec![0.0; len], t: vec![0.0; len] }
     }
 
     /// The next coarser level: `ceil(n / 2)` cells per axis; a coarse cell is fluid when any
@@ -540,20 +488,12 @@ impl PressureSolver for Mgpcg {
         let b_max = max_abs(b, s, ny);
         if b_max == 0.0 {
             x.fill(0.0);
-            return SolveStats {
-                iterations: 0,
-                relative_residual: 0.0,
-                converged: true,
-            };
+            return SolveStats { iterations: 0, relative_residual: 0.0, converged: true };
         }
         problem.op.residual(b, x, &mut self.r);
         let mut rel = max_abs(&self.r, s, ny) / b_max;
         if rel <= tol {
-            return SolveStats {
-                iterations: 0,
-                relative_residual: rel,
-                converged: true,
-            };
+            return SolveStats { iterations: 0, relative_residual: rel, converged: true };
         }
         self.precondition();
         self.p.copy_from_slice(&self.z);
@@ -562,21 +502,13 @@ impl PressureSolver for Mgpcg {
             problem.op.apply(&self.p, &mut self.q);
             let pq = dot(&self.p, &self.q, s, ny, &mut self.partials);
             if !(pq > 0.0 && rz.is_finite()) {
-                return SolveStats {
-                    iterations: it,
-                    relative_residual: rel,
-                    converged: false,
-                };
+                return SolveStats { iterations: it, relative_residual: rel, converged: false };
             }
             let alpha = rz / pq;
             axpy_pair(x, &mut self.r, &self.p, &self.q, alpha, s, ny);
             rel = max_abs(&self.r, s, ny) / b_max;
             if rel <= tol {
-                return SolveStats {
-                    iterations: it,
-                    relative_residual: rel,
-                    converged: true,
-                };
+                return SolveStats { iterations: it, relative_residual: rel, converged: true };
             }
             self.precondition();
             let rz_new = dot(&self.r, &self.z, s, ny, &mut self.partials);
@@ -590,21 +522,14 @@ impl PressureSolver for Mgpcg {
                 }
             });
         }
-        SolveStats {
-            iterations: max_iters,
-            relative_residual: rel,
-            converged: false,
-        }
+        SolveStats { iterations: max_iters, relative_residual: rel, converged: false }
     }
 }
 
 /// Dot product over the interior, reduced in fixed blocks (deterministic).
 fn dot(a: &[f64], b: &[f64], s: usize, ny: usize, partials: &mut Vec<f64>) -> f64 {
     sum_rows(ny, s, partials, |j| {
-        let (ar, br) = (
-            &a[j * s + 1..(j + 1) * s - 1],
-            &b[j * s + 1..(j + 1) * s - 1],
-        );
+        let (ar, br) = (&a[j * s + 1..(j + 1) * s - 1], &b[j * s + 1..(j + 1) * s - 1]);
         ar.iter().zip(br).map(|(x, y)| x * y).sum::<f64>()
     })
 }
@@ -641,12 +566,7 @@ pub struct Jacobi {
 
 impl Default for Jacobi {
     fn default() -> Self {
-        Self {
-            omega: 1.0,
-            check_every: 10,
-            t: Vec::new(),
-            r: Vec::new(),
-        }
+        Self { omega: 1.0, check_every: 10, t: Vec::new(), r: Vec::new() }
     }
 }
 
@@ -678,11 +598,7 @@ impl PressureSolver for Jacobi {
         let b_max = max_abs(b, s, ny);
         if b_max == 0.0 {
             x.fill(0.0);
-            return SolveStats {
-                iterations: 0,
-                relative_residual: 0.0,
-                converged: true,
-            };
+            return SolveStats { iterations: 0, relative_residual: 0.0, converged: true };
         }
         let mut rel = problem.residual_max(b, x, &mut self.r) / b_max;
         let mut it = 0;
@@ -695,10 +611,6 @@ impl PressureSolver for Jacobi {
             it += n;
             rel = problem.residual_max(b, x, &mut self.r) / b_max;
         }
-        SolveStats {
-            iterations: it,
-            relative_residual: rel,
-            converged: rel <= tol,
-        }
+        SolveStats { iterations: it, relative_residual: rel, converged: rel <= tol }
     }
 }

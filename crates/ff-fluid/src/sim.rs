@@ -26,10 +26,7 @@ pub enum FluidError {
 }
 
 fn list(p: &[ConfigProblem]) -> String {
-    p.iter()
-        .map(ToString::to_string)
-        .collect::<Vec<_>>()
-        .join("; ")
+    p.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
 }
 
 /// What one [`FluidSim::step`] did.
@@ -78,11 +75,7 @@ impl Flicker {
 
     /// Roughly unit-RMS noise at position `x`, time `t`.
     fn at(&self, x: Real, t: Real) -> Real {
-        let s: Real = self
-            .modes
-            .iter()
-            .map(|&(k, w, ph)| (k * x + w * t + ph).sin())
-            .sum();
+        let s: Real = self.modes.iter().map(|&(k, w, ph)| (k * x + w * t + ph).sin()).sum();
         s * (2.0 / self.modes.len() as Real).sqrt()
     }
 }
@@ -143,10 +136,7 @@ impl FluidSim {
             return Err(FluidError::Invalid(problems));
         }
         let shape = GridShape::new(config.nx, config.ny).map_err(|e| {
-            FluidError::Invalid(vec![ConfigProblem {
-                field: "nx, ny".into(),
-                problem: e.to_string(),
-            }])
+            FluidError::Invalid(vec![ConfigProblem { field: "nx, ny".into(), problem: e.to_string() }])
         })?;
         let solver: Box<dyn PressureSolver> = match config.solver {
             SolverKind::Mgpcg => Box::new(Mgpcg::new()),
@@ -164,12 +154,7 @@ impl FluidSim {
         });
         let visc_rhs = (config.viscosity > 0.0).then(|| MacGrid::zeros(shape));
         let flicker = (0..config.sources.len() as u64)
-            .map(|k| {
-                (
-                    Flicker::new(config.seed, 2 * k),
-                    Flicker::new(config.seed, 2 * k + 1),
-                )
-            })
+            .map(|k| (Flicker::new(config.seed, 2 * k), Flicker::new(config.seed, 2 * k + 1)))
             .collect();
         Ok(Self {
             shape,
@@ -293,31 +278,11 @@ impl FluidSim {
         steps: u64,
     ) -> Result<(), FluidError> {
         let check = |what, expected: usize, got: usize| {
-            if expected == got {
-                Ok(())
-            } else {
-                Err(FluidError::BadLength {
-                    what,
-                    expected,
-                    got,
-                })
-            }
+            if expected == got { Ok(()) } else { Err(FluidError::BadLength { what, expected, got }) }
         };
-        check(
-            "velocity u",
-            self.vel.u.as_slice().len(),
-            velocity.u.as_slice().len(),
-        )?;
-        check(
-            "velocity v",
-            self.vel.v.as_slice().len(),
-            velocity.v.as_slice().len(),
-        )?;
-        check(
-            "temperature",
-            self.temp.as_slice().len(),
-            temperature.as_slice().len(),
-        )?;
+        check("velocity u", self.vel.u.as_slice().len(), velocity.u.as_slice().len())?;
+        check("velocity v", self.vel.v.as_slice().len(), velocity.v.as_slice().len())?;
+        check("temperature", self.temp.as_slice().len(), temperature.as_slice().len())?;
         check("pressure", self.pressure.len(), pressure.len())?;
         if velocity.shape() != &self.shape || temperature.shape() != &self.shape {
             return Err(FluidError::BadLength {
@@ -351,12 +316,7 @@ impl FluidSim {
         };
         let substeps = wanted.clamp(1, self.config.max_substeps);
         let dt = self.config.dt / substeps as Real;
-        let mut stats = StepStats {
-            max_cfl: cfl,
-            substeps,
-            converged: true,
-            ..StepStats::default()
-        };
+        let mut stats = StepStats { max_cfl: cfl, substeps, converged: true, ..StepStats::default() };
         for _ in 0..substeps {
             self.apply_sources(dt);
             self.apply_buoyancy(dt);
@@ -403,14 +363,8 @@ impl FluidSim {
         for (src, (fx, fy)) in self.config.sources.iter().zip(&self.flicker) {
             let (lo, hi) = src.region.bounds();
             let cells = |a: Real, n: usize| ((a / h).floor().max(0.0) as usize).min(n);
-            let (i0, i1) = (
-                cells(lo.x, self.shape.nx()),
-                cells(hi.x, self.shape.nx() - 1) + 1,
-            );
-            let (j0, j1) = (
-                cells(lo.y, self.shape.ny()),
-                cells(hi.y, self.shape.ny() - 1) + 1,
-            );
+            let (i0, i1) = (cells(lo.x, self.shape.nx()), cells(hi.x, self.shape.nx() - 1) + 1);
+            let (j0, j1) = (cells(lo.y, self.shape.ny()), cells(hi.y, self.shape.ny() - 1) + 1);
             let base = Vector::from(src.velocity);
             let speed = base.length();
             for j in j0..j1 {
@@ -441,16 +395,8 @@ impl FluidSim {
         let temp = &self.temp;
         field_rows(&mut self.vel.v, |j, row| {
             for (i, v) in row.iter_mut().enumerate() {
-                let below = if j > 0 {
-                    temp.get(i, j - 1)
-                } else {
-                    temp.get(i, 0)
-                };
-                let above = if j < ny {
-                    temp.get(i, j)
-                } else {
-                    temp.get(i, ny - 1)
-                };
+                let below = if j > 0 { temp.get(i, j - 1) } else { temp.get(i, 0) };
+                let above = if j < ny { temp.get(i, j) } else { temp.get(i, ny - 1) };
                 *v += dt * alpha * (0.5 * (below + above) - amb);
             }
         });
@@ -574,9 +520,7 @@ impl FluidSim {
     fn diffuse(&mut self, dt: Real) {
         const SWEEPS: usize = 40;
         let a = self.config.viscosity * dt / (self.shape.h() * self.shape.h());
-        let rhs = self
-            .visc_rhs
-            .get_or_insert_with(|| MacGrid::zeros(self.shape));
+        let rhs = self.visc_rhs.get_or_insert_with(|| MacGrid::zeros(self.shape));
         rhs.u.copy_from(&self.vel.u);
         rhs.v.copy_from(&self.vel.v);
         let pairs = [
@@ -670,11 +614,7 @@ impl FluidSim {
                 let flux = f64::from(vel.u.get(i + 1, j)) - f64::from(vel.u.get(i, j))
                     + f64::from(vel.v.get(i, j + 1))
                     - f64::from(vel.v.get(i, j));
-                row[i + 1] = if problem.is_unknown(c) {
-                    -hf * flux
-                } else {
-                    0.0
-                };
+                row[i + 1] = if problem.is_unknown(c) { -hf * flux } else { 0.0 };
             }
         });
     }
@@ -708,11 +648,7 @@ fn subtract_gradient(vel: &mut MacGrid, p: &[f64], problem: &PoissonProblem, sol
             } else {
                 // Above the top row: the ghost mirrors the top cell, so the pressure is
                 // zero exactly on the open top face (as in the operator).
-                let above = if j < ny {
-                    p[(j + 1) * s + i + 1]
-                } else {
-                    -p[j * s + i + 1]
-                };
+                let above = if j < ny { p[(j + 1) * s + i + 1] } else { -p[j * s + i + 1] };
                 let dp = above - p[j * s + i + 1];
                 (f64::from(*v) - dp * inv_h) as Real
             };

@@ -1,9 +1,7 @@
 //! Laws of the flame solver: projection, Poisson accuracy, advection, solver scaling,
 //! determinism.
 
-use ff_fluid::{
-    Advection, FluidConfig, FluidSim, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolverKind,
-};
+use ff_fluid::{Advection, FluidConfig, FluidSim, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolverKind};
 use ff_grid::{Field, Lattice, MacGrid, Vector};
 use proptest::prelude::*;
 
@@ -11,10 +9,7 @@ use proptest::prelude::*;
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f32 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         ((self.0 >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
     }
 }
@@ -44,22 +39,13 @@ fn random_velocity(sim: &mut FluidSim, seed: u64) {
 
 fn l2_diff(a: &MacGrid, b: &MacGrid) -> f64 {
     let d = |x: &Field, y: &Field| {
-        x.as_slice()
-            .iter()
-            .zip(y.as_slice())
-            .map(|(p, q)| f64::from(p - q).powi(2))
-            .sum::<f64>()
+        x.as_slice().iter().zip(y.as_slice()).map(|(p, q)| f64::from(p - q).powi(2)).sum::<f64>()
     };
     (d(&a.u, &b.u) + d(&a.v, &b.v)).sqrt()
 }
 
 fn l2(a: &MacGrid) -> f64 {
-    let s = |x: &Field| {
-        x.as_slice()
-            .iter()
-            .map(|&p| f64::from(p).powi(2))
-            .sum::<f64>()
-    };
+    let s = |x: &Field| x.as_slice().iter().map(|&p| f64::from(p).powi(2)).sum::<f64>();
     (s(&a.u) + s(&a.v)).sqrt()
 }
 
@@ -137,11 +123,7 @@ fn poisson_manufactured_solution_converges_at_second_order() {
     let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
     eprintln!("max errors at 16..128: {errors:?}, observed orders {orders:?}");
     for (k, &p) in orders.iter().enumerate() {
-        assert!(
-            p >= 1.8,
-            "observed order {p:.3} between levels {k} and {} (errors {errors:?})",
-            k + 1
-        );
+        assert!(p >= 1.8, "observed order {p:.3} between levels {k} and {} (errors {errors:?})", k + 1);
     }
 }
 
@@ -157,25 +139,11 @@ fn jacobi_and_mgpcg_reach_the_same_solution() {
         }
     }
     let (mut x1, mut x2) = (vec![0.0; problem.len()], vec![0.0; problem.len()]);
-    assert!(
-        Mgpcg::new()
-            .solve(&problem, &b, &mut x1, 1e-9, 500)
-            .converged
-    );
-    assert!(
-        Jacobi::new()
-            .solve(&problem, &b, &mut x2, 1e-9, 200_000)
-            .converged
-    );
+    assert!(Mgpcg::new().solve(&problem, &b, &mut x1, 1e-9, 500).converged);
+    assert!(Jacobi::new().solve(&problem, &b, &mut x2, 1e-9, 200_000).converged);
     let scale = x1.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let diff = x1
-        .iter()
-        .zip(&x2)
-        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-    assert!(
-        diff <= 1e-6 * scale,
-        "solutions differ by {diff:e} (scale {scale})"
-    );
+    let diff = x1.iter().zip(&x2).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(diff <= 1e-6 * scale, "solutions differ by {diff:e} (scale {scale})");
 }
 
 /// MGPCG iterations to 1e-6 from a zero start stay within 16 from 32^2 to 512^2, and grow
@@ -191,8 +159,7 @@ fn mgpcg_iterations_are_nearly_independent_of_grid_size() {
             for i in 0..n {
                 // Smooth plus rough content, like a buoyancy impulse with noise.
                 let (x, y) = ((i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64);
-                b[problem.index(i, j)] =
-                    (6.0 * x).sin() * (4.0 * y).cos() + 0.3 * f64::from(rng.next());
+                b[problem.index(i, j)] = (6.0 * x).sin() * (4.0 * y).cos() + 0.3 * f64::from(rng.next());
             }
         }
         let mut x = vec![0.0; problem.len()];
@@ -202,10 +169,7 @@ fn mgpcg_iterations_are_nearly_independent_of_grid_size() {
     }
     eprintln!("MGPCG iterations to 1e-6 at 32^2, 64^2, 128^2, 256^2, 512^2: {its:?}");
     let (lo, hi) = (*its.iter().min().unwrap(), *its.iter().max().unwrap());
-    assert!(
-        hi <= 16,
-        "MGPCG iterations {its:?} (32^2 .. 512^2) exceed 16"
-    );
+    assert!(hi <= 16, "MGPCG iterations {its:?} (32^2 .. 512^2) exceed 16");
     assert!(hi - lo <= 8, "MGPCG iterations {its:?} grow with the grid");
 }
 
@@ -213,11 +177,7 @@ fn mgpcg_iterations_are_nearly_independent_of_grid_size() {
 #[test]
 fn advection_keeps_constant_fields_exact() {
     for advection in [Advection::SemiLagrangian, Advection::MacCormack] {
-        let mut sim = FluidSim::new(FluidConfig {
-            advection,
-            ..quiet(40, 30)
-        })
-        .unwrap();
+        let mut sim = FluidSim::new(FluidConfig { advection, ..quiet(40, 30) }).unwrap();
         random_velocity(&mut sim, 9);
         sim.project();
         sim.temperature_mut().fill(2.5);
@@ -235,11 +195,7 @@ fn advection_keeps_constant_fields_exact() {
 #[test]
 fn advection_creates_no_new_extrema() {
     for advection in [Advection::SemiLagrangian, Advection::MacCormack] {
-        let mut sim = FluidSim::new(FluidConfig {
-            advection,
-            ..quiet(48, 40)
-        })
-        .unwrap();
+        let mut sim = FluidSim::new(FluidConfig { advection, ..quiet(48, 40) }).unwrap();
         random_velocity(&mut sim, 5);
         sim.project();
         let mut rng = Lcg(77);
@@ -250,10 +206,7 @@ fn advection_creates_no_new_extrema() {
         for _ in 0..10 {
             sim.step();
             let (a, b) = sim.temperature().min_max();
-            assert!(
-                a >= lo && b <= hi,
-                "{advection:?}: range [{a}, {b}] left [{lo}, {hi}]"
-            );
+            assert!(a >= lo && b <= hi, "{advection:?}: range [{a}, {b}] left [{lo}, {hi}]");
         }
     }
 }
@@ -269,10 +222,7 @@ fn kinetic_energy_never_increases_without_forcing() {
     for step in 0..40 {
         sim.step();
         let next = sim.velocity().kinetic_energy();
-        assert!(
-            next <= ke,
-            "step {step}: kinetic energy rose from {ke} to {next}"
-        );
+        assert!(next <= ke, "step {step}: kinetic energy rose from {ke} to {next}");
         ke = next;
     }
 }
@@ -280,12 +230,7 @@ fn kinetic_energy_never_increases_without_forcing() {
 /// A step that would move the flow more than `max_cfl` cells is split into substeps.
 #[test]
 fn large_steps_are_split_by_the_cfl_limit() {
-    let mut sim = FluidSim::new(FluidConfig {
-        max_cfl: 2.0,
-        dt: 1.0,
-        ..quiet(32, 32)
-    })
-    .unwrap();
+    let mut sim = FluidSim::new(FluidConfig { max_cfl: 2.0, dt: 1.0, ..quiet(32, 32) }).unwrap();
     let vel = sim.velocity_mut();
     *vel = MacGrid::from_fn(*vel.shape(), |p| Vector::new(-(p.y - 0.5), p.x - 0.5) * 0.4);
     sim.project();
@@ -307,13 +252,7 @@ fn fnv1a(hash: &mut u64, data: &[f32]) {
 
 fn flame_hash(solver: SolverKind) -> u64 {
     // Large enough (192 x 192) that every kernel takes its parallel path.
-    let config = FluidConfig {
-        nx: 192,
-        ny: 192,
-        solver,
-        max_iterations: 50_000,
-        ..FluidConfig::default()
-    };
+    let config = FluidConfig { nx: 192, ny: 192, solver, max_iterations: 50_000, ..FluidConfig::default() };
     let mut sim = FluidSim::new(config).unwrap();
     for _ in 0..12 {
         sim.step();
@@ -326,11 +265,7 @@ fn flame_hash(solver: SolverKind) -> u64 {
 }
 
 fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap()
-        .install(f)
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(f)
 }
 
 /// The committed hash of the rising flame after 12 steps at 192^2. Changes only when the
@@ -346,22 +281,14 @@ fn flame_is_bit_identical_at_one_and_two_threads_and_matches_golden() {
     let ambient = flame_hash(SolverKind::Mgpcg);
     assert_eq!(one, ambient, "the ambient pool (RAYON_NUM_THREADS) differs");
     if std::env::var_os("FF_UPDATE_GOLDEN").is_none() {
-        assert_eq!(
-            one, GOLDEN_FLAME_HASH,
-            "golden flame hash changed: new value {one:#018x}"
-        );
+        assert_eq!(one, GOLDEN_FLAME_HASH, "golden flame hash changed: new value {one:#018x}");
     }
 }
 
 /// Fields are stored in the documented shapes and survive a .npy round trip.
 #[test]
 fn fields_keep_their_shapes_through_npy() {
-    let sim = FluidSim::new(FluidConfig {
-        nx: 20,
-        ny: 12,
-        ..FluidConfig::default()
-    })
-    .unwrap();
+    let sim = FluidSim::new(FluidConfig { nx: 20, ny: 12, ..FluidConfig::default() }).unwrap();
     let check = |f: &Field, lattice: Lattice, w: usize, h: usize| {
         let mut buf = Vec::new();
         ff_grid::npy::write_npy(&mut buf, f).unwrap();
@@ -377,13 +304,7 @@ fn fields_keep_their_shapes_through_npy() {
 /// Every invalid setting is reported with its field's name.
 #[test]
 fn invalid_configuration_names_every_problem() {
-    let config = FluidConfig {
-        nx: 0,
-        dt: -1.0,
-        cooling: f32::NAN,
-        tolerance: 2.0,
-        ..FluidConfig::default()
-    };
+    let config = FluidConfig { nx: 0, dt: -1.0, cooling: f32::NAN, tolerance: 2.0, ..FluidConfig::default() };
     let err = FluidSim::new(config).unwrap_err().to_string();
     for field in ["nx", "dt", "cooling", "tolerance"] {
         assert!(err.contains(field), "`{field}` missing from: {err}");

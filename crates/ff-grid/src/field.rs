@@ -56,12 +56,7 @@ impl GridShape {
         if !(axis_ok(nx) && axis_ok(ny) && total_ok) {
             return Err(GridError::BadSize { nx, ny });
         }
-        Ok(Self {
-            nx,
-            ny,
-            h: 1.0 / nx as Real,
-            inv_h: nx as Real,
-        })
+        Ok(Self { nx, ny, h: 1.0 / nx as Real, inv_h: nx as Real })
     }
 
     /// Cells along x.
@@ -203,36 +198,16 @@ impl Field {
     #[must_use]
     pub fn filled(shape: GridShape, lattice: Lattice, value: Real) -> Self {
         let (width, height) = lattice.dims(&shape);
-        Self {
-            lattice,
-            shape,
-            width,
-            height,
-            data: vec![value; width * height],
-        }
+        Self { lattice, shape, width, height, data: vec![value; width * height] }
     }
 
     /// A field from row-major data (row 0 at the bottom).
-    pub fn from_vec(
-        shape: GridShape,
-        lattice: Lattice,
-        data: Vec<Real>,
-    ) -> Result<Self, GridError> {
+    pub fn from_vec(shape: GridShape, lattice: Lattice, data: Vec<Real>) -> Result<Self, GridError> {
         let (width, height) = lattice.dims(&shape);
         if data.len() != width * height {
-            return Err(GridError::BadLength {
-                lattice,
-                expected: width * height,
-                got: data.len(),
-            });
+            return Err(GridError::BadLength { lattice, expected: width * height, got: data.len() });
         }
-        Ok(Self {
-            lattice,
-            shape,
-            width,
-            height,
-            data,
-        })
+        Ok(Self { lattice, shape, width, height, data })
     }
 
     /// A field whose value at each lattice point is `f(world position)`.
@@ -343,11 +318,7 @@ impl Field {
     /// Smallest and largest value (NaN is skipped).
     #[must_use]
     pub fn min_max(&self) -> (Real, Real) {
-        self.data
-            .iter()
-            .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), &x| {
-                (lo.min(x), hi.max(x))
-            })
+        self.data.iter().fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)))
     }
 
     #[inline]
@@ -362,11 +333,7 @@ impl Field {
         let gy = (p.y * inv_h - oy).max(0.0).min(max_y);
         let i = (gx as usize).min(self.width - 2);
         let j = (gy as usize).min(self.height - 2);
-        Stencil {
-            idx: j * self.width + i,
-            fx: gx - i as Real,
-            fy: gy - j as Real,
-        }
+        Stencil { idx: j * self.width + i, fx: gx - i as Real, fy: gy - j as Real }
     }
 
     #[inline]

@@ -21,11 +21,7 @@ impl MacGrid {
     /// A velocity field at rest.
     #[must_use]
     pub fn zeros(shape: GridShape) -> Self {
-        Self {
-            shape,
-            u: Field::zeros(shape, Lattice::FaceX),
-            v: Field::zeros(shape, Lattice::FaceY),
-        }
+        Self { shape, u: Field::zeros(shape, Lattice::FaceX), v: Field::zeros(shape, Lattice::FaceY) }
     }
 
     /// A velocity field sampled from `f(world position)` at each face.
@@ -75,17 +71,12 @@ impl MacGrid {
     #[must_use]
     pub fn divergence(&self, i: usize, j: usize) -> Real {
         let inv_h = self.shape.inv_h();
-        ((self.u.get(i + 1, j) - self.u.get(i, j)) + (self.v.get(i, j + 1) - self.v.get(i, j)))
-            * inv_h
+        ((self.u.get(i + 1, j) - self.u.get(i, j)) + (self.v.get(i, j + 1) - self.v.get(i, j))) * inv_h
     }
 
     /// Divergence of every cell into `out` (a centre field of the same grid).
     pub fn divergence_into(&self, out: &mut Field) {
-        assert_eq!(
-            out.lattice(),
-            Lattice::Centre,
-            "divergence goes to cell centres"
-        );
+        assert_eq!(out.lattice(), Lattice::Centre, "divergence goes to cell centres");
         let (nx, ny) = (self.shape.nx(), self.shape.ny());
         for j in 0..ny {
             for i in 0..nx {
@@ -117,12 +108,7 @@ impl MacGrid {
     #[must_use]
     pub fn kinetic_energy(&self) -> f64 {
         let h2 = f64::from(self.shape.h()) * f64::from(self.shape.h());
-        let sq = |f: &Field| {
-            f.as_slice()
-                .iter()
-                .map(|&x| f64::from(x) * f64::from(x))
-                .sum::<f64>()
-        };
+        let sq = |f: &Field| f.as_slice().iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>();
         0.5 * (sq(&self.u) + sq(&self.v)) * h2
     }
 }

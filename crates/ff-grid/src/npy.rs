@@ -101,34 +101,25 @@ pub fn read_npy<R: Read>(mut r: R) -> Result<NpyArray, NpyError> {
             u32::from_le_bytes(b) as usize
         }
         v => {
-            return Err(NpyError::Format(format!(
-                "format version {v} is not supported"
-            )));
+            return Err(NpyError::Format(format!("format version {v} is not supported")));
         }
     };
     if header_len > MAX_HEADER {
-        return Err(NpyError::Format(format!(
-            "header of {header_len} bytes is too large"
-        )));
+        return Err(NpyError::Format(format!("header of {header_len} bytes is too large")));
     }
     let mut header = vec![0u8; header_len];
     r.read_exact(&mut header)?;
-    let header =
-        String::from_utf8(header).map_err(|_| NpyError::Format("header is not UTF-8".into()))?;
+    let header = String::from_utf8(header).map_err(|_| NpyError::Format("header is not UTF-8".into()))?;
     let descr = dict_value(&header, "descr")?;
     let elem = match descr.trim_matches(|c| c == '\'' || c == '"') {
         "<f4" => 4,
         "<f8" => 8,
         d => {
-            return Err(NpyError::Format(format!(
-                "dtype {d} is not supported (need <f4 or <f8)"
-            )));
+            return Err(NpyError::Format(format!("dtype {d} is not supported (need <f4 or <f8)")));
         }
     };
     if dict_value(&header, "fortran_order")? != "False" {
-        return Err(NpyError::Format(
-            "Fortran-ordered arrays are not supported".into(),
-        ));
+        return Err(NpyError::Format("Fortran-ordered arrays are not supported".into()));
     }
     let shape = dict_value(&header, "shape")?;
     let dims: Vec<usize> = shape
@@ -136,10 +127,7 @@ pub fn read_npy<R: Read>(mut r: R) -> Result<NpyArray, NpyError> {
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| {
-            s.parse::<usize>()
-                .map_err(|_| NpyError::Format(format!("bad shape {shape}")))
-        })
+        .map(|s| s.parse::<usize>().map_err(|_| NpyError::Format(format!("bad shape {shape}"))))
         .collect::<Result<_, _>>()?;
     let [height, width] = dims[..] else {
         return Err(NpyError::Format(format!("shape {shape} is not 2D")));
@@ -151,19 +139,13 @@ pub fn read_npy<R: Read>(mut r: R) -> Result<NpyArray, NpyError> {
     let mut raw = vec![0u8; count * elem];
     r.read_exact(&mut raw)?;
     let data = if elem == 4 {
-        raw.chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect()
+        raw.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()
     } else {
         raw.chunks_exact(8)
             .map(|b| f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f32)
             .collect()
     };
-    Ok(NpyArray {
-        width,
-        height,
-        data,
-    })
+    Ok(NpyArray { width, height, data })
 }
 
 /// The text of `'key': value` in a numpy header dict (a tuple value kept whole).
@@ -174,17 +156,9 @@ fn dict_value<'a>(header: &'a str, key: &str) -> Result<&'a str, NpyError> {
         .or_else(|| header.find(&format!("\"{key}\"")))
         .ok_or_else(missing)?;
     let rest = &header[start + key.len() + 2..];
-    let rest = rest
-        .trim_start()
-        .strip_prefix(':')
-        .ok_or_else(missing)?
-        .trim_start();
-    let end = if rest.starts_with('(') {
-        rest.find(')').map(|e| e + 1)
-    } else {
-        rest.find([',', '}'])
-    }
-    .ok_or_else(missing)?;
+    let rest = rest.trim_start().strip_prefix(':').ok_or_else(missing)?.trim_start();
+    let end = if rest.starts_with('(') { rest.find(')').map(|e| e + 1) } else { rest.find([',', '}']) }
+        .ok_or_else(missing)?;
     Ok(rest[..end].trim())
 }
 
@@ -218,9 +192,7 @@ mod tests {
         buf.extend_from_slice(&(-2.0f64).to_le_bytes());
         let a = read_npy(&buf[..]).unwrap();
         assert_eq!(a.data, vec![1.5, -2.0]);
-        let bad = String::from_utf8(buf[10..10 + dict.len()].to_vec())
-            .unwrap()
-            .replace("<f8", "<i4");
+        let bad = String::from_utf8(buf[10..10 + dict.len()].to_vec()).unwrap().replace("<f8", "<i4");
         let mut buf2 = Vec::from(&MAGIC[..]);
         buf2.extend_from_slice(&[1, 0]);
         buf2.extend_from_slice(&(bad.len() as u16 + 1).to_le_bytes());
@@ -236,9 +208,7 @@ mod tests {
         let mut buf = Vec::new();
         write_npy(&mut buf, &Field::zeros(shape, Lattice::Centre)).unwrap();
         assert!(read_npy(&buf[..buf.len() - 1]).is_err());
-        let wrong = read_npy(&buf[..])
-            .unwrap()
-            .into_field(shape, Lattice::FaceX);
+        let wrong = read_npy(&buf[..]).unwrap().into_field(shape, Lattice::FaceX);
         assert!(wrong.is_err());
     }
 }
