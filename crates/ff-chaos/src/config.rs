@@ -17,6 +17,11 @@ use crate::IrwinHall;
 /// [`speed_threshold`]: ChaosConfig::speed_threshold
 /// [`accel_threshold`]: ChaosConfig::accel_threshold
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
 pub struct ChaosConfig {
     /// `phi` of eq. 13 (Kim 2023): how much of its own velocity a cool spark adds again.
     /// Paper value 0.25.

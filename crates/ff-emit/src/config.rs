@@ -12,6 +12,11 @@ use ff_grid::Real;
 /// Check a hand-built configuration with [`EmitterConfig::validate`];
 /// [`Emitter::new`](crate::Emitter::new) does so and refuses an invalid one.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
 pub struct EmitterConfig {
     /// Heat-capacity factor of eq. 8b, `E_t = c_t T`. The paper names it `k_t` as well,
     /// the same symbol as the threshold of eq. 9; here the two are distinct. Default 1.0,

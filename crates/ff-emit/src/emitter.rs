@@ -59,6 +59,7 @@ pub struct Spawn {
 /// `dropped_cap` those the budget allowed but the live-spark cap (or, in theory, the id
 /// space) did not.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct EmitStats {
     /// Cells that met the criterion of eq. 9 (`dE/dt > k_e` and `E_t > k_t`).
     pub candidates: usize,

@@ -1,0 +1,402 @@
+//! The force laws of Kim 2023 (eqs. 4-7, 10-12), one type per law.
+//!
+//! Each type has a per-spark `acceleration` (the law for one spark, pure) and implements
+//! [`SparkForce`] by looping that law over all sparks with [`for_each_spark`]. Defaults
+//! are tuned for the paper's scene: a 256 x 256 grid one domain unit wide, `dt = 0.1 s`,
+//! flame speeds of 0.1-1 domain units per second and spark radii of 0.002-0.006, under
+//! the default unit mass.
+
+use ff_grid::math::{UP, cross, cross_curl};
+use ff_grid::{Curl, GridShape, Real, Vector};
+
+use crate::force::{ForceContext, SparkForce, SparkStateMut, sphere_volume};
+use crate::neighbour::NO_NEIGHBOUR;
+use crate::par::for_each_spark;
+
+/// Adds `a` unless it is not finite (a degenerate input then contributes nothing rather
+/// than poisoning the sum).
+#[inline]
+fn add_finite(acc: &mut Vector, a: Vector) {
+    if a.is_finite() {
+        *acc += a;
+    }
+}
+
+/// Eq. 4 of Kim 2023: airflow, `a = k_air u_i / m_i`, with `u_i` the air velocity at the
+/// spark.
+///
+/// The paper writes `v_i` for the interpolated grid velocity in eq. 4; it is `u_i` in the
+/// notation of eqs. 5-6, and that is what this force uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
+pub struct Airflow {
+    /// Gain in 1/s (under unit mass). Default 0.5: a spark at rest in air moving at `u`
+    /// gains half of `u` of velocity per second, the flame's own time scale;
+    /// [`Drag`] then bounds how far the spark runs ahead of the air.
+    pub k_air: Real,
+}
+
+impl Default for Airflow {
+    fn default() -> Self {
+        Self { k_air: 0.5 }
+    }
+}
+
+impl Airflow {
+    /// The law for one spark: air velocity `u` at the spark, inverse mass `inv_mass`.
+    #[inline]
+    #[must_use]
+    pub fn acceleration(&self, u: Vector, inv_mass: Real) -> Vector {
+        u * (self.k_air * inv_mass)
+    }
+}
+
+impl SparkForce for Airflow {
+    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+        for_each_spark(accel, |i, a| {
+            add_finite(a, self.acceleration(ctx.air_velocity[i], ctx.inv_mass[i]));
+        });
+    }
+}
+
+/// Eq. 5 of Kim 2023: drag, `a = -k_drag r^2 |d| d / m_i`, with `d = v_i - u_i` the
+/// spark's velocity relative to the air.
+///
+/// Integrated exactly over the step rather than evaluated at its start, so that a step
+/// never reverses the relative velocity whatever `k_drag * dt`: with `c = k_drag r^2 / m`,
+/// `dd/dt = -c |d| d` has the solution `d(dt) = d0 / (1 + c |d0| dt)`, and the force adds
+/// `(d(dt) - d0) / dt = -d0 c |d0| / (1 + c |d0| dt)`. For small `c |d0| dt` this is the
+/// literal law; for large it relaxes `d` toward 0 in one step, never past it. With
+/// `dt <= 0` or a non-finite `dt` the force adds nothing. A negative coefficient acts as
+/// 0.
+///
+/// Under unit mass the law makes larger sparks follow the air more closely (`r^2`);
+/// under [`MassModel::Physical`](crate::MassModel::Physical) the `r^2 / r^3` makes
+/// smaller ones do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
+pub struct Drag {
+    /// Coefficient in 1/(domain unit)^3 (under unit mass). Default `2e6`: at `r = 0.004`,
+    /// `c = k_drag r^2 = 32` per domain unit, so a spark 0.3 units/s off the air relaxes
+    /// with a time of `1 / (c |d|) = 0.1 s` (one paper step); at `r = 0.002`, 0.4 s. Drag
+    /// this strong is what holds the chaos term of eq. 13 (which adds `phi = 25 %` of a
+    /// cool spark's velocity every step) to speeds of the flame's order, and its `r^2`
+    /// spreads those speeds by spark size.
+    pub k_drag: Real,
+}
+
+impl Default for Drag {
+    fn default() -> Self {
+        Self { k_drag: 2.0e6 }
+    }
+}
+
+impl Drag {
+    /// The law for one spark, integrated over `dt` (see the type's docs): relative
+    /// velocity `d = v - u`, radius, inverse mass.
+    #[inline]
+    #[must_use]
+    pub fn acceleration(&self, d: Vector, radius: Real, inv_mass: Real, dt: Real) -> Vector {
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Vector::ZERO;
+        }
+        // `max` maps a NaN coefficient to 0.
+        let c = (self.k_drag * radius * radius * inv_mass).max(0.0);
+        let x = c * d.length() * dt;
+        // Fraction of d removed this step, in [0, 1].
+        let frac = if x.is_finite() { x / (1.0 + x) } else { 1.0 };
+        -d * (frac / dt)
+    }
+}
+
+impl SparkForce for Drag {
+    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+        let (v, r) = (ctx.sparks.velocities(), ctx.sparks.radii());
+        for_each_spark(accel, |i, a| {
+            let d = v[i] - ctx.air_velocity[i];
+            add_finite(a, self.acceleration(d, r[i], ctx.inv_mass[i], ctx.dt));
+        });
+    }
+}
+
+/// Eq. 6 of Kim 2023: lift, `a = -k_lift V_i T_i (d x w_i) / m_i`, with `V_i = 4/3 pi r^3`
+/// the spark volume, `d = v_i - u_i` and `w_i` the air's curl at the spark.
+///
+/// In 2D, `d x (w_z z_hat) = w_z (d_y, -d_x)` ([`cross_curl`]): the force is
+/// perpendicular to the relative velocity, of magnitude `k_lift V_i T_i |d| |w_i| / m_i`,
+/// and turns `d` at the rate `k_lift V_i T_i w_i`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
+pub struct Lift {
+    /// Coefficient in 1/(domain unit)^3 (under unit mass). Default `4e5`: at `r = 0.004`,
+    /// `V = 2.7e-7` and `k_lift V = 0.11`, so a hot spark's relative velocity turns at
+    /// about a tenth of the local vorticity (1 rad/s in a flame eddy with `w ~ 10/s`).
+    pub k_lift: Real,
+}
+
+impl Default for Lift {
+    fn default() -> Self {
+        Self { k_lift: 4.0e5 }
+    }
+}
+
+impl Lift {
+    /// The law for one spark: relative velocity `d = v - u`, curl `w`, radius, normalised
+    /// temperature `t`, inverse mass.
+    #[inline]
+    #[must_use]
+    pub fn acceleration(&self, d: Vector, w: Curl, radius: Real, t: Real, inv_mass: Real) -> Vector {
+        cross_curl(d, w) * (-self.k_lift * sphere_volume(radius) * t * inv_mass)
+    }
+}
+
+impl SparkForce for Lift {
+    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+        let (v, r, t) = (ctx.sparks.velocities(), ctx.sparks.radii(), ctx.sparks.temperatures());
+        for_each_spark(accel, |i, a| {
+            let d = v[i] - ctx.air_velocity[i];
+            add_finite(a, self.acceleration(d, ctx.curl[i], r[i], t[i], ctx.inv_mass[i]));
+        });
+    }
+}
+
+/// Eq. 7 of Kim 2023: static buoyancy, `a = k_buoy T_i y_hat / m_i`, with `T_i` the
+/// normalised temperature at the spark. The `kim2017` method's buoyancy.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
+pub struct Buoyancy {
+    /// Upward acceleration at `T_i = 1`, domain units/s^2 (under unit mass). Default 0.3:
+    /// a spark in the hottest gas gains 0.3 domain units per second of rise speed per
+    /// second, comparable to flame speeds, so buoyancy and airflow are of one order.
+    pub k_buoy: Real,
+}
+
+impl Default for Buoyancy {
+    fn default() -> Self {
+        Self { k_buoy: 0.3 }
+    }
+}
+
+impl Buoyancy {
+    /// The law for one spark: normalised temperature `t`, inverse mass.
+    #[inline]
+    #[must_use]
+    pub fn acceleration(&self, t: Real, inv_mass: Real) -> Vector {
+        UP * (self.k_buoy * t * inv_mass)
+    }
+}
+
+impl SparkForce for Buoyancy {
+    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+        let t = ctx.sparks.temperatures();
+        for_each_spark(accel, |i, a| add_finite(a, self.acceleration(t[i], ctx.inv_mass[i])));
+    }
+}
+
+/// Eqs. 10-11 of Kim 2023: varying buoyancy, `a = k_buoy T_i eta_i y_hat / m_i`, where
+/// each spark's lifetime `eta_i` evolves as `d eta/dt = |v_i| - eps_life`, clamped to
+/// `[0, eta_max]`.
+///
+/// Fast sparks gain lifetime (and lift), slow ones lose it and stop rising. The paper
+/// writes the update per step, `eta += |v| - eps`; this type reads it as a rate,
+/// `eta += dt (|v| - eps_life)`, which is the paper's form at `dt = 1`. To reproduce the
+/// literal per-step law at a step `dt` exactly, measure `eta` in steps: keep
+/// `eps_life = eps`, and set `eta_max = dt * eta_max_paper`,
+/// `k_buoy = k_buoy_paper / dt` and each new spark's `eta = dt * eta_paper`. The defaults
+/// are rates, so they mean the same at any `dt`.
+///
+/// The update runs in [`SparkForce::update_state`]: a NaN lifetime becomes 0, and the
+/// result always lies in `[0, eta_max]` (a negative or NaN `eta_max` acts as 0). A new
+/// spark with `eta = 1` feels exactly [`Buoyancy`] with the same `k_buoy`.
+///
+/// The paper uses one symbol `eps` in eqs. 11 and 12; here they are two parameters,
+/// `eps_life` and [`SparkVorticity::eps_vort`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
+pub struct VaryingBuoyancy {
+    /// Upward acceleration at `T_i = 1`, `eta_i = 1`, domain units/s^2 (under unit mass).
+    /// Default 0.3, as [`Buoyancy`].
+    pub k_buoy: Real,
+    /// The speed (domain units/s) at which a spark's lifetime holds steady. Default 0.2:
+    /// in the lower range of flame speeds, so sparks carried by the flame gain lifetime
+    /// and sparks that drift in still air lose it.
+    pub eps_life: Real,
+    /// Largest lifetime. Default 2.0: a fast spark rises on at most twice the static
+    /// buoyancy; at 0.5 units/s it gets from 1 to 2 in about 3 s.
+    pub eta_max: Real,
+}
+
+impl Default for VaryingBuoyancy {
+    fn default() -> Self {
+        Self { k_buoy: 0.3, eps_life: 0.2, eta_max: 2.0 }
+    }
+}
+
+impl VaryingBuoyancy {
+    /// The law for one spark: normalised temperature `t`, lifetime `eta`, inverse mass.
+    #[inline]
+    #[must_use]
+    pub fn acceleration(&self, t: Real, eta: Real, inv_mass: Real) -> Vector {
+        UP * (self.k_buoy * t * eta * inv_mass)
+    }
+
+    /// Eq. 11 for one spark over `dt`: the new lifetime from the current one and the
+    /// spark's speed, always in `[0, eta_max]`. With `dt <= 0` or non-finite the lifetime
+    /// is only clamped.
+    #[inline]
+    #[must_use]
+    pub fn updated_eta(&self, eta: Real, speed: Real, dt: Real) -> Real {
+        let hi = if self.eta_max >= 0.0 { self.eta_max } else { 0.0 };
+        let rate = if dt > 0.0 && dt.is_finite() { dt * (speed - self.eps_life) } else { 0.0 };
+        let e = if eta.is_nan() { 0.0 } else { eta } + rate;
+        if e.is_nan() { 0.0 } else { e.clamp(0.0, hi) }
+    }
+}
+
+impl SparkForce for VaryingBuoyancy {
+    fn update_state(&self, ctx: &ForceContext<'_>, state: &mut SparkStateMut<'_>) {
+        let v = ctx.sparks.velocities();
+        for_each_spark(state.eta, |i, e| *e = self.updated_eta(*e, v[i].length(), ctx.dt));
+    }
+
+    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+        let (t, eta) = (ctx.sparks.temperatures(), ctx.sparks.etas());
+        for_each_spark(accel, |i, a| {
+            add_finite(a, self.acceleration(t[i], eta[i], ctx.inv_mass[i]));
+        });
+    }
+}
+
+/// One spark of a pair, as [`SparkVorticity::acceleration`] reads it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairMember {
+    /// Position `p`, domain units.
+    pub position: Vector,
+    /// Velocity `v`, domain units per second.
+    pub velocity: Vector,
+    /// `1 / m`.
+    pub inv_mass: Real,
+}
+
+/// Eq. 12 of Kim 2023: spark-spark vorticity. For spark `i` and its nearest neighbour `j`
+/// within `R_v`,
+/// `a = eps_vort (N x w/|w|) rho_i eta_i T_i / m_i = eps_vort sign(w) (N_y, -N_x) rho_i eta_i T_i / m_i`,
+/// with `c = (m_i p_i + m_j p_j) / (m_i + m_j)` the pair's centre of mass,
+/// `N = normalize(c - p_i)` and `w = ((p_j - p_i) x (v_j - v_i)) / |p_j - p_i|^2` the
+/// pair's rotation (the 2D curl estimate at the pair's centre).
+///
+/// The force is perpendicular to `N` and at most `eps_vort rho_i eta_i T_i / m_i`: it
+/// makes nearby sparks swirl about one another in the sense they already rotate. As `c`
+/// lies between `p_i` and `p_j`, `N` points from `i` toward `j` whatever the masses
+/// (unless `m_i` is infinite). Zero without a neighbour within `R_v` (inclusive), for
+/// coincident positions, or when the pair does not rotate (`w = 0`).
+///
+/// The paper uses one symbol `eps` in eqs. 11 and 12; here they are two parameters,
+/// `eps_vort` and [`VaryingBuoyancy::eps_life`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
+pub struct SparkVorticity {
+    /// Strength, domain units/s^2 (under unit mass). Default 0.5: as [`Buoyancy`]'s
+    /// default, so at `eta = T = 1` swirl and rise are of one order.
+    pub eps_vort: Real,
+    /// `R_v`, the neighbour radius in grid cells (`h = 1 / nx`). Default 2.0: a pair within two cells swirls.
+    pub radius_cells: Real,
+    /// `rho_i`, a dimensionless density factor shared by all sparks. Default 1.0.
+    pub rho: Real,
+}
+
+impl Default for SparkVorticity {
+    fn default() -> Self {
+        Self { eps_vort: 0.5, radius_cells: 2.0, rho: 1.0 }
+    }
+}
+
+impl SparkVorticity {
+    /// The law for spark `me` and its neighbour `other`, with `me`'s lifetime `eta` and
+    /// normalised temperature `t`. Does not check the distance (the neighbour search
+    /// did).
+    #[inline]
+    #[must_use]
+    pub fn acceleration(&self, me: PairMember, other: PairMember, eta: Real, t: Real) -> Vector {
+        let dp = other.position - me.position;
+        // Only the sign of w matters; |dp|^2 > 0 does not change it.
+        let rot = cross(dp, other.velocity - me.velocity);
+        if rot == 0.0 || rot.is_nan() || dp == Vector::ZERO {
+            return Vector::ZERO;
+        }
+        // c - p_i = (p_j - p_i) m_j / (m_i + m_j) = (p_j - p_i) inv_i / (inv_i + inv_j).
+        let total = me.inv_mass + other.inv_mass;
+        if total.is_nan() || total <= 0.0 {
+            return Vector::ZERO;
+        }
+        let n = (dp * (me.inv_mass / total)).normalize_or_zero();
+        if n == Vector::ZERO {
+            return Vector::ZERO;
+        }
+        let perp = Vector::new(n.y, -n.x) * rot.signum();
+        perp * (self.eps_vort * self.rho * eta * t * me.inv_mass)
+    }
+
+    /// `R_v` in domain units on `shape`, when it is a positive finite number.
+    #[must_use]
+    pub fn radius(&self, shape: &GridShape) -> Option<Real> {
+        let r = self.radius_cells * shape.h();
+        (r > 0.0 && r.is_finite()).then_some(r)
+    }
+}
+
+impl SparkForce for SparkVorticity {
+    fn neighbour_radius(&self, shape: &GridShape) -> Option<Real> {
+        self.radius(shape)
+    }
+
+    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+        let Some(radius) = self.radius(ctx.shape()) else {
+            return;
+        };
+        if ctx.nearest.len() != accel.len() {
+            return;
+        }
+        let r2 = radius * radius;
+        let s = ctx.sparks;
+        let (p, v, eta, t) = (s.positions(), s.velocities(), s.etas(), s.temperatures());
+        for_each_spark(accel, |i, a| {
+            let j = ctx.nearest[i];
+            if j == NO_NEIGHBOUR {
+                return;
+            }
+            let j = j as usize;
+            // The search may have used a larger radius for another force.
+            if (p[j] - p[i]).length_squared() > r2 {
+                return;
+            }
+            let me = PairMember { position: p[i], velocity: v[i], inv_mass: ctx.inv_mass[i] };
+            let other = PairMember { position: p[j], velocity: v[j], inv_mass: ctx.inv_mass[j] };
+            add_finite(a, self.acceleration(me, other, eta[i], t[i]));
+        });
+    }
+}

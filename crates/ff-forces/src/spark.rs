@@ -1,0 +1,442 @@
+//! The spark store: one column per attribute (structure of arrays).
+
+use std::mem::size_of;
+
+use ff_grid::{Real, Vector};
+
+/// Which population a spark belongs to (Fig. 4 of Kim 2023).
+///
+/// A spark is *dispersed* (drawn pink in the paper) when its chaotic-advection term
+/// exceeded the velocity it had before that term; otherwise it is *near-flame* (blue).
+/// Forces do not read or write it; the step that applies the chaos term sets it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(u8)]
+pub enum SparkKind {
+    /// Follows the flame (the default for a new spark).
+    #[default]
+    NearFlame = 0,
+    /// Thrown out of the flame into cooler air.
+    Dispersed = 1,
+}
+
+/// What an emitter hands to [`SparkSet::push`]: the attributes a spark is born with.
+///
+/// The normalised temperature starts at 0 (it is gathered from the grid at the next
+/// force evaluation), the age at 0 and the kind at [`SparkKind::NearFlame`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NewSpark {
+    /// Unique, never reused identifier (the caller's contract: the set does not check it).
+    pub id: u64,
+    /// Position in domain units.
+    pub position: Vector,
+    /// Velocity in domain units per second.
+    pub velocity: Vector,
+    /// Radius in domain units.
+    pub radius: Real,
+    /// Initial lifetime `eta` of eq. 11 (dimensionless; 1.0 makes
+    /// [`VaryingBuoyancy`](crate::VaryingBuoyancy) equal to static buoyancy).
+    pub eta: Real,
+}
+
+/// Mutable views of every spark column except the ids (which stay read-only, since an id
+/// is never changed), borrowed at once from [`SparkSet::columns_mut`]. All slices have the
+/// set's length and share its indexing.
+#[derive(Debug)]
+pub struct SparkColumnsMut<'a> {
+    /// Unique spark identifiers, read-only.
+    pub ids: &'a [u64],
+    /// Positions, domain units.
+    pub position: &'a mut [Vector],
+    /// Velocities, domain units per second.
+    pub velocity: &'a mut [Vector],
+    /// Radii, domain units.
+    pub radius: &'a mut [Real],
+    /// Normalised temperatures `T_i` in `[0, 1]`.
+    pub temperature: &'a mut [Real],
+    /// Lifetimes `eta` (eq. 11).
+    pub eta: &'a mut [Real],
+    /// Ages, seconds.
+    pub age: &'a mut [Real],
+    /// Near-flame or dispersed.
+    pub kind: &'a mut [SparkKind],
+}
+
+/// Every live spark, stored as a structure of arrays.
+///
+/// Each attribute is its own `Vec`, so that a force touching positions and velocities
+/// streams through exactly those bytes and a parallel loop splits each column into
+/// contiguous chunks. All columns always have the same length; index `i` in one is the
+/// same spark in every other.
+///
+/// # Memory
+///
+/// [`SparkSet::BYTES_PER_SPARK`] = 41 bytes per live spark: id (`u64`, 8), position and
+/// velocity (two `Vec2`, 8 each), radius, temperature, lifetime and age (`f32`, 4 each)
+/// and the kind (`u8`, 1). A million sparks are 41 MB plus whatever capacity the
+/// columns hold in reserve. [`ForceSet`](crate::ForceSet) keeps another
+/// [`ForceSet::SCRATCH_BYTES_PER_SPARK`](crate::ForceSet::SCRATCH_BYTES_PER_SPARK) of
+/// per-step scratch per spark.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SparkSet {
+    pub(crate) id: Vec<u64>,
+    pub(crate) position: Vec<Vector>,
+    pub(crate) velocity: Vec<Vector>,
+    pub(crate) radius: Vec<Real>,
+    pub(crate) temperature: Vec<Real>,
+    pub(crate) eta: Vec<Real>,
+    pub(crate) age: Vec<Real>,
+    pub(crate) kind: Vec<SparkKind>,
+}
+
+impl SparkSet {
+    /// Bytes of column storage per live spark: the sum of the element sizes of all eight
+    /// columns (41: 8 + 2 x 8 + 4 x 4 + 1).
+    pub const BYTES_PER_SPARK: usize =
+        size_of::<u64>() + 2 * size_of::<Vector>() + 4 * size_of::<Real>() + size_of::<SparkKind>();
+
+    /// An empty set.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// An empty set with room for `n` sparks in every column.
+    #[must_use]
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            id: Vec::with_capacity(n),
+            position: Vec::with_capacity(n),
+            velocity: Vec::with_capacity(n),
+            radius: Vec::with_capacity(n),
+            temperature: Vec::with_capacity(n),
+            eta: Vec::with_capacity(n),
+            age: Vec::with_capacity(n),
+            kind: Vec::with_capacity(n),
+        }
+    }
+
+    /// Number of live sparks.
+    #[inline]
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+
+    /// Whether there are no sparks.
+    #[inline]
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+
+    /// Reserves room for `additional` more sparks in every column.
+    pub fn reserve(&mut self, additional: usize) {
+        self.id.reserve(additional);
+        self.position.reserve(additional);
+        self.velocity.reserve(additional);
+        self.radius.reserve(additional);
+        self.temperature.reserve(additional);
+        self.eta.reserve(additional);
+        self.age.reserve(additional);
+        self.kind.reserve(additional);
+    }
+
+    /// Appends a spark: temperature 0, age 0, [`SparkKind::NearFlame`].
+    pub fn push(&mut self, spark: NewSpark) {
+        self.id.push(spark.id);
+        self.position.push(spark.position);
+        self.velocity.push(spark.velocity);
+        self.radius.push(spark.radius);
+        self.temperature.push(0.0);
+        self.eta.push(spark.eta);
+        self.age.push(0.0);
+        self.kind.push(SparkKind::NearFlame);
+    }
+
+    /// Removes every spark (capacity is kept).
+    pub fn clear(&mut self) {
+        self.id.clear();
+        self.position.clear();
+        self.velocity.clear();
+        self.radius.clear();
+        self.temperature.clear();
+        self.eta.clear();
+        self.age.clear();
+        self.kind.clear();
+    }
+
+    /// Unique spark identifiers.
+    #[inline]
+    #[must_use]
+    pub fn ids(&self) -> &[u64] {
+        &self.id
+    }
+
+    /// Positions, domain units.
+    #[inline]
+    #[must_use]
+    pub fn positions(&self) -> &[Vector] {
+        &self.position
+    }
+
+    /// Velocities, domain units per second.
+    #[inline]
+    #[must_use]
+    pub fn velocities(&self) -> &[Vector] {
+        &self.velocity
+    }
+
+    /// Radii, domain units.
+    #[inline]
+    #[must_use]
+    pub fn radii(&self) -> &[Real] {
+        &self.radius
+    }
+
+    /// Normalised temperatures `T_i = clamp(T(x_i) / T_max, 0, 1)`, as gathered by the
+    /// last [`ForceSet::compute`](crate::ForceSet::compute) (0 for a spark pushed since).
+    #[inline]
+    #[must_use]
+    pub fn temperatures(&self) -> &[Real] {
+        &self.temperature
+    }
+
+    /// Lifetimes `eta` (eq. 11).
+    #[inline]
+    #[must_use]
+    pub fn etas(&self) -> &[Real] {
+        &self.eta
+    }
+
+    /// Ages, seconds.
+    #[inline]
+    #[must_use]
+    pub fn ages(&self) -> &[Real] {
+        &self.age
+    }
+
+    /// Near-flame or dispersed, per spark.
+    #[inline]
+    #[must_use]
+    pub fn kinds(&self) -> &[SparkKind] {
+        &self.kind
+    }
+
+    /// Every column at once: the ids read-only, all others mutably.
+    #[must_use]
+    pub fn columns_mut(&mut self) -> SparkColumnsMut<'_> {
+        SparkColumnsMut {
+            ids: &self.id,
+            position: &mut self.position,
+            velocity: &mut self.velocity,
+            radius: &mut self.radius,
+            temperature: &mut self.temperature,
+            eta: &mut self.eta,
+            age: &mut self.age,
+            kind: &mut self.kind,
+        }
+    }
+
+    /// Keeps spark `i` exactly where `keep[i]` is true and returns how many were removed.
+    ///
+    /// The survivors keep their relative order (a stable, in-place compaction): O(n), no
+    /// allocation.
+    ///
+    /// # Panics
+    ///
+    /// When `keep.len() != self.len()`.
+    pub fn retain_mask(&mut self, keep: &[bool]) -> usize {
+        let n = self.len();
+        assert_eq!(keep.len(), n, "retain_mask: mask length must equal the spark count");
+        compact(&mut self.id, keep);
+        compact(&mut self.position, keep);
+        compact(&mut self.velocity, keep);
+        compact(&mut self.radius, keep);
+        compact(&mut self.temperature, keep);
+        compact(&mut self.eta, keep);
+        compact(&mut self.age, keep);
+        compact(&mut self.kind, keep);
+        n - self.len()
+    }
+
+    /// Permutes every column: afterwards spark `k` is the spark that was at `order[k]`.
+    ///
+    /// Used to sort sparks by grid cell (for example by
+    /// [`NeighbourGrid::sorted_indices`](crate::NeighbourGrid::sorted_indices)) so that
+    /// neighbouring sparks are neighbours in memory. O(n); allocation-free once `scratch`
+    /// has held a set this large. Column capacities are unchanged.
+    ///
+    /// # Panics
+    ///
+    /// When `order` is not a permutation of `0..self.len()` (checked before any column is
+    /// touched, so a panic leaves the set as it was).
+    pub fn reorder(&mut self, order: &[u32], scratch: &mut ReorderScratch) {
+        let n = self.len();
+        assert_eq!(order.len(), n, "reorder: order length must equal the spark count");
+        let seen = &mut scratch.seen;
+        seen.clear();
+        seen.resize(n, false);
+        for &k in order {
+            let k = k as usize;
+            assert!(k < n && !seen[k], "reorder: order is not a permutation of 0..len");
+            seen[k] = true;
+        }
+        gather(&mut self.id, order, &mut scratch.u64s);
+        gather(&mut self.position, order, &mut scratch.vectors);
+        gather(&mut self.velocity, order, &mut scratch.vectors);
+        gather(&mut self.radius, order, &mut scratch.reals);
+        gather(&mut self.temperature, order, &mut scratch.reals);
+        gather(&mut self.eta, order, &mut scratch.reals);
+        gather(&mut self.age, order, &mut scratch.reals);
+        gather(&mut self.kind, order, &mut scratch.kinds);
+    }
+}
+
+/// Reusable buffers for [`SparkSet::reorder`], so that sorting every step allocates
+/// nothing once warm.
+#[derive(Debug, Clone, Default)]
+pub struct ReorderScratch {
+    u64s: Vec<u64>,
+    vectors: Vec<Vector>,
+    reals: Vec<Real>,
+    kinds: Vec<SparkKind>,
+    seen: Vec<bool>,
+}
+
+impl ReorderScratch {
+    /// Empty scratch; it grows to the largest set reordered with it.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// Stable in-place compaction of one column (`Vec::retain` visits each element exactly
+/// once, in order).
+fn compact<T>(col: &mut Vec<T>, keep: &[bool]) {
+    let mut flags = keep.iter();
+    col.retain(|_| flags.next().copied().unwrap_or(false));
+}
+
+/// `col[k] = old col[order[k]]`, through `buf`, copying back so `col` keeps its buffer.
+fn gather<T: Copy>(col: &mut [T], order: &[u32], buf: &mut Vec<T>) {
+    buf.clear();
+    buf.extend(order.iter().map(|&k| col[k as usize]));
+    col.copy_from_slice(buf);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spark(id: u64) -> NewSpark {
+        let f = id as Real;
+        NewSpark {
+            id,
+            position: Vector::new(f, -f),
+            velocity: Vector::new(2.0 * f, 1.0),
+            radius: f * 0.5,
+            eta: f + 0.25,
+        }
+    }
+
+    fn set(n: u64) -> SparkSet {
+        let mut s = SparkSet::new();
+        for id in 0..n {
+            s.push(spark(id));
+        }
+        let c = s.columns_mut();
+        for (i, (t, (a, k))) in
+            c.temperature.iter_mut().zip(c.age.iter_mut().zip(c.kind.iter_mut())).enumerate()
+        {
+            *t = i as Real * 0.01;
+            *a = i as Real * 3.0;
+            *k = if i.is_multiple_of(3) { SparkKind::Dispersed } else { SparkKind::NearFlame };
+        }
+        s
+    }
+
+    /// Every column of spark `i` is a function of its id: checks alignment.
+    fn assert_aligned(s: &SparkSet) {
+        for i in 0..s.len() {
+            let id = s.ids()[i];
+            let f = id as Real;
+            let orig = id as usize;
+            assert_eq!(s.positions()[i], Vector::new(f, -f));
+            assert_eq!(s.velocities()[i], Vector::new(2.0 * f, 1.0));
+            assert_eq!(s.radii()[i], f * 0.5);
+            assert_eq!(s.etas()[i], f + 0.25);
+            assert_eq!(s.temperatures()[i], orig as Real * 0.01);
+            assert_eq!(s.ages()[i], orig as Real * 3.0);
+            let kind = if orig.is_multiple_of(3) { SparkKind::Dispersed } else { SparkKind::NearFlame };
+            assert_eq!(s.kinds()[i], kind);
+        }
+    }
+
+    #[test]
+    fn bytes_per_spark_is_the_column_sum() {
+        assert_eq!(SparkSet::BYTES_PER_SPARK, 41);
+        assert_eq!(size_of::<SparkKind>(), 1);
+    }
+
+    #[test]
+    fn push_sets_defaults() {
+        let mut s = SparkSet::with_capacity(4);
+        assert!(s.is_empty());
+        s.push(spark(7));
+        assert_eq!(s.len(), 1);
+        assert_eq!(s.temperatures(), &[0.0]);
+        assert_eq!(s.ages(), &[0.0]);
+        assert_eq!(s.kinds(), &[SparkKind::NearFlame]);
+        assert_eq!(s.columns_mut().ids, &[7]);
+        s.clear();
+        assert!(s.is_empty());
+    }
+
+    #[test]
+    fn retain_mask_is_stable_and_aligned() {
+        let mut s = set(50);
+        let keep: Vec<bool> = (0..50).map(|i| i % 4 != 1 && i != 49).collect();
+        let removed = s.retain_mask(&keep);
+        assert_eq!(removed, keep.iter().filter(|k| !**k).count());
+        let expect: Vec<u64> = (0..50).filter(|&i| keep[i as usize]).collect();
+        assert_eq!(s.ids(), &expect[..]);
+        assert_aligned(&s);
+    }
+
+    #[test]
+    fn retain_mask_does_not_reallocate() {
+        let mut s = set(100);
+        let p = s.positions().as_ptr();
+        let keep = vec![false; 100];
+        assert_eq!(s.retain_mask(&keep), 100);
+        assert!(s.is_empty());
+        assert_eq!(s.positions().as_ptr(), p);
+    }
+
+    #[test]
+    fn reorder_keeps_columns_aligned() {
+        let mut s = set(37);
+        let order: Vec<u32> = (0..37u32).map(|k| (k * 11) % 37).collect();
+        let mut scratch = ReorderScratch::new();
+        s.reorder(&order, &mut scratch);
+        let ids: Vec<u64> = order.iter().map(|&k| u64::from(k)).collect();
+        assert_eq!(s.ids(), &ids[..]);
+        assert_aligned(&s);
+        // A warm scratch does not grow.
+        let caps = (scratch.reals.capacity(), scratch.vectors.capacity());
+        let pos = s.positions().as_ptr();
+        s.reorder(&order, &mut scratch);
+        assert_eq!(caps, (scratch.reals.capacity(), scratch.vectors.capacity()));
+        assert_eq!(pos, s.positions().as_ptr());
+        assert_aligned(&s);
+    }
+
+    #[test]
+    #[should_panic(expected = "not a permutation")]
+    fn reorder_rejects_duplicates() {
+        let mut s = set(3);
+        s.reorder(&[0, 0, 2], &mut ReorderScratch::new());
+    }
+}

@@ -1,0 +1,600 @@
+//! The simulation step: flame, emission, forces, chaos, integration, culling.
+
+use std::time::{Duration, Instant};
+
+use ff_chaos::{ChaosError, ChaosSparks, ChaoticAdvection};
+use ff_emit::{EmitError, EmitStats, Emitter, Spawn};
+use ff_fluid::{FluidError, FluidSim, StepStats};
+use ff_forces::{
+    Airflow, Buoyancy, Drag, FluidView, ForceSet, Lift, MassModel, NewSpark, SparkForce, SparkKind, SparkSet,
+    SparkVorticity, VaryingBuoyancy,
+};
+use ff_grid::{Real, Vector};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::{REVERSAL_DEADBAND, RunMetrics, SpreadBins, StepMetrics};
+use crate::scene::{Method, Scene, SceneProblem};
+
+/// One chunk of the integration pass: its index, its partial sums (reversals, rise) and
+/// its slices of position, velocity and age.
+type IntegrateChunk<'a> =
+    (usize, ((&'a mut (u64, f64), &'a mut [Vector]), (&'a mut [Vector], &'a mut [Real])));
+
+/// Sparks per parallel task in the integration pass (fixed, so per-chunk partial sums are
+/// added in the same order at any thread count).
+const CHUNK: usize = 4096;
+
+/// Errors of building a [`Simulation`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// The scene has problems; every one is listed.
+    #[error("invalid scene: {}", list(.0))]
+    InvalidScene(Vec<SceneProblem>),
+    /// The flame could not be built.
+    #[error(transparent)]
+    Fluid(#[from] FluidError),
+    /// The emitter could not be built.
+    #[error(transparent)]
+    Emit(#[from] EmitError),
+    /// The chaos solver could not be built.
+    #[error(transparent)]
+    Chaos(#[from] ChaosError),
+}
+
+fn list(p: &[SceneProblem]) -> String {
+    p.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
+}
+
+/// The simulation blew up: a field stopped being finite.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("simulation diverged at step {step}: the {field} field is no longer finite")]
+pub struct Diverged {
+    /// The step (0-based) that produced the non-finite value.
+    pub step: u64,
+    /// Which field: `velocity` or `temperature`.
+    pub field: &'static str,
+}
+
+/// Sparks removed in one step, by reason.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Removed {
+    /// Position outside the domain.
+    pub left_domain: u64,
+    /// Older than `sparks.max_age`.
+    pub too_old: u64,
+    /// Cooler than `sparks.glow_threshold`.
+    pub cooled: u64,
+    /// A non-finite position, velocity or state (never drawn, never exported).
+    pub non_finite: u64,
+}
+
+impl Removed {
+    /// All removals.
+    #[must_use]
+    pub fn total(&self) -> u64 {
+        self.left_domain + self.too_old + self.cooled + self.non_finite
+    }
+
+    fn add(&mut self, o: &Removed) {
+        self.left_domain += o.left_domain;
+        self.too_old += o.too_old;
+        self.cooled += o.cooled;
+        self.non_finite += o.non_finite;
+    }
+}
+
+/// Wall-clock seconds per phase of one step (not part of any deterministic output).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    /// The flame step.
+    pub fluid: f64,
+    /// Emission.
+    pub emission: f64,
+    /// The gather of the flame at the sparks.
+    pub gather: f64,
+    /// The shared neighbour search.
+    pub neighbours: f64,
+    /// All forces' `update_state` and `add_accelerations`.
+    pub forces: f64,
+    /// Chaotic advection.
+    pub chaos: f64,
+    /// Velocity and position integration.
+    pub integrate: f64,
+    /// Culling and metrics.
+    pub cull: f64,
+}
+
+impl PhaseTimes {
+    /// Sum of the phases.
+    #[must_use]
+    pub fn total(&self) -> f64 {
+        self.fluid
+            + self.emission
+            + self.gather
+            + self.neighbours
+            + self.forces
+            + self.chaos
+            + self.integrate
+            + self.cull
+    }
+
+    /// Adds another step's times.
+    pub fn accumulate(&mut self, o: &PhaseTimes) {
+        self.fluid += o.fluid;
+        self.emission += o.emission;
+        self.gather += o.gather;
+        self.neighbours += o.neighbours;
+        self.forces += o.forces;
+        self.chaos += o.chaos;
+        self.integrate += o.integrate;
+        self.cull += o.cull;
+    }
+}
+
+/// What one [`Simulation::step`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepReport {
+    /// The step index (0-based).
+    pub step: u64,
+    /// Simulated time after the step, seconds.
+    pub time: f64,
+    /// The flame step's statistics.
+    pub fluid: StepStats,
+    /// Emission statistics.
+    pub emission: EmitStats,
+    /// Live sparks after the step.
+    pub live: usize,
+    /// Sparks removed this step, by reason.
+    pub removed: Removed,
+    /// Paper-claim metrics of this step.
+    pub metrics: StepMetrics,
+    /// Wall-clock time per phase.
+    pub times: PhaseTimes,
+}
+
+/// Builds a [`Simulation`]: the scene's preset forces plus any user forces.
+pub struct SimulationBuilder {
+    scene: Scene,
+    extra: Vec<Box<dyn SparkForce>>,
+    emission: bool,
+}
+
+impl SimulationBuilder {
+    /// Adds a user force after the preset's forces.
+    #[must_use]
+    pub fn force(mut self, force: impl SparkForce + 'static) -> Self {
+        self.extra.push(Box::new(force));
+        self
+    }
+
+    /// Adds a boxed user force.
+    #[must_use]
+    pub fn boxed_force(mut self, force: Box<dyn SparkForce>) -> Self {
+        self.extra.push(force);
+        self
+    }
+
+    /// Turns emission on (default) or off (for sparks placed by hand with
+    /// [`Simulation::spawn`]).
+    #[must_use]
+    pub fn emission(mut self, on: bool) -> Self {
+        self.emission = on;
+        self
+    }
+
+    /// Validates the scene and builds the simulation.
+    pub fn build(self) -> Result<Simulation, SimError> {
+        let scene = self.scene;
+        scene.validate().map_err(SimError::InvalidScene)?;
+        let fluid = FluidSim::new(scene.fluid.clone())?;
+        let emitter = Emitter::new(*fluid.shape(), scene.emission)?;
+        let mut forces = preset_forces(&scene);
+        for f in self.extra {
+            forces.push(f);
+        }
+        if scene.sparks.mass_density > 0.0 {
+            forces.set_mass_model(MassModel::Physical { density: scene.sparks.mass_density });
+        }
+        let chaos = match scene.method {
+            Method::Paper => Some(ChaoticAdvection::new(scene.chaos, scene.seed)?),
+            Method::Kim2017 => None,
+        };
+        Ok(Simulation {
+            fluid,
+            emitter,
+            forces,
+            chaos,
+            sparks: SparkSet::new(),
+            emission: self.emission,
+            spawns: Vec::new(),
+            keep: Vec::new(),
+            dispersed: Vec::new(),
+            v_old: Vec::new(),
+            partials: Vec::new(),
+            bins: SpreadBins::default(),
+            step: 0,
+            removed_total: Removed::default(),
+            emitted_total: 0,
+            run_metrics: RunMetrics::default(),
+            scene,
+        })
+    }
+}
+
+/// The force list of a scene's method (MODEL.md, "Two methods, one engine").
+#[must_use]
+pub fn preset_forces(scene: &Scene) -> ForceSet {
+    let f = &scene.forces;
+    let set = ForceSet::new().with(Airflow { ..f.airflow }).with(Drag { ..f.drag }).with(Lift { ..f.lift });
+    match scene.method {
+        Method::Paper => {
+            set.with(VaryingBuoyancy { ..f.varying_buoyancy }).with(SparkVorticity { ..f.vorticity })
+        }
+        Method::Kim2017 => set.with(Buoyancy { ..f.buoyancy }),
+    }
+}
+
+/// Flame, emitter, forces and chaos composed into one step (MODEL.md's order):
+///
+/// 1. the flame advances one `dt` (Stable Fluids);
+/// 2. the emitter spawns sparks where eq. 9 holds (bounded by its probability, budget
+///    and cap);
+/// 3. every force adds its acceleration (one batch call per force) and `v += dt a`;
+/// 4. under `paper`, the chaos term `s_i` (eq. 13) is computed from the updated `v` and
+///    added to it; a spark whose `|s_i|` exceeds its pre-chaos speed becomes *dispersed*
+///    (Fig. 4) and stays so;
+/// 5. the speed limit clamps `|v|`; explicit Euler `x += dt v`; age grows;
+/// 6. sparks that left the domain, grew too old, cooled below the glow threshold or hold
+///    a non-finite value are removed and counted by reason.
+pub struct Simulation {
+    scene: Scene,
+    fluid: FluidSim,
+    emitter: Emitter,
+    forces: ForceSet,
+    chaos: Option<ChaoticAdvection>,
+    sparks: SparkSet,
+    emission: bool,
+    spawns: Vec<Spawn>,
+    keep: Vec<bool>,
+    dispersed: Vec<bool>,
+    v_old: Vec<Vector>,
+    partials: Vec<(u64, f64)>,
+    bins: SpreadBins,
+    step: u64,
+    removed_total: Removed,
+    emitted_total: u64,
+    run_metrics: RunMetrics,
+}
+
+impl std::fmt::Debug for Simulation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Simulation")
+            .field("method", &self.scene.method)
+            .field("step", &self.step)
+            .field("live", &self.sparks.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Simulation {
+    /// A builder for `scene`.
+    #[must_use]
+    pub fn builder(scene: Scene) -> SimulationBuilder {
+        SimulationBuilder { scene, extra: Vec::new(), emission: true }
+    }
+
+    /// A simulation of `scene` with its preset forces.
+    pub fn new(scene: Scene) -> Result<Self, SimError> {
+        Self::builder(scene).build()
+    }
+
+    /// The (validated) scene.
+    #[must_use]
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The flame.
+    #[must_use]
+    pub fn fluid(&self) -> &FluidSim {
+        &self.fluid
+    }
+
+    /// The live sparks.
+    #[must_use]
+    pub fn sparks(&self) -> &SparkSet {
+        &self.sparks
+    }
+
+    /// The forces, in the order they run.
+    #[must_use]
+    pub fn forces(&self) -> &ForceSet {
+        &self.forces
+    }
+
+    /// The emitter (its id counter and energy memory).
+    #[must_use]
+    pub fn emitter(&self) -> &Emitter {
+        &self.emitter
+    }
+
+    /// Steps taken.
+    #[must_use]
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// Sparks removed so far, by reason.
+    #[must_use]
+    pub fn removed_total(&self) -> Removed {
+        self.removed_total
+    }
+
+    /// Sparks emitted so far (not counting [`Simulation::spawn`]).
+    #[must_use]
+    pub fn emitted_total(&self) -> u64 {
+        self.emitted_total
+    }
+
+    /// The paper-claim metrics accumulated over the run.
+    #[must_use]
+    pub fn run_metrics(&self) -> &RunMetrics {
+        &self.run_metrics
+    }
+
+    /// Replaces the live sparks (e.g. a restored checkpoint, or a benchmark's fixed set),
+    /// returning the previous ones. Ids must be unique and below
+    /// [`Emitter::next_id`](ff_emit::Emitter::next_id) for new ids to stay unique.
+    pub fn replace_sparks(&mut self, sparks: SparkSet) -> SparkSet {
+        std::mem::replace(&mut self.sparks, sparks)
+    }
+
+    /// Places one spark by hand (e.g. the traced spark of Fig. 2); returns its id.
+    pub fn spawn(&mut self, position: Vector, velocity: Vector, radius: Real) -> u64 {
+        let id = self.emitter.allocate_id();
+        self.sparks.push(NewSpark { id, position, velocity, radius, eta: self.scene.emission.eta_init });
+        id
+    }
+
+    /// Advances one step of `fluid.dt`: the flame, then the sparks.
+    pub fn step(&mut self) -> Result<StepReport, Diverged> {
+        let step = self.step;
+        let t0 = Instant::now();
+        let fluid_stats = self.fluid.step();
+        let vel = self.fluid.velocity();
+        if !(fluid_stats.max_divergence.is_finite() && vel.max_abs().is_finite()) {
+            return Err(Diverged { step, field: "velocity" });
+        }
+        if !self.fluid.temperature().as_slice().iter().all(|t| t.is_finite()) {
+            return Err(Diverged { step, field: "temperature" });
+        }
+        let fluid_time = secs(t0.elapsed());
+        let mut report = self.advance_sparks();
+        report.fluid = fluid_stats;
+        report.times.fluid = fluid_time;
+        Ok(report)
+    }
+
+    /// Runs the spark phases of a step (emission, forces, chaos, integration, culling)
+    /// over the current flame without advancing it. [`Simulation::step`] is the flame's
+    /// step followed by this; on its own it serves frozen-flame studies and benchmarks.
+    pub fn advance_sparks(&mut self) -> StepReport {
+        let dt = self.scene.fluid.dt;
+        let step = self.step;
+        let mut times = PhaseTimes::default();
+        let vel = self.fluid.velocity();
+        let temp = self.fluid.temperature();
+
+        let t0 = Instant::now();
+        self.spawns.clear();
+        let emission = if self.emission {
+            self.emitter.emit(vel, temp, dt, step, self.scene.seed, self.sparks.len(), &mut self.spawns)
+        } else {
+            EmitStats::default()
+        };
+        for s in &self.spawns {
+            self.sparks.push(NewSpark {
+                id: s.id,
+                position: s.position,
+                velocity: s.velocity,
+                radius: s.radius,
+                eta: s.eta,
+            });
+        }
+        self.emitted_total += emission.emitted as u64;
+        times.emission = secs(t0.elapsed());
+
+        let fluid_view = FluidView { velocity: vel, temperature: temp, t_max: self.scene.sparks.t_max };
+        self.forces.compute(fluid_view, dt, step, &mut self.sparks);
+        let ft = self.forces.timings();
+        times.gather = secs(ft.gather);
+        times.neighbours = secs(ft.neighbours);
+        times.forces = secs(ft.total.saturating_sub(ft.gather + ft.neighbours));
+
+        let n = self.sparks.len();
+        let accel = self.forces.accelerations();
+        self.v_old.clear();
+        self.v_old.extend_from_slice(self.sparks.velocities());
+        let t0 = Instant::now();
+        {
+            let cols = self.sparks.columns_mut();
+            for_chunks(cols.velocity, |k, chunk| {
+                let a = &accel[k * CHUNK..k * CHUNK + chunk.len()];
+                for (v, a) in chunk.iter_mut().zip(a) {
+                    *v += dt * *a;
+                }
+            });
+        }
+        let integrate_a = t0.elapsed();
+
+        let t0 = Instant::now();
+        if let Some(chaos) = &self.chaos {
+            self.dispersed.clear();
+            self.dispersed.resize(n, false);
+            let cols = self.sparks.columns_mut();
+            chaos.apply(
+                step,
+                self.fluid.shape().nx(),
+                ChaosSparks {
+                    ids: cols.ids,
+                    temperature: cols.temperature,
+                    accel,
+                    velocity: cols.velocity,
+                    dispersed: &mut self.dispersed,
+                },
+            );
+            for (k, &d) in cols.kind.iter_mut().zip(&self.dispersed) {
+                if d {
+                    *k = SparkKind::Dispersed;
+                }
+            }
+        }
+        times.chaos = secs(t0.elapsed());
+
+        let t0 = Instant::now();
+        let limit = self.scene.sparks.speed_limit;
+        let cols = self.sparks.columns_mut();
+        let v_old = &self.v_old;
+        let n_chunks = n.div_ceil(CHUNK);
+        self.partials.clear();
+        self.partials.resize(n_chunks, (0, 0.0));
+        let body = |(k, ((partial, pos), (vel, age))): IntegrateChunk<'_>| {
+            let old = &v_old[k * CHUNK..k * CHUNK + pos.len()];
+            let (mut rev, mut rise) = (0u64, 0.0f64);
+            for (((p, v), a), o) in pos.iter_mut().zip(vel.iter_mut()).zip(age.iter_mut()).zip(old) {
+                let s = v.length();
+                if s > limit {
+                    *v *= limit / s;
+                }
+                let dy = dt * v.y;
+                *p += dt * *v;
+                *a += dt;
+                if o.x.abs() > REVERSAL_DEADBAND
+                    && v.x.abs() > REVERSAL_DEADBAND
+                    && (o.x > 0.0) != (v.x > 0.0)
+                {
+                    rev += 1;
+                }
+                if dy > 0.0 {
+                    rise += f64::from(dy);
+                }
+            }
+            *partial = (rev, rise);
+        };
+        if n >= 2 * CHUNK && rayon::current_num_threads() > 1 {
+            self.partials
+                .par_iter_mut()
+                .zip(cols.position.par_chunks_mut(CHUNK))
+                .zip(cols.velocity.par_chunks_mut(CHUNK).zip(cols.age.par_chunks_mut(CHUNK)))
+                .enumerate()
+                .for_each(body);
+        } else {
+            self.partials
+                .iter_mut()
+                .zip(cols.position.chunks_mut(CHUNK))
+                .zip(cols.velocity.chunks_mut(CHUNK).zip(cols.age.chunks_mut(CHUNK)))
+                .enumerate()
+                .for_each(body);
+        }
+        let (reversals, rise) = self.partials.iter().fold((0u64, 0.0f64), |(r, s), &(a, b)| (r + a, s + b));
+        times.integrate = secs(integrate_a + t0.elapsed());
+
+        let t0 = Instant::now();
+        let removed = self.cull();
+        let metrics = self.measure(reversals, rise);
+        times.cull = secs(t0.elapsed());
+
+        self.step += 1;
+        self.removed_total.add(&removed);
+        StepReport {
+            step,
+            time: self.fluid.time(),
+            fluid: StepStats::default(),
+            emission,
+            live: self.sparks.len(),
+            removed,
+            metrics,
+            times,
+        }
+    }
+
+    /// Removes dead sparks, counting why.
+    fn cull(&mut self) -> Removed {
+        let extent = self.fluid.shape().extent();
+        let (max_age, glow) = (self.scene.sparks.max_age, self.scene.sparks.glow_threshold);
+        let mut removed = Removed::default();
+        let s = &self.sparks;
+        self.keep.clear();
+        for i in 0..s.len() {
+            let (p, v) = (s.positions()[i], s.velocities()[i]);
+            let (t, eta, age, r) = (s.temperatures()[i], s.etas()[i], s.ages()[i], s.radii()[i]);
+            let finite = p.is_finite()
+                && v.is_finite()
+                && t.is_finite()
+                && eta.is_finite()
+                && age.is_finite()
+                && r.is_finite();
+            let keep = if !finite {
+                removed.non_finite += 1;
+                false
+            } else if p.x < 0.0 || p.y < 0.0 || p.x > extent.x || p.y > extent.y {
+                removed.left_domain += 1;
+                false
+            } else if age > max_age {
+                removed.too_old += 1;
+                false
+            } else if t < glow {
+                removed.cooled += 1;
+                false
+            } else {
+                true
+            };
+            self.keep.push(keep);
+        }
+        self.sparks.retain_mask(&self.keep);
+        removed
+    }
+
+    fn measure(&mut self, reversals: u64, rise: f64) -> StepMetrics {
+        let s = &self.sparks;
+        let n = s.len();
+        let cool = self.scene.sparks.cool_threshold;
+        let n_cool = s.temperatures().iter().filter(|&&t| t < cool).count();
+        let n_disp = s.kinds().iter().filter(|&&k| k == SparkKind::Dispersed).count();
+        let n_disp_cool = s
+            .kinds()
+            .iter()
+            .zip(s.temperatures())
+            .filter(|&(&k, &t)| k == SparkKind::Dispersed && t < cool)
+            .count();
+        let frac = |c: usize| if n > 0 { c as f64 / n as f64 } else { 0.0 };
+        let (spread, coverage) =
+            self.bins.spread(self.fluid.shape(), s.positions(), s.velocities().iter().map(|v| v.length()));
+        let m = StepMetrics {
+            cool_fraction: frac(n_cool),
+            speed_spread: spread.unwrap_or(0.0),
+            reversals,
+            rise,
+            dispersed_fraction: frac(n_disp),
+            dispersed_cool_fraction: frac(n_disp_cool),
+            coverage,
+        };
+        self.run_metrics.add(&m, n, spread.is_some());
+        m
+    }
+}
+
+fn secs(d: Duration) -> f64 {
+    d.as_secs_f64()
+}
+
+/// Calls `f(chunk_index, chunk)` over fixed chunks of `CHUNK` values, in parallel when
+/// large enough.
+fn for_chunks<T: Send>(data: &mut [T], f: impl Fn(usize, &mut [T]) + Sync + Send) {
+    if data.len() >= 2 * CHUNK && rayon::current_num_threads() > 1 {
+        data.par_chunks_mut(CHUNK).enumerate().for_each(|(k, c)| f(k, c));
+    } else {
+        data.chunks_mut(CHUNK).enumerate().for_each(|(k, c)| f(k, c));
+    }
+}
