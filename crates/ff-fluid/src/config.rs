@@ -154,7 +154,9 @@ pub struct FluidConfig {
     pub max_cfl: Real,
     /// Upper bound on substeps per step (a runaway velocity cannot stall the run).
     pub max_substeps: usize,
-    /// Seed of the inlet flicker.
+    /// Seed of the inlet flicker. Not read from or written to scene files: a scene's own
+    /// seed drives it, so that one seed fixes a whole run.
+    #[serde(skip)]
     pub seed: u64,
     /// Inlets.
     pub sources: Vec<Source>,

@@ -114,7 +114,8 @@ pub struct Scene {
     pub name: String,
     /// Spark method.
     pub method: Method,
-    /// Seed of every random choice (emission, chaos, inlet flicker).
+    /// Seed of every random choice: emission, chaos and the inlet flicker (the flame's
+    /// `fluid.seed` is set from it).
     pub seed: u64,
     /// Frames a run writes by default (one frame is one step of `fluid.dt`).
     pub frames: usize,

@@ -4,7 +4,7 @@ use std::time::{Duration, Instant};
 
 use ff_chaos::{ChaosError, ChaosSparks, ChaoticAdvection};
 use ff_emit::{EmitError, EmitStats, Emitter, Spawn};
-use ff_fluid::{FluidError, FluidSim, StepStats};
+use ff_fluid::{FluidConfig, FluidError, FluidSim, StepStats};
 use ff_forces::{
     Airflow, Buoyancy, Drag, FluidView, ForceSet, Lift, MassModel, NewSpark, SparkForce, SparkKind, SparkSet,
     SparkVorticity, VaryingBuoyancy,
@@ -187,7 +187,7 @@ impl SimulationBuilder {
     pub fn build(self) -> Result<Simulation, SimError> {
         let scene = self.scene;
         scene.validate().map_err(SimError::InvalidScene)?;
-        let fluid = FluidSim::new(scene.fluid.clone())?;
+        let fluid = FluidSim::new(FluidConfig { seed: scene.seed, ..scene.fluid.clone() })?;
         let emitter = Emitter::new(*fluid.shape(), scene.emission)?;
         let mut forces = preset_forces(&scene);
         for f in self.extra {

@@ -1,0 +1,58 @@
+//! Same scene and seed, same bits: across runs, thread counts, and against a committed
+//! golden hash.
+
+use ff_sim::{Method, Scene, Simulation};
+use fireflake_tests::{hash_state, in_pool};
+
+/// A scene large enough that every parallel path runs (192^2 = 36k cells > the fluid's
+/// 32k threshold; over 8192 sparks > the spark passes' threshold).
+fn scene(method: Method) -> Scene {
+    let mut s = Scene { method, seed: 7, ..Scene::default() };
+    s.fluid.nx = 192;
+    s.fluid.ny = 192;
+    s.emission.probability = 1.0;
+    s.emission.budget_per_step = 1500;
+    s.emission.max_live = 40_000;
+    s
+}
+
+fn run(method: Method, steps: usize) -> (u64, usize) {
+    let mut sim = Simulation::new(scene(method)).unwrap();
+    for _ in 0..steps {
+        sim.step().unwrap();
+    }
+    (hash_state(&sim), sim.sparks().len())
+}
+
+/// Committed hashes after 30 steps of [`scene`]. They change only when the numerics change
+/// on purpose: rerun with `FF_UPDATE_GOLDEN=1` to see the new values, then commit them.
+const GOLDEN: [(Method, u64); 2] =
+    [(Method::Paper, 0xc75e_55a7_202d_6cc5), (Method::Kim2017, 0x5828_ef8b_b902_e783)];
+
+#[test]
+fn bit_identical_across_runs_and_thread_counts_and_golden() {
+    for (method, golden) in GOLDEN {
+        let (one, n) = in_pool(1, || run(method, 30));
+        let (two, _) = in_pool(2, || run(method, 30));
+        let (again, _) = run(method, 30);
+        assert!(n > 8192, "{method}: only {n} sparks, the parallel spark path did not run");
+        assert_eq!(one, two, "{method}: 1 and 2 threads differ");
+        assert_eq!(one, again, "{method}: two runs differ");
+        if std::env::var_os("FF_UPDATE_GOLDEN").is_some() {
+            eprintln!("{method}: {one:#018x}");
+        } else {
+            assert_eq!(one, golden, "{method}: golden hash changed, new value {one:#018x}");
+        }
+    }
+}
+
+#[test]
+fn a_different_seed_changes_the_run() {
+    let mut a = Simulation::new(scene(Method::Paper)).unwrap();
+    let mut b = Simulation::new(Scene { seed: 8, ..scene(Method::Paper) }).unwrap();
+    for _ in 0..10 {
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    assert_ne!(hash_state(&a), hash_state(&b));
+}
