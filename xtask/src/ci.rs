@@ -4,8 +4,11 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
-/// Each step is a program and its arguments, plus extra environment variables.
-const STEPS: &[(&[&str], &[(&str, &str)])] = &[
+/// A program and its arguments, plus extra environment variables.
+type Step = (&'static [&'static str], &'static [(&'static str, &'static str)]);
+
+/// The steps, in order.
+const STEPS: &[Step] = &[
     (&["cargo", "fmt", "--all", "--", "--check"], &[]),
     (&["cargo", "clippy", "--workspace", "--all-targets", "--", "-D", "warnings"], &[]),
     (&["cargo", "test", "--workspace"], &[]),

@@ -1,16 +1,20 @@
 //! Project tasks, run as `cargo xtask <task>`. With no task, lists the tasks.
 
 mod ci;
+mod figures;
 
 use anyhow::{Result, bail};
 
-const TASKS: &[(&str, &str)] =
-    &[("ci", "run every check CI runs: fmt, clippy, tests, docs, benches compile")];
+const TASKS: &[(&str, &str)] = &[
+    ("ci", "run every check CI runs: fmt, clippy, tests, docs, benches compile"),
+    ("figures", "regenerate docs/figures/ (the paper's Figs. 2-5) from the built-in scenes"),
+];
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("ci") => ci::run(),
+        Some("figures") => figures::run(),
         None | Some("help" | "--help" | "-h") => {
             print_tasks();
             Ok(())

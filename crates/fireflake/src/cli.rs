@@ -1,0 +1,411 @@
+//! The command line: `run`, `compare`, `trace`, `scenes`, `validate`.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use ff_sim::Method;
+
+use crate::compare::{ComparePlan, compare};
+use crate::error::{CliError, CliResult};
+use crate::output::Policy;
+use crate::render::{ColorBy, RenderSettings};
+use crate::run::{RunPlan, run};
+use crate::scene_file;
+use crate::scenes::{self, BUILTINS};
+use crate::session::{self, Overrides, slug};
+use crate::trace::{TracePlan, run_trace};
+
+/// The exit codes, as `--help` shows them.
+pub const EXIT_CODES: &str = "\
+Exit codes:
+  0  success
+  2  usage error: unknown command or flag, bad flag value
+  3  invalid scene: TOML syntax, unknown key, wrong type, a value out of range
+  4  I/O error: scene file missing or unreadable, output folder refused or not writable
+  5  the simulation diverged (the frames before it are kept)";
+
+const ABOUT: &str = "Fire sparks over a simulated flame (Kim 2023, \"Chaotic Advection and Varying Buoyant \
+Flows for Dispersed Fire-Flake Simulations\").";
+
+const LONG_ABOUT: &str =
+    "Fire sparks over a simulated flame (Kim 2023, \"Chaotic Advection and Varying Buoyant \
+Flows for Dispersed Fire-Flake Simulations\").
+
+With no command, runs the paper's rising flame (256 x 256, dt 0.1, the `paper` method, 300 frames) into \
+out/rising-flame. One frame is one step of the scene's dt. A SCENE is a TOML file or the name of a \
+built-in scene (`fireflake scenes` lists them; `fireflake scenes --print NAME` prints one to start \
+from). Same scene and seed give the same frames and exports, at any --threads.";
+
+/// `fireflake`.
+#[derive(Debug, Parser)]
+#[command(name = "fireflake", version, about = ABOUT, long_about = LONG_ABOUT, after_help = EXIT_CODES)]
+pub struct Cli {
+    /// What to do (default: `run` with its defaults).
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    /// Worker threads for the simulation and rendering (default: one per core).
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=1024))]
+    pub threads: Option<u16>,
+    /// Print nothing but errors.
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a scene: frames, run.json, and optional particle and field exports.
+    #[command(after_help = RUN_HELP)]
+    Run(RunArgs),
+    /// The same flame and seed under `paper` and `kim2017`: side-by-side frames (paper
+    /// left, kim2017 right) and a metrics table.
+    #[command(after_help = COMPARE_HELP)]
+    Compare(CompareArgs),
+    /// Release one spark at the flame's base and follow it (the paper's Fig. 2).
+    #[command(after_help = TRACE_HELP)]
+    Trace(TraceArgs),
+    /// List the built-in scenes, or print one as TOML.
+    #[command(after_help = EXIT_CODES)]
+    Scenes(ScenesArgs),
+    /// Check scene files and name every problem.
+    #[command(after_help = EXIT_CODES)]
+    Validate(ValidateArgs),
+}
+
+const RUN_HELP: &str = "\
+Output (DIR, default out/SCENE-NAME):
+  run.json                        resolved scene, method, seed, version, per-frame stats, metrics
+  frames/frame_NNNNN.png          one per frame, from 00001
+  particles/frame_NNNNN.csv|.ply  with --export particles
+  fields/frame_NNNNN_{u,v,T}.npy  with --export fields
+  preview.gif                     with --gif
+  .fireflake-manifest             the files fireflake wrote here
+Files are written whole (temporary name, then rename). A folder holding anything is refused unless \
+--force, or unless it is the default folder and holds only an earlier run; --force replaces an earlier \
+run's files and never touches files fireflake did not write.
+
+Exit codes:
+  0 success, 2 usage, 3 invalid scene, 4 I/O, 5 simulation diverged";
+
+const COMPARE_HELP: &str = "\
+Output (DIR, default out/SCENE-NAME-compare):
+  frames/frame_NNNNN.png   paper on the left half, kim2017 on the right half, each labelled
+  metrics.md               the metrics table (also printed)
+  compare.json             scene, both methods' per-frame stats and run metrics
+
+Exit codes:
+  0 success, 2 usage, 3 invalid scene, 4 I/O, 5 simulation diverged";
+
+const TRACE_HELP: &str = "\
+Output (DIR, default out/SCENE-NAME-trace-METHOD):
+  trace.csv    step,x,y,vx,vy from the release on
+  trace.png    the path over the flame, axes in domain units
+  trace.json   release point, steps, why the trace ended, sideways reversals
+
+Exit codes:
+  0 success, 2 usage, 3 invalid scene, 4 I/O, 5 simulation diverged";
+
+/// Scene selection and overrides, shared by `run`, `compare` and `trace`.
+#[derive(Debug, Clone, Args)]
+#[command(next_help_heading = "Scene")]
+pub struct SceneArgs {
+    /// A scene TOML file or a built-in scene's name [default: rising-flame].
+    #[arg(value_name = "SCENE")]
+    pub scene: Option<String>,
+    /// Seed of every random choice: emission, chaos, inlet flicker [default: the scene's].
+    #[arg(long, value_name = "S")]
+    pub seed: Option<u64>,
+    /// Grid cells across (the height keeps the scene's aspect ratio); for quick looks.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(8..=2048))]
+    pub size: Option<u16>,
+}
+
+/// Output folder options.
+#[derive(Debug, Clone, Args)]
+#[command(next_help_heading = "Output")]
+pub struct OutArgs {
+    /// Output folder.
+    #[arg(long, short, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Write into a folder that holds other files (they are kept as they are) or an
+    /// earlier run (its files are replaced).
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// Frame options.
+#[derive(Debug, Clone, Args)]
+#[command(next_help_heading = "Frames")]
+pub struct RenderArgs {
+    /// Spark colours: glow (by temperature), kind (dispersed pink, near-flame blue), speed
+    /// (blue slow to red fast).
+    #[arg(long, value_enum, default_value_t = ColorBy::Glow, value_name = "MODE")]
+    pub color_by: ColorBy,
+    /// Pixels per grid cell.
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=8))]
+    pub scale: u32,
+    /// Motion-blur streak as a fraction of one step's motion (0 = points).
+    #[arg(long, default_value_t = 0.5, value_name = "F", value_parser = unit_interval)]
+    pub shutter: f32,
+    /// Speed drawn fully red under --color-by speed, domain units per second.
+    #[arg(long, default_value_t = 0.6, value_name = "V", value_parser = positive)]
+    pub speed_max: f32,
+}
+
+impl RenderArgs {
+    fn settings(&self) -> RenderSettings {
+        RenderSettings {
+            scale: self.scale,
+            color_by: self.color_by,
+            shutter: self.shutter,
+            speed_max: self.speed_max,
+            ..RenderSettings::default()
+        }
+    }
+}
+
+fn unit_interval(s: &str) -> Result<f32, String> {
+    let v: f32 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if (0.0..=1.0).contains(&v) { Ok(v) } else { Err(format!("must be in [0, 1], got {s}")) }
+}
+
+fn positive(s: &str) -> Result<f32, String> {
+    let v: f32 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(format!("must be a positive number, got {s}")) }
+}
+
+/// What `--export` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Export {
+    /// particles/frame_NNNNN.csv and .ply.
+    Particles,
+    /// fields/frame_NNNNN_{u,v,T}.npy.
+    Fields,
+}
+
+/// `fireflake run`.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Spark method [default: the scene's].
+    #[arg(long, value_parser = parse_method, value_name = "M")]
+    method: Option<Method>,
+    /// Frames to write [default: the scene's `frames`, 300 for the built-ins].
+    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    frames: Option<u64>,
+    #[command(flatten)]
+    out: OutArgs,
+    #[command(flatten)]
+    render: RenderArgs,
+    /// Also write these, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', value_name = "WHAT", help_heading = "Output")]
+    export: Vec<Export>,
+    /// Draw no frames (statistics and exports only).
+    #[arg(long)]
+    no_render: bool,
+    /// Also write preview.gif (every few frames, at most 256 pixels across).
+    #[arg(long, conflicts_with = "no_render")]
+    gif: bool,
+}
+
+/// `fireflake compare`.
+#[derive(Debug, Clone, Args)]
+pub struct CompareArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Frames to write [default: the scene's `frames`].
+    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    frames: Option<u64>,
+    #[command(flatten)]
+    out: OutArgs,
+    #[command(flatten)]
+    render: RenderArgs,
+    /// Draw no frames (metrics only).
+    #[arg(long)]
+    no_render: bool,
+}
+
+/// `fireflake trace`.
+#[derive(Debug, Clone, Args)]
+pub struct TraceArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Spark method [default: the scene's].
+    #[arg(long, value_parser = parse_method, value_name = "M")]
+    method: Option<Method>,
+    /// Most steps to follow the spark.
+    #[arg(long, help_heading = "Trace", default_value_t = 200, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    steps: u64,
+    /// Steps of flame before the release, so there is buoyant gas to rise in.
+    #[arg(long, help_heading = "Trace", default_value_t = 40, value_name = "N", value_parser = clap::value_parser!(u64).range(0..=100_000))]
+    warmup: u64,
+    #[command(flatten)]
+    out: OutArgs,
+}
+
+/// `fireflake scenes`.
+#[derive(Debug, Clone, Args)]
+pub struct ScenesArgs {
+    /// Print this built-in scene as TOML.
+    #[arg(long, value_name = "NAME", value_parser = clap::builder::PossibleValuesParser::new(BUILTINS.iter().map(|b| b.name)))]
+    print: Option<String>,
+}
+
+/// `fireflake validate`.
+#[derive(Debug, Clone, Args)]
+pub struct ValidateArgs {
+    /// Scene files (or built-in names) to check.
+    #[arg(required = true, value_name = "SCENE")]
+    scenes: Vec<String>,
+}
+
+fn parse_method(s: &str) -> Result<Method, String> {
+    s.parse()
+}
+
+fn policy(out: &OutArgs) -> Policy {
+    if out.force {
+        Policy::Force
+    } else if out.out.is_none() {
+        Policy::ReplaceEarlierRun
+    } else {
+        Policy::EmptyOnly
+    }
+}
+
+fn overrides(s: &SceneArgs, method: Option<Method>, frames: Option<u64>) -> Overrides {
+    Overrides { method, seed: s.seed, frames: frames.map(|f| f as usize), size: s.size.map(usize::from) }
+}
+
+/// Runs a parsed command line.
+pub fn execute(cli: Cli) -> CliResult<()> {
+    if let Some(n) = cli.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(usize::from(n))
+            .build_global()
+            .map_err(|e| CliError::usage(format!("cannot start {n} threads: {e}")))?;
+    }
+    let quiet = cli.quiet;
+    let Some(command) = cli.command else {
+        return Err(CliError::usage("no command"));
+    };
+    match command {
+        Command::Run(a) => {
+            let scene =
+                session::load_valid(a.scene.scene.as_deref(), &overrides(&a.scene, a.method, a.frames))?;
+            let out = a.out.out.clone().unwrap_or_else(|| PathBuf::from("out").join(slug(&scene.doc.name)));
+            let plan = RunPlan {
+                frames: scene.doc.frames,
+                scene,
+                out,
+                policy: policy(&a.out),
+                render: (!a.no_render).then(|| a.render.settings()),
+                particles: a.export.contains(&Export::Particles),
+                fields: a.export.contains(&Export::Fields),
+                gif: a.gif,
+                quiet,
+            };
+            run(&plan)
+        }
+        Command::Compare(a) => {
+            let scene = session::load_valid(a.scene.scene.as_deref(), &overrides(&a.scene, None, a.frames))?;
+            let out =
+                a.out.out.clone().unwrap_or_else(|| {
+                    PathBuf::from("out").join(format!("{}-compare", slug(&scene.doc.name)))
+                });
+            let plan = ComparePlan {
+                frames: scene.doc.frames,
+                scene,
+                out,
+                policy: policy(&a.out),
+                render: (!a.no_render).then(|| a.render.settings()),
+                quiet,
+            };
+            compare(&plan)
+        }
+        Command::Trace(a) => {
+            let scene = session::load_valid(a.scene.scene.as_deref(), &overrides(&a.scene, a.method, None))?;
+            let out = a.out.out.clone().unwrap_or_else(|| {
+                PathBuf::from("out").join(format!("{}-trace-{}", slug(&scene.doc.name), scene.doc.method))
+            });
+            let plan = TracePlan {
+                scene,
+                out,
+                policy: policy(&a.out),
+                steps: a.steps as usize,
+                warmup: a.warmup as usize,
+                quiet,
+            };
+            run_trace(&plan)
+        }
+        Command::Scenes(a) => {
+            match a.print {
+                Some(name) => {
+                    let doc = scenes::builtin(&name)
+                        .ok_or_else(|| CliError::usage(format!("no built-in scene `{name}`")))?;
+                    print!("{}", doc.to_toml());
+                }
+                None => {
+                    if !quiet {
+                        println!(
+                            "Built-in scenes (use the name as SCENE, or `fireflake scenes --print NAME`):"
+                        );
+                    }
+                    for b in BUILTINS {
+                        let d = (b.build)();
+                        println!("  {:<20} {} x {}  {}", b.name, d.fluid.nx, d.fluid.ny, b.about);
+                    }
+                }
+            }
+            Ok(())
+        }
+        Command::Validate(a) => validate(&a.scenes, quiet),
+    }
+}
+
+fn validate(args: &[String], quiet: bool) -> CliResult<()> {
+    let mut worst: Option<CliError> = None;
+    for arg in args {
+        let result = scene_file::load(Some(arg)).and_then(|loaded| {
+            let problems = scene_file::problems(&loaded.doc, loaded.text.as_deref());
+            if problems.is_empty() {
+                Ok(loaded)
+            } else {
+                Err(scene_file::scene_error(&session::source_label(&loaded.source), &problems))
+            }
+        });
+        match result {
+            Ok(l) => {
+                if !quiet {
+                    let d = &l.doc;
+                    println!(
+                        "{arg}: ok ({}: {} x {} cells, dt {}, {}, {} source{}, {} frames{})",
+                        d.name,
+                        d.fluid.nx,
+                        d.fluid.ny,
+                        d.fluid.dt,
+                        d.method,
+                        d.fluid.sources.len(),
+                        if d.fluid.sources.len() == 1 { "" } else { "s" },
+                        d.frames,
+                        if scene_file::wind_of(d).is_some() { ", wind" } else { "" }
+                    );
+                }
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                if worst.as_ref().is_none_or(|w| w.kind.exit_code() < e.kind.exit_code()) {
+                    worst = Some(e);
+                }
+            }
+        }
+    }
+    match worst {
+        Some(mut e) => {
+            e.message.clear();
+            Err(e)
+        }
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,134 @@
+//! Particle and field exports: CSV and binary PLY per frame, `.npy` fields.
+
+use std::fmt::Write as _;
+
+use ff_forces::{SparkKind, SparkSet};
+use ff_grid::Field;
+
+/// The CSV header row.
+pub const CSV_HEADER: &str = "id,x,y,vx,vy,temperature,eta,radius,age,kind";
+
+/// The `kind` column's spelling.
+#[must_use]
+pub fn kind_name(k: SparkKind) -> &'static str {
+    match k {
+        SparkKind::NearFlame => "near",
+        SparkKind::Dispersed => "dispersed",
+    }
+}
+
+/// The sparks as CSV: [`CSV_HEADER`], then one row per spark in store order. Numbers
+/// use Rust's shortest round-trip formatting, so the same sparks give the same bytes and
+/// every value parses back to the same `f32`.
+#[must_use]
+pub fn sparks_csv(s: &SparkSet) -> String {
+    let mut out = String::with_capacity(64 + s.len() * 96);
+    out.push_str(CSV_HEADER);
+    out.push('\n');
+    for i in 0..s.len() {
+        let (p, v) = (s.positions()[i], s.velocities()[i]);
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{}",
+            s.ids()[i],
+            p.x,
+            p.y,
+            v.x,
+            v.y,
+            s.temperatures()[i],
+            s.etas()[i],
+            s.radii()[i],
+            s.ages()[i],
+            kind_name(s.kinds()[i])
+        );
+    }
+    out
+}
+
+/// The sparks as a binary little-endian PLY point cloud (Houdini, Blender): `float x y z`
+/// (z = 0), `vx vy temperature eta radius age`, `uint id` (ids beyond `u32::MAX`, which a
+/// run does not reach, are stored as `u32::MAX`) and `uchar kind` (0 near-flame,
+/// 1 dispersed).
+#[must_use]
+pub fn sparks_ply(s: &SparkSet, comment: &str) -> Vec<u8> {
+    let n = s.len();
+    let mut header = String::from("ply\nformat binary_little_endian 1.0\n");
+    for line in comment.lines() {
+        let _ = writeln!(header, "comment {line}");
+    }
+    header.push_str("comment kind: 0 = near-flame, 1 = dispersed\n");
+    let _ = writeln!(header, "element vertex {n}");
+    for name in ["x", "y", "z", "vx", "vy", "temperature", "eta", "radius", "age"] {
+        let _ = writeln!(header, "property float {name}");
+    }
+    header.push_str("property uint id\nproperty uchar kind\nend_header\n");
+    let mut out = Vec::with_capacity(header.len() + n * 41);
+    out.extend_from_slice(header.as_bytes());
+    for i in 0..n {
+        let (p, v) = (s.positions()[i], s.velocities()[i]);
+        for x in [p.x, p.y, 0.0, v.x, v.y, s.temperatures()[i], s.etas()[i], s.radii()[i], s.ages()[i]] {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+        let id = u32::try_from(s.ids()[i]).unwrap_or(u32::MAX);
+        out.extend_from_slice(&id.to_le_bytes());
+        out.push(s.kinds()[i] as u8);
+    }
+    out
+}
+
+/// A field as `.npy` bytes (ff-grid's layout: `(height, width)` `float32`, row 0 at the
+/// bottom).
+#[must_use]
+pub fn field_npy(f: &Field) -> Vec<u8> {
+    let mut out = Vec::with_capacity(128 + f.as_slice().len() * 4);
+    ff_grid::npy::write_npy(&mut out, f).expect("writing into memory does not fail");
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use ff_forces::NewSpark;
+    use ff_grid::Vector;
+
+    use super::*;
+
+    fn sparks() -> SparkSet {
+        let mut s = SparkSet::new();
+        for id in [3, 9] {
+            let f = id as f32;
+            s.push(NewSpark {
+                id,
+                position: Vector::new(0.1 * f, 0.3),
+                velocity: Vector::new(-0.5, 1.0 / 3.0),
+                radius: 0.004,
+                eta: 1.0,
+            });
+        }
+        s
+    }
+
+    #[test]
+    fn csv_rows_round_trip_every_float() {
+        let s = sparks();
+        let csv = sparks_csv(&s);
+        let rows: Vec<&str> = csv.lines().collect();
+        assert_eq!(rows[0], CSV_HEADER);
+        assert_eq!(rows.len(), 3);
+        let c: Vec<&str> = rows[2].split(',').collect();
+        assert_eq!(c[0], "9");
+        assert_eq!(c[1].parse::<f32>().unwrap(), s.positions()[1].x);
+        assert_eq!(c[4].parse::<f32>().unwrap(), 1.0 / 3.0);
+        assert_eq!(c[9], "near");
+    }
+
+    #[test]
+    fn ply_is_binary_little_endian_with_one_vertex_per_spark() {
+        let ply = sparks_ply(&sparks(), "test");
+        let end = ply.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+        let header = std::str::from_utf8(&ply[..end]).unwrap();
+        assert!(header.starts_with("ply\nformat binary_little_endian 1.0\ncomment test\n"));
+        assert!(header.contains("element vertex 2\n"));
+        assert_eq!(ply.len() - end, 2 * 41);
+        assert_eq!(f32::from_le_bytes(ply[end..end + 4].try_into().unwrap()), 0.3);
+    }
+}

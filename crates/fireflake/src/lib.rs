@@ -1,0 +1,53 @@
+//! The `fireflake` command-line tool, as a library: scenes, runs, frames, exports.
+//!
+//! The binary is a thin shell over [`cli::execute`]. The modules here are what it is made
+//! of and what the project's figure task and tests drive directly: scene files
+//! ([`scene_file`]), the built-in scenes ([`scenes`]), the output folder rules
+//! ([`output`]), frame rendering ([`render`]), particle and field exports ([`export`]),
+//! and the `run`, `compare` and `trace` commands.
+//!
+//! # Design
+//!
+//! The simulation (`ff-sim`) knows nothing of files; everything that touches the disk
+//! lives here. Outputs are deterministic where they describe the simulation (frames,
+//! CSV, PLY, `.npy`: same scene and seed, same bytes, at any thread count) and carry
+//! timings only in `run.json`. A file is written whole or not at all, and a file this
+//! tool did not write is never overwritten or removed ([`output`]).
+//!
+//! What is deliberately absent: a scripting layer or plugin loading. A custom force
+//! joins through `ff_sim::SimulationBuilder::force` in Rust, as the `[wind]` table's
+//! [`wind::Wind`] does.
+//!
+//! # Example
+//!
+//! ```
+//! use fireflake::scene_file::{SceneDoc, parse};
+//!
+//! let doc = parse("version = 1\n[fluid]\nnx = 64\nny = 64\n").unwrap();
+//! assert_eq!(doc.fluid.nx, 64);
+//! // A missing key takes the paper's value.
+//! assert_eq!(doc.fluid.dt, SceneDoc::default().fluid.dt);
+//! // Unknown keys are errors that name the field, line and column.
+//! let err = parse("version = 1\n[fluid]\ndtt = 0.1\n").unwrap_err();
+//! assert_eq!(err[0].field, "fluid.dtt");
+//! assert_eq!(err[0].at, Some((3, 1)));
+//! ```
+
+pub mod cli;
+pub mod compare;
+pub mod error;
+pub mod export;
+pub mod figure;
+pub mod font;
+pub mod output;
+pub mod plot;
+mod preview;
+pub mod render;
+pub mod run;
+pub mod scene_file;
+pub mod scenes;
+mod session;
+pub mod trace;
+pub mod wind;
+
+pub use session::{FrameStats, FrameTimes, Overrides, Totals, VERSION};

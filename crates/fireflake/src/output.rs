@@ -1,0 +1,317 @@
+//! The output folder: files written whole or not at all, nothing foreign touched.
+//!
+//! Every file goes to a temporary name beside its destination (`.NAME.fireflake-tmp`)
+//! and is renamed into place once complete, so a reader never sees half a file. The
+//! folder's `.fireflake-manifest` lists the files fireflake wrote there; a file not
+//! listed is *foreign* and is never overwritten or removed. A folder holding anything is
+//! refused unless `--force` (or, for the default folder, when all it holds is an earlier
+//! run); with `--force` an earlier run's files are replaced (rewritten, or removed when
+//! the new run does not write them) and foreign files stay as they were.
+
+use std::collections::BTreeSet;
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::error::{CliError, CliResult};
+
+/// The manifest's file name, in the output folder.
+pub const MANIFEST: &str = ".fireflake-manifest";
+const MANIFEST_HEADER: &str = "# fireflake output manifest 1: the files fireflake wrote in this folder";
+const TMP_SUFFIX: &str = ".fireflake-tmp";
+/// Folder scans stop at this depth (deeper entries are foreign by definition).
+const MAX_DEPTH: usize = 6;
+
+/// How a folder that already holds an earlier run is treated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Policy {
+    /// Only an empty or missing folder is accepted.
+    EmptyOnly,
+    /// An earlier run's files are replaced; foreign files are kept (`--force`).
+    Force,
+    /// The default folder: an earlier run is replaced, foreign files are refused.
+    ReplaceEarlierRun,
+}
+
+/// An output folder being written.
+#[derive(Debug)]
+pub struct OutDir {
+    root: PathBuf,
+    planned: BTreeSet<String>,
+    written: Vec<String>,
+    bytes: u64,
+    replaced: usize,
+    kept_foreign: usize,
+}
+
+/// What an existing folder holds.
+struct Scan {
+    ours: Vec<String>,
+    foreign: Vec<String>,
+}
+
+impl OutDir {
+    /// Checks and prepares `root` for a run that will write the files `planned`
+    /// (relative paths with `/`): creates it if missing, refuses it per `policy`,
+    /// refuses any planned path a foreign file occupies, removes the files of an
+    /// earlier run that this one will not rewrite, and records the plan in the
+    /// manifest.
+    pub fn prepare(
+        root: &Path,
+        planned: impl IntoIterator<Item = String>,
+        policy: Policy,
+    ) -> CliResult<Self> {
+        let planned: BTreeSet<String> = planned.into_iter().collect();
+        let shown = root.display();
+        match fs::symlink_metadata(root) {
+            Ok(m) if m.is_dir() => {}
+            Ok(_) => {
+                return Err(CliError::io(format!(
+                    "output folder `{shown}` exists and is not a folder; choose another --out"
+                )));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                fs::create_dir_all(root)
+                    .map_err(|e| CliError::io_at("cannot create output folder", root, &e))?;
+            }
+            Err(e) => return Err(CliError::io_at("cannot use output folder", root, &e)),
+        }
+        let scan = scan(root)?;
+        let earlier: Vec<&String> = scan.ours.iter().filter(|f| f.as_str() != MANIFEST).collect();
+        if !scan.foreign.is_empty() && policy != Policy::Force {
+            return Err(CliError::io(format!(
+                "output folder `{shown}` holds files fireflake did not write ({}); pass --force to \
+                 write beside them (they are never changed or removed), or choose an empty --out",
+                list_some(&scan.foreign)
+            )));
+        }
+        if !earlier.is_empty() && policy == Policy::EmptyOnly {
+            return Err(CliError::io(format!(
+                "output folder `{shown}` holds an earlier fireflake run ({} files); pass --force to \
+                 replace it, or choose an empty --out",
+                earlier.len()
+            )));
+        }
+        let ours: BTreeSet<&str> = scan.ours.iter().map(String::as_str).collect();
+        for p in &planned {
+            let mut prefix = root.to_path_buf();
+            let parts: Vec<&str> = p.split('/').collect();
+            for (k, part) in parts.iter().enumerate() {
+                prefix.push(part);
+                let Ok(m) = fs::symlink_metadata(&prefix) else { break };
+                let last = k + 1 == parts.len();
+                let clash = if last { m.is_dir() || !ours.contains(p.as_str()) } else { !m.is_dir() };
+                if clash {
+                    return Err(CliError::io(format!(
+                        "`{}` is in the way of an output and was not written by fireflake; it is never \
+                         overwritten: move it or choose another --out",
+                        prefix.display()
+                    )));
+                }
+            }
+        }
+        let mut replaced = 0;
+        for f in &scan.ours {
+            if f == MANIFEST || planned.contains(f) {
+                replaced += usize::from(planned.contains(f));
+                continue;
+            }
+            let path = root.join(f);
+            fs::remove_file(&path)
+                .map_err(|e| CliError::io_at("cannot remove an earlier run's file", &path, &e))?;
+            replaced += 1;
+        }
+        let out = Self {
+            root: root.to_path_buf(),
+            planned,
+            written: Vec::new(),
+            bytes: 0,
+            replaced,
+            kept_foreign: scan.foreign.len(),
+        };
+        out.write_manifest(out.planned.iter().map(String::as_str))?;
+        Ok(out)
+    }
+
+    /// The folder.
+    #[must_use]
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Writes `bytes` to `rel` (a planned path): to a temporary name, then renamed into
+    /// place.
+    pub fn write(&mut self, rel: &str, bytes: &[u8]) -> CliResult<()> {
+        if !self.planned.contains(rel) {
+            return Err(CliError::io(format!(
+                "internal: `{rel}` was not planned for `{}`",
+                self.root.display()
+            )));
+        }
+        write_atomic(&self.root.join(rel), bytes)?;
+        self.written.push(rel.to_owned());
+        self.bytes += bytes.len() as u64;
+        Ok(())
+    }
+
+    /// Files written so far, in order.
+    #[must_use]
+    pub fn written(&self) -> &[String] {
+        &self.written
+    }
+
+    /// Bytes written so far.
+    #[must_use]
+    pub fn bytes(&self) -> u64 {
+        self.bytes
+    }
+
+    /// Earlier-run files replaced or removed, and foreign files left as they were.
+    #[must_use]
+    pub fn replaced_and_kept(&self) -> (usize, usize) {
+        (self.replaced, self.kept_foreign)
+    }
+
+    /// Records the files that exist now in the manifest.
+    pub fn finish(&self) -> CliResult<()> {
+        let present: Vec<&str> =
+            self.planned.iter().map(String::as_str).filter(|p| self.root.join(p).is_file()).collect();
+        self.write_manifest(present.into_iter())
+    }
+
+    fn write_manifest<'a>(&self, files: impl Iterator<Item = &'a str>) -> CliResult<()> {
+        let mut text = String::from(MANIFEST_HEADER);
+        text.push('\n');
+        for f in files {
+            text.push_str(f);
+            text.push('\n');
+        }
+        write_atomic(&self.root.join(MANIFEST), text.as_bytes())
+    }
+}
+
+/// Writes `bytes` to `path` whole or not at all: a temporary file beside it, then a
+/// rename. Creates the parent folders.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> CliResult<()> {
+    let parent = path.parent().unwrap_or(Path::new("."));
+    fs::create_dir_all(parent).map_err(|e| CliError::io_at("cannot create folder", parent, &e))?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = parent.join(format!(".{name}{TMP_SUFFIX}"));
+    let result = (|| {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.flush()?;
+        drop(f);
+        fs::rename(&tmp, path)
+    })();
+    result.map_err(|e| {
+        let _ = fs::remove_file(&tmp);
+        CliError::io_at("cannot write", path, &e)
+    })
+}
+
+fn list_some(files: &[String]) -> String {
+    let mut shown: Vec<String> = files.iter().take(4).map(|f| format!("`{f}`")).collect();
+    if files.len() > 4 {
+        shown.push(format!("and {} more", files.len() - 4));
+    }
+    shown.join(", ")
+}
+
+/// Lists `root`'s files (relative, `/`-separated) as fireflake's or foreign.
+fn scan(root: &Path) -> CliResult<Scan> {
+    let manifest: BTreeSet<String> = match fs::read_to_string(root.join(MANIFEST)) {
+        Ok(text) if text.starts_with(MANIFEST_HEADER) => {
+            text.lines().filter(|l| !l.starts_with('#') && !l.is_empty()).map(str::to_owned).collect()
+        }
+        _ => BTreeSet::new(),
+    };
+    let has_manifest = root.join(MANIFEST).is_file();
+    let mut scan = Scan { ours: Vec::new(), foreign: Vec::new() };
+    let mut stack = vec![(root.to_path_buf(), String::new(), 0usize)];
+    while let Some((dir, rel, depth)) = stack.pop() {
+        let entries =
+            fs::read_dir(&dir).map_err(|e| CliError::io_at("cannot list output folder", &dir, &e))?;
+        let mut empty = true;
+        for entry in entries {
+            empty = false;
+            let entry = entry.map_err(|e| CliError::io_at("cannot list output folder", &dir, &e))?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let path = if rel.is_empty() { name.clone() } else { format!("{rel}/{name}") };
+            let kind = entry.file_type().map_err(|e| CliError::io_at("cannot inspect", &entry.path(), &e))?;
+            if kind.is_dir() && depth < MAX_DEPTH {
+                stack.push((entry.path(), path, depth + 1));
+            } else if kind.is_file()
+                && ((path == MANIFEST && has_manifest)
+                    || manifest.contains(&path)
+                    || (has_manifest && name.starts_with('.') && name.ends_with(TMP_SUFFIX)))
+            {
+                scan.ours.push(path);
+            } else {
+                scan.foreign.push(path);
+            }
+        }
+        if empty && !rel.is_empty() && !["frames", "particles", "fields"].contains(&rel.as_str()) {
+            scan.foreign.push(format!("{rel}/"));
+        }
+    }
+    scan.ours.sort();
+    scan.foreign.sort();
+    Ok(scan)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp(tag: &str) -> PathBuf {
+        static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let p = std::env::temp_dir().join(format!("fireflake-out-{tag}-{}-{n}", std::process::id()));
+        let _ = fs::remove_dir_all(&p);
+        p
+    }
+
+    fn plan(files: &[&str]) -> Vec<String> {
+        files.iter().map(|f| (*f).to_owned()).collect()
+    }
+
+    #[test]
+    fn writes_whole_files_and_a_manifest() {
+        let root = temp("whole");
+        let mut out = OutDir::prepare(&root, plan(&["a.txt", "sub/b.txt"]), Policy::EmptyOnly).unwrap();
+        out.write("a.txt", b"hello").unwrap();
+        out.write("sub/b.txt", b"world").unwrap();
+        assert!(out.write("c.txt", b"x").is_err());
+        out.finish().unwrap();
+        assert_eq!(fs::read(root.join("sub/b.txt")).unwrap(), b"world");
+        let m = fs::read_to_string(root.join(MANIFEST)).unwrap();
+        assert!(m.contains("a.txt\n") && m.contains("sub/b.txt\n"));
+        let names: Vec<_> = fs::read_dir(root.join("sub")).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names.len(), 1, "no temporary file is left: {names:?}");
+        fs::remove_dir_all(root).unwrap();
+    }
+
+    #[test]
+    fn policies() {
+        let root = temp("policy");
+        let out = OutDir::prepare(&root, plan(&["a.txt", "old.txt"]), Policy::EmptyOnly).unwrap();
+        write_atomic(&root.join("a.txt"), b"1").unwrap();
+        write_atomic(&root.join("old.txt"), b"1").unwrap();
+        out.finish().unwrap();
+        // An earlier run: refused when the folder must be empty, replaced otherwise.
+        assert!(OutDir::prepare(&root, plan(&["a.txt"]), Policy::EmptyOnly).is_err());
+        OutDir::prepare(&root, plan(&["a.txt"]), Policy::ReplaceEarlierRun).unwrap();
+        assert!(
+            !root.join("old.txt").exists(),
+            "the earlier run's file the new run does not write is removed"
+        );
+        // A foreign file: refused unless forced, and never touched.
+        fs::write(root.join("mine.txt"), b"keep").unwrap();
+        assert!(OutDir::prepare(&root, plan(&["a.txt"]), Policy::ReplaceEarlierRun).is_err());
+        OutDir::prepare(&root, plan(&["a.txt"]), Policy::Force).unwrap();
+        assert!(OutDir::prepare(&root, plan(&["mine.txt"]), Policy::Force).is_err());
+        assert_eq!(fs::read(root.join("mine.txt")).unwrap(), b"keep");
+        fs::remove_dir_all(root).unwrap();
+    }
+}

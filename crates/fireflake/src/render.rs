@@ -1,0 +1,414 @@
+//! Frames: the flame as a blackbody-like colour map of its temperature, the sparks drawn
+//! additively as small glowing points with a motion-blur streak along their velocity.
+//!
+//! Rendering is deterministic at any thread count: the image is cut into bands of rows,
+//! each band adds every spark that touches it in the sparks' order, and each pixel's
+//! colour depends on nothing else.
+
+use ff_forces::{SparkKind, SparkSet};
+use ff_grid::{Field, GridShape, Real, Vector};
+use image::RgbImage;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// How sparks are coloured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ColorBy {
+    /// By the spark's temperature: white-yellow in hot gas, deep orange in cool air.
+    #[default]
+    Glow,
+    /// Dispersed sparks pink, near-flame sparks blue (the paper's Fig. 4).
+    Kind,
+    /// By speed, blue (slow) to red (fast) (the paper's Fig. 5).
+    Speed,
+}
+
+/// Rendering settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RenderSettings {
+    /// Pixels per grid cell.
+    pub scale: u32,
+    /// Spark colouring.
+    pub color_by: ColorBy,
+    /// Streak length as a fraction of one step's motion (0.5: a 180-degree shutter).
+    pub shutter: Real,
+    /// Speed (domain units per second) drawn fully red under `--color-by speed`.
+    pub speed_max: Real,
+    /// Sparks fade out over their last this many seconds before `sparks.max_age`.
+    pub fade: Real,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self { scale: 1, color_by: ColorBy::Glow, shutter: 0.5, speed_max: 0.6, fade: 1.0 }
+    }
+}
+
+/// Rows per band of the parallel spark pass.
+const BAND: usize = 16;
+/// Entries of the flame colour table.
+const LUT: usize = 1024;
+
+/// The blackbody-like ramp of the flame: `(normalised temperature, colour)`, display
+/// values.
+const FLAME_RAMP: &[(f32, [f32; 3])] = &[
+    (0.00, [0.010, 0.008, 0.016]),
+    (0.06, [0.060, 0.012, 0.010]),
+    (0.16, [0.300, 0.035, 0.004]),
+    (0.30, [0.700, 0.140, 0.010]),
+    (0.46, [0.960, 0.360, 0.030]),
+    (0.64, [1.000, 0.600, 0.140]),
+    (0.82, [1.000, 0.820, 0.450]),
+    (1.00, [1.000, 0.960, 0.860]),
+];
+
+/// Blue (slow) to red (fast), through cyan, green and yellow.
+const SPEED_RAMP: &[(f32, [f32; 3])] = &[
+    (0.00, [0.10, 0.25, 1.00]),
+    (0.25, [0.10, 0.80, 1.00]),
+    (0.50, [0.25, 1.00, 0.35]),
+    (0.75, [1.00, 0.85, 0.10]),
+    (1.00, [1.00, 0.15, 0.08]),
+];
+
+/// The flame's colour at normalised temperature `t` (display values in `[0, 1]`).
+#[must_use]
+pub fn flame_color(t: f32) -> [f32; 3] {
+    ramp(FLAME_RAMP, t)
+}
+
+fn ramp(table: &[(f32, [f32; 3])], t: f32) -> [f32; 3] {
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    for w in table.windows(2) {
+        let ((t0, c0), (t1, c1)) = (w[0], w[1]);
+        if t <= t1 {
+            let s = (t - t0) / (t1 - t0);
+            return [c0[0] + s * (c1[0] - c0[0]), c0[1] + s * (c1[1] - c0[1]), c0[2] + s * (c1[2] - c0[2])];
+        }
+    }
+    table[table.len() - 1].1
+}
+
+/// One spark, ready to splat: the streak from `a` to `b` in pixels, its colour and
+/// width, its pixel bounds.
+#[derive(Debug, Clone, Copy)]
+struct Splat {
+    a: Vector,
+    b: Vector,
+    core: [f32; 3],
+    halo: [f32; 3],
+    inv_2s2: f32,
+    inv_2h2: f32,
+    x0: i32,
+    x1: i32,
+    y0: i32,
+    y1: i32,
+}
+
+/// What a frame shows.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameInput<'a> {
+    /// The flame's temperature (cell centres).
+    pub temperature: &'a Field,
+    /// The live sparks.
+    pub sparks: &'a SparkSet,
+    /// Grid temperature drawn as the hottest colour (`sparks.t_max`).
+    pub t_max: Real,
+    /// The step (seconds), for the streak length.
+    pub dt: Real,
+    /// `sparks.max_age`, for the fade-out.
+    pub max_age: Real,
+}
+
+/// Draws frames of one grid size; keeps its buffers between frames.
+#[derive(Debug)]
+pub struct Renderer {
+    settings: RenderSettings,
+    shape: GridShape,
+    width: usize,
+    height: usize,
+    hdr: Vec<[f32; 3]>,
+    lut: Vec<[f32; 3]>,
+    splats: Vec<Splat>,
+    glow: Vec<[f32; 3]>,
+    scratch: Vec<[f32; 3]>,
+}
+
+impl Renderer {
+    /// A renderer for a grid of `shape`: frames of `nx * scale` x `ny * scale` pixels.
+    #[must_use]
+    pub fn new(shape: GridShape, settings: RenderSettings) -> Self {
+        let s = settings.scale.max(1) as usize;
+        let (width, height) = (shape.nx() * s, shape.ny() * s);
+        let lut = (0..LUT).map(|k| ramp(FLAME_RAMP, k as f32 / (LUT - 1) as f32)).collect();
+        Self {
+            settings,
+            shape,
+            width,
+            height,
+            hdr: vec![[0.0; 3]; width * height],
+            lut,
+            splats: Vec::new(),
+            glow: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// Frame width and height in pixels.
+    #[must_use]
+    pub fn size(&self) -> (u32, u32) {
+        (self.width as u32, self.height as u32)
+    }
+
+    /// The settings.
+    #[must_use]
+    pub fn settings(&self) -> &RenderSettings {
+        &self.settings
+    }
+
+    /// Renders one frame.
+    pub fn render(&mut self, input: &FrameInput<'_>) -> RgbImage {
+        self.prepare_splats(input);
+        let (w, h) = (self.width, self.height);
+        let scale = self.settings.scale.max(1) as f32;
+        let cell = self.shape.h();
+        let to_domain = cell / scale;
+        // Under kind and speed colours the flame steps back: cooler and dimmer, so the
+        // sparks' colours read against it.
+        let (flame_gain, flame_heat) = match self.settings.color_by {
+            ColorBy::Glow => (1.0, 1.0),
+            ColorBy::Kind | ColorBy::Speed => (0.5, 0.6),
+        };
+        let inv_tmax = if input.t_max > 0.0 { 1.0 / input.t_max } else { 0.0 };
+        self.prepare_glow(input.temperature, inv_tmax, flame_heat);
+        let splats = &self.splats;
+        let lut = &self.lut;
+        let glow = &self.glow;
+        let (gw, gh) = (self.shape.nx(), self.shape.ny());
+        let glow_at = |x: usize, y: usize| -> [f32; 3] {
+            // Bilinear in cell units, row 0 at the bottom.
+            let gx = ((x as f32 + 0.5) / scale - 0.5).clamp(0.0, (gw - 1) as f32);
+            let gy = (((h - y) as f32 - 0.5) / scale - 0.5).clamp(0.0, (gh - 1) as f32);
+            let (i0, j0) = (gx as usize, gy as usize);
+            let (i1, j1) = ((i0 + 1).min(gw - 1), (j0 + 1).min(gh - 1));
+            let (fx, fy) = (gx - i0 as f32, gy - j0 as f32);
+            let g = |i: usize, j: usize| glow[j * gw + i];
+            let (a, b, c, d) = (g(i0, j0), g(i1, j0), g(i0, j1), g(i1, j1));
+            std::array::from_fn(|k| {
+                (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy
+            })
+        };
+        let mut out = vec![0u8; w * h * 3];
+        self.hdr.par_chunks_mut(BAND * w).zip(out.par_chunks_mut(BAND * w * 3)).enumerate().for_each(
+            |(band, (hdr, rgb))| {
+                hdr.fill([0.0; 3]);
+                let row0 = (band * BAND) as i32;
+                let row1 = row0 + (hdr.len() / w) as i32 - 1;
+                for s in splats {
+                    if s.y1 < row0 || s.y0 > row1 {
+                        continue;
+                    }
+                    splat(hdr, w, row0, row1, s);
+                }
+                for (k, (px, out)) in hdr.iter().zip(rgb.chunks_exact_mut(3)).enumerate() {
+                    let (x, y) = (k % w, row0 as usize + k / w);
+                    let p = Vector::new(
+                        (x as f32 + 0.5) * to_domain,
+                        (h - y) as f32 * to_domain - 0.5 * to_domain,
+                    );
+                    let t = input.temperature.sample(p) * inv_tmax;
+                    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+                    let f = lut[(t * flame_heat * (LUT - 1) as f32).round() as usize];
+                    let g = glow_at(x, y);
+                    for c in 0..3 {
+                        let flame = (f[c] + g[c]) * flame_gain;
+                        let v = 1.0 - (1.0 - flame) * (-px[c]).exp();
+                        out[c] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+                    }
+                }
+            },
+        );
+        RgbImage::from_raw(w as u32, h as u32, out).expect("buffer has the image's size")
+    }
+
+    /// The light the flame casts on the air around it: its hot colours, blurred wide,
+    /// at grid resolution.
+    fn prepare_glow(&mut self, temperature: &Field, inv_tmax: f32, heat: f32) {
+        let (nx, ny) = (self.shape.nx(), self.shape.ny());
+        let lut = &self.lut;
+        self.glow.clear();
+        self.glow.extend(temperature.as_slice().iter().take(nx * ny).map(|&t| {
+            let t = (t * inv_tmax).clamp(0.0, 1.0);
+            let t = if t.is_finite() { t } else { 0.0 };
+            let c = lut[(t * heat * (LUT - 1) as f32).round() as usize];
+            let k = GLOW * t;
+            [k * c[0], k * c[1], k * c[2]]
+        }));
+        self.glow.resize(nx * ny, [0.0; 3]);
+        let r = (nx.max(ny) / 20).max(2);
+        for _ in 0..3 {
+            box_blur(&mut self.glow, nx, ny, r, &mut self.scratch);
+        }
+    }
+
+    fn prepare_splats(&mut self, input: &FrameInput<'_>) {
+        let settings = self.settings;
+        let px_per_unit = self.shape.inv_h() * settings.scale.max(1) as f32;
+        let height = self.height as f32;
+        let (wi, hi) = (self.width as i32, self.height as i32);
+        let s = input.sparks;
+        let streak = input.dt * settings.shutter;
+        let fade = settings.fade;
+        let max_age = input.max_age;
+        let speed_max = settings.speed_max.max(1e-6);
+        let n = s.len();
+        self.splats.clear();
+        self.splats.par_extend((0..n).into_par_iter().filter_map(|i| {
+            let (p, v) = (s.positions()[i], s.velocities()[i]);
+            if !(p.is_finite() && v.is_finite()) {
+                return None;
+            }
+            let to_px = |q: Vector| Vector::new(q.x * px_per_unit, height - q.y * px_per_unit);
+            let b = to_px(p);
+            let a = to_px(p - v * streak);
+            let r_px = s.radii()[i] * px_per_unit;
+            let sigma = (0.45 * r_px).clamp(0.5, 4.0);
+            let halo_sigma = 3.2 * sigma;
+            let age = s.ages()[i];
+            let life = if fade > 0.0 { ((max_age - age) / fade).clamp(0.0, 1.0) } else { 1.0 };
+            let birth = (age / 0.15).clamp(0.25, 1.0);
+            let len = (b - a).length();
+            // Longer streaks spread the same light over more pixels.
+            let spread = 1.0 / (1.0 + len / (2.5 * sigma));
+            let base = match settings.color_by {
+                ColorBy::Glow => {
+                    let t = s.temperatures()[i].clamp(0.0, 1.0);
+                    let cool = [1.0, 0.36, 0.06];
+                    let hot = [1.0, 0.86, 0.55];
+                    let k = 0.9 + 0.9 * t;
+                    [
+                        k * (cool[0] + t * (hot[0] - cool[0])),
+                        k * (cool[1] + t * (hot[1] - cool[1])),
+                        k * (cool[2] + t * (hot[2] - cool[2])),
+                    ]
+                }
+                ColorBy::Kind => match s.kinds()[i] {
+                    SparkKind::Dispersed => [1.6, 0.42, 0.95],
+                    SparkKind::NearFlame => [0.2, 0.55, 2.4],
+                },
+                ColorBy::Speed => {
+                    let c = ramp(SPEED_RAMP, v.length() / speed_max);
+                    [1.5 * c[0], 1.5 * c[1], 1.5 * c[2]]
+                }
+            };
+            let k = life * birth * spread * r_px.clamp(0.6, 1.6);
+            // A hot core, whiter than the spark's colour, inside a glow of that colour.
+            let white = match settings.color_by {
+                ColorBy::Glow => 0.12 + 0.4 * s.temperatures()[i].clamp(0.0, 1.0),
+                ColorBy::Kind | ColorBy::Speed => 0.25,
+            };
+            let core = base.map(|c| k * (c + white * (1.4 - c)));
+            let halo = base.map(|c| k * 0.18 * c);
+            let reach = halo_sigma * 2.2;
+            let x0 = (a.x.min(b.x) - reach).floor() as i32;
+            let x1 = (a.x.max(b.x) + reach).ceil() as i32;
+            let y0 = (a.y.min(b.y) - reach).floor() as i32;
+            let y1 = (a.y.max(b.y) + reach).ceil() as i32;
+            if x1 < 0 || y1 < 0 || x0 >= wi || y0 >= hi {
+                return None;
+            }
+            Some(Splat {
+                a,
+                b,
+                core,
+                halo,
+                inv_2s2: 1.0 / (2.0 * sigma * sigma),
+                inv_2h2: 1.0 / (2.0 * halo_sigma * halo_sigma),
+                x0: x0.max(0),
+                x1: x1.min(wi - 1),
+                y0: y0.max(0),
+                y1: y1.min(hi - 1),
+            })
+        }));
+    }
+}
+
+/// Strength of the flame's glow on the air around it.
+const GLOW: f32 = 1.0;
+
+/// A box blur of radius `r` along rows, then columns (three make a near-Gaussian).
+fn box_blur(img: &mut [[f32; 3]], w: usize, h: usize, r: usize, scratch: &mut Vec<[f32; 3]>) {
+    scratch.clear();
+    scratch.resize(img.len(), [0.0; 3]);
+    let norm = 1.0 / (2 * r + 1) as f32;
+    let pass = |src: &[[f32; 3]],
+                dst: &mut [[f32; 3]],
+                n: usize,
+                lines: usize,
+                at: &dyn Fn(usize, usize) -> usize| {
+        for l in 0..lines {
+            let mut sum = [0.0f32; 3];
+            let get = |k: isize| src[at(l, k.clamp(0, n as isize - 1) as usize)];
+            for k in -(r as isize)..=(r as isize) {
+                let v = get(k);
+                for c in 0..3 {
+                    sum[c] += v[c];
+                }
+            }
+            for k in 0..n {
+                dst[at(l, k)] = sum.map(|s| s * norm);
+                let (add, sub) = (get(k as isize + r as isize + 1), get(k as isize - r as isize));
+                for c in 0..3 {
+                    sum[c] += add[c] - sub[c];
+                }
+            }
+        }
+    };
+    pass(img, scratch, w, h, &|l, k| l * w + k);
+    pass(scratch, img, h, w, &|l, k| k * w + l);
+}
+
+/// Adds one spark's light to the rows `row0..=row1` held in `hdr`.
+fn splat(hdr: &mut [[f32; 3]], w: usize, row0: i32, row1: i32, s: &Splat) {
+    let ab = s.b - s.a;
+    let len2 = ab.length_squared();
+    let inv_len2 = if len2 > 1e-12 { 1.0 / len2 } else { 0.0 };
+    for y in s.y0.max(row0)..=s.y1.min(row1) {
+        let row = &mut hdr[(y - row0) as usize * w..][..w];
+        let py = y as f32 + 0.5;
+        for x in s.x0..=s.x1 {
+            let p = Vector::new(x as f32 + 0.5, py);
+            let t = ((p - s.a).dot(ab) * inv_len2).clamp(0.0, 1.0);
+            // Brighter toward the head of the streak (the spark's position now).
+            let d2 = (p - (s.a + ab * t)).length_squared();
+            let head = 0.35 + 0.65 * t;
+            let core = (-d2 * s.inv_2s2).exp() * head;
+            let glow = (-d2 * s.inv_2h2).exp() * head;
+            if glow < 1e-3 {
+                continue;
+            }
+            let px = &mut row[x as usize];
+            for ((v, c), h) in px.iter_mut().zip(s.core).zip(s.halo) {
+                *v += c * core + h * glow;
+            }
+        }
+    }
+}
+
+/// Encodes `img` as PNG (fast compression: frames are many).
+#[must_use]
+pub fn encode_png(img: &RgbImage, best: bool) -> Vec<u8> {
+    use image::ImageEncoder;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let mut buf = Vec::with_capacity(img.as_raw().len() / 2);
+    let (c, f) = if best {
+        (CompressionType::Best, FilterType::Adaptive)
+    } else {
+        (CompressionType::Fast, FilterType::Sub)
+    };
+    PngEncoder::new_with_quality(&mut buf, c, f)
+        .write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
+        .expect("encoding into memory does not fail");
+    buf
+}

@@ -1,0 +1,294 @@
+//! `fireflake run`: one scene, frames and exports.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use ff_sim::{Diverged, RunMetrics, Simulation};
+use image::RgbImage;
+use serde::Serialize;
+
+use crate::error::{CliError, CliResult};
+use crate::export;
+use crate::output::{OutDir, Policy};
+use crate::preview::Preview;
+use crate::render::{FrameInput, RenderSettings, Renderer, encode_png};
+use crate::scene_file::{LoadedScene, SceneDoc};
+use crate::session::{self, FrameStats, Totals, VERSION, secs};
+
+/// What `run` does.
+#[derive(Debug, Clone)]
+pub struct RunPlan {
+    /// The validated scene (overrides applied).
+    pub scene: LoadedScene,
+    /// The output folder.
+    pub out: PathBuf,
+    /// How an existing folder is treated.
+    pub policy: Policy,
+    /// Frames to write.
+    pub frames: usize,
+    /// Rendering settings; `None` renders nothing.
+    pub render: Option<RenderSettings>,
+    /// Write `particles/` (CSV and PLY).
+    pub particles: bool,
+    /// Write `fields/` (`.npy`).
+    pub fields: bool,
+    /// Write `preview.gif`.
+    pub gif: bool,
+    /// Print nothing but errors.
+    pub quiet: bool,
+}
+
+/// `run.json`.
+#[derive(Debug, Serialize)]
+struct RunJson<'a> {
+    tool: &'static str,
+    version: &'static str,
+    command: &'static str,
+    completed: bool,
+    diverged: Option<DivergedJson>,
+    scene_source: String,
+    method: String,
+    seed: u64,
+    frames_requested: usize,
+    frames_done: usize,
+    render: Option<RenderJson>,
+    exports: Vec<&'static str>,
+    totals: TotalsJson,
+    metrics: RunMetrics,
+    timings: Totals,
+    scene: &'a SceneDoc,
+    frames: &'a [FrameStats],
+}
+
+/// Where a run diverged.
+#[derive(Debug, Clone, Serialize)]
+pub struct DivergedJson {
+    /// The step (from 0).
+    pub step: u64,
+    /// The field that stopped being finite.
+    pub field: &'static str,
+}
+
+impl From<&Diverged> for DivergedJson {
+    fn from(d: &Diverged) -> Self {
+        Self { step: d.step, field: d.field }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct RenderJson {
+    settings: RenderSettings,
+    width: u32,
+    height: u32,
+}
+
+#[derive(Debug, Serialize)]
+struct TotalsJson {
+    emitted: u64,
+    removed: ff_sim::Removed,
+    live_at_end: usize,
+}
+
+/// The relative paths of frame `k`'s files.
+#[must_use]
+pub fn frame_png(k: usize) -> String {
+    format!("frames/frame_{k:05}.png")
+}
+
+fn planned(plan: &RunPlan) -> Vec<String> {
+    let mut v = vec!["run.json".to_owned()];
+    for k in 1..=plan.frames {
+        if plan.render.is_some() {
+            v.push(frame_png(k));
+        }
+        if plan.particles {
+            v.push(format!("particles/frame_{k:05}.csv"));
+            v.push(format!("particles/frame_{k:05}.ply"));
+        }
+        if plan.fields {
+            for c in ["u", "v", "T"] {
+                v.push(format!("fields/frame_{k:05}_{c}.npy"));
+            }
+        }
+    }
+    if plan.gif && plan.render.is_some() {
+        v.push("preview.gif".into());
+    }
+    v
+}
+
+/// Runs the plan: exit 0, or the error (exit 4 on I/O, 5 on divergence).
+pub fn run(plan: &RunPlan) -> CliResult<()> {
+    let started = Instant::now();
+    let doc = &plan.scene.doc;
+    let mut sim = session::build_sim(doc, true)?;
+    let mut out = OutDir::prepare(&plan.out, planned(plan), plan.policy)?;
+    let mut renderer = plan.render.map(|s| Renderer::new(*sim.fluid().shape(), s));
+    let mut preview = (plan.gif && plan.render.is_some()).then(|| Preview::new(plan.frames));
+    let bar = session::progress(plan.frames as u64, plan.quiet, "simulating");
+    let mut frames = Vec::with_capacity(plan.frames);
+    let mut totals = Totals::default();
+    let mut diverged = None;
+    for k in 1..=plan.frames {
+        let t0 = Instant::now();
+        let report = match sim.step() {
+            Ok(r) => r,
+            Err(d) => {
+                diverged = Some(d);
+                break;
+            }
+        };
+        let mut stats = FrameStats::new(k, &report, secs(t0.elapsed()));
+        if let Err(e) = write_frame(&sim, k, plan, &mut out, renderer.as_mut(), preview.as_mut(), &mut stats)
+        {
+            bar.finish_and_clear();
+            let _ = out.finish();
+            return Err(e);
+        }
+        totals.add(&stats.times);
+        frames.push(stats);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    if let Some(p) = preview.take().filter(|_| diverged.is_none()) {
+        let t0 = Instant::now();
+        out.write("preview.gif", &p.encode())?;
+        totals.write += secs(t0.elapsed());
+    }
+    totals.wall = secs(started.elapsed());
+    let mut exports = Vec::new();
+    if plan.particles {
+        exports.push("particles");
+    }
+    if plan.fields {
+        exports.push("fields");
+    }
+    let json = RunJson {
+        tool: "fireflake",
+        version: VERSION,
+        command: "run",
+        completed: diverged.is_none(),
+        diverged: diverged.as_ref().map(DivergedJson::from),
+        scene_source: plan.scene.source.to_string(),
+        method: doc.method.to_string(),
+        seed: doc.seed,
+        frames_requested: plan.frames,
+        frames_done: frames.len(),
+        render: renderer.as_ref().map(|r| RenderJson {
+            settings: *r.settings(),
+            width: r.size().0,
+            height: r.size().1,
+        }),
+        exports,
+        totals: TotalsJson {
+            emitted: sim.emitted_total(),
+            removed: sim.removed_total(),
+            live_at_end: sim.sparks().len(),
+        },
+        metrics: *sim.run_metrics(),
+        timings: totals,
+        scene: doc,
+        frames: &frames,
+    };
+    let text = serde_json::to_string_pretty(&json)
+        .map_err(|e| CliError::io(format!("cannot format run.json: {e}")))?;
+    out.write("run.json", text.as_bytes())?;
+    out.finish()?;
+    if let Some(d) = diverged {
+        return Err(session::diverged_error(&d, &format!("{} ({})", doc.name, doc.method)));
+    }
+    if !plan.quiet {
+        eprintln!("{}", summary(plan, &sim, &totals, &out, renderer.as_ref()));
+    }
+    Ok(())
+}
+
+fn write_frame(
+    sim: &Simulation,
+    k: usize,
+    plan: &RunPlan,
+    out: &mut OutDir,
+    renderer: Option<&mut Renderer>,
+    preview: Option<&mut Preview>,
+    stats: &mut FrameStats,
+) -> CliResult<()> {
+    if let Some(r) = renderer {
+        let t0 = Instant::now();
+        let img = r.render(&frame_input(sim));
+        let png = encode_png(&img, false);
+        stats.times.render = secs(t0.elapsed());
+        let t0 = Instant::now();
+        out.write(&frame_png(k), &png)?;
+        if let Some(p) = preview {
+            p.add(k, &img);
+        }
+        stats.times.write += secs(t0.elapsed());
+    }
+    let t0 = Instant::now();
+    if plan.particles {
+        let s = sim.sparks();
+        out.write(&format!("particles/frame_{k:05}.csv"), export::sparks_csv(s).as_bytes())?;
+        let comment =
+            format!("fireflake {VERSION} scene {} frame {k} time {}", sim.scene().name, sim.fluid().time());
+        out.write(&format!("particles/frame_{k:05}.ply"), &export::sparks_ply(s, &comment))?;
+    }
+    if plan.fields {
+        let f = sim.fluid();
+        out.write(&format!("fields/frame_{k:05}_u.npy"), &export::field_npy(&f.velocity().u))?;
+        out.write(&format!("fields/frame_{k:05}_v.npy"), &export::field_npy(&f.velocity().v))?;
+        out.write(&format!("fields/frame_{k:05}_T.npy"), &export::field_npy(f.temperature()))?;
+    }
+    stats.times.write += secs(t0.elapsed());
+    Ok(())
+}
+
+/// What a frame of `sim` shows now.
+#[must_use]
+pub fn frame_input(sim: &Simulation) -> FrameInput<'_> {
+    let scene = sim.scene();
+    FrameInput {
+        temperature: sim.fluid().temperature(),
+        sparks: sim.sparks(),
+        t_max: scene.sparks.t_max,
+        dt: scene.fluid.dt,
+        max_age: scene.sparks.max_age,
+    }
+}
+
+/// Renders the current state of `sim` (for figures and tests).
+#[must_use]
+pub fn render_now(sim: &Simulation, settings: RenderSettings) -> RgbImage {
+    Renderer::new(*sim.fluid().shape(), settings).render(&frame_input(sim))
+}
+
+fn summary(plan: &RunPlan, sim: &Simulation, totals: &Totals, out: &OutDir, r: Option<&Renderer>) -> String {
+    let doc = &plan.scene.doc;
+    let size = match r {
+        Some(r) => format!(", {} x {} px", r.size().0, r.size().1),
+        None => ", no frames drawn".into(),
+    };
+    let (replaced, kept) = out.replaced_and_kept();
+    let mut folder = format!("  output   {} files, {:.1} MB", out.written().len(), out.bytes() as f64 / 1e6);
+    if replaced > 0 {
+        folder.push_str(&format!("; replaced an earlier run's {replaced} files"));
+    }
+    if kept > 0 {
+        folder.push_str(&format!("; left {kept} other files as they were"));
+    }
+    format!(
+        "fireflake: {} ({}, seed {}): {} frames of {} x {} cells{size} -> {}\n  sparks   {} emitted, {} live \
+         at the end, removed {}\n{}\n{}\n{folder}",
+        doc.name,
+        doc.method,
+        doc.seed,
+        plan.frames,
+        doc.fluid.nx,
+        doc.fluid.ny,
+        out.root().display(),
+        sim.emitted_total(),
+        sim.sparks().len(),
+        session::removed_line(&sim.removed_total()),
+        session::timing_lines(totals, ""),
+        session::metrics_line(sim.run_metrics()),
+    )
+}

@@ -1,0 +1,89 @@
+//! The built-in scenes.
+
+use ff_fluid::{Source, SourceShape};
+use ff_sim::Scene;
+
+use crate::scene_file::SceneDoc;
+use crate::wind::Wind;
+
+/// A built-in scene: its name, what it shows and how to build it.
+#[derive(Debug, Clone, Copy)]
+pub struct Builtin {
+    /// The name to pass instead of a file (`fireflake run campfire`).
+    pub name: &'static str,
+    /// One line for `fireflake scenes`.
+    pub about: &'static str,
+    /// Builds the scene.
+    pub build: fn() -> SceneDoc,
+}
+
+/// Every built-in scene; the first is the default.
+pub const BUILTINS: &[Builtin] = &[
+    Builtin {
+        name: "rising-flame",
+        about: "the paper's rising flame: 256 x 256, dt 0.1, one wide inlet at the bottom (the default)",
+        build: rising_flame,
+    },
+    Builtin {
+        name: "campfire",
+        about: "a wide, low fire of three logs and two embers on a 384 x 256 grid",
+        build: campfire,
+    },
+    Builtin {
+        name: "torch-in-crosswind",
+        about: "a small torch high on the left, flame and sparks blown right by a steady wind",
+        build: torch_in_crosswind,
+    },
+];
+
+/// The built-in scene called `name`.
+#[must_use]
+pub fn builtin(name: &str) -> Option<SceneDoc> {
+    BUILTINS.iter().find(|b| b.name == name).map(|b| (b.build)())
+}
+
+fn rising_flame() -> SceneDoc {
+    SceneDoc::from_scene(Scene::default(), None)
+}
+
+fn campfire() -> SceneDoc {
+    let mut scene = Scene { name: "campfire".into(), ..Scene::default() };
+    scene.fluid.nx = 384;
+    scene.fluid.ny = 256;
+    let log = |x: f32, w: f32, t: f32, vy: f32| Source {
+        region: SourceShape::Rect { centre: [x, 0.045], size: [w, 0.03] },
+        temperature: t,
+        velocity: [0.0, vy],
+        turbulence: 0.8,
+    };
+    let ember = |x: f32, r: f32| Source {
+        region: SourceShape::Circle { centre: [x, 0.035], radius: r },
+        temperature: 4.5,
+        velocity: [0.0, 0.2],
+        turbulence: 0.9,
+    };
+    scene.fluid.sources = vec![
+        log(0.36, 0.12, 5.0, 0.22),
+        log(0.5, 0.14, 5.0, 0.26),
+        log(0.64, 0.12, 5.0, 0.22),
+        ember(0.27, 0.018),
+        ember(0.73, 0.018),
+    ];
+    scene.fluid.cooling = 0.8;
+    scene.emission.budget_per_step = 96;
+    scene.seed = 3;
+    SceneDoc::from_scene(scene, None)
+}
+
+fn torch_in_crosswind() -> SceneDoc {
+    let mut scene = Scene { name: "torch-in-crosswind".into(), ..Scene::default() };
+    scene.fluid.sources = vec![Source {
+        region: SourceShape::Circle { centre: [0.35, 0.4], radius: 0.03 },
+        temperature: 5.0,
+        velocity: [0.4, 0.3],
+        turbulence: 0.7,
+    }];
+    scene.emission.probability = 0.08;
+    scene.seed = 3;
+    SceneDoc::from_scene(scene, Some(Wind { velocity: [0.3, 0.0], strength: 0.8 }))
+}
