@@ -1,5 +1,5 @@
 //! Each built-in force, the gather and the neighbour search at 100k sparks on the paper's
-//! 256 x 256 scene (global rayon pool).
+//! 256 x 256 scene, and the neighbour search at 1M sparks (global rayon pool).
 
 use std::hint::black_box;
 
@@ -132,5 +132,24 @@ fn forces(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, forces);
+/// The neighbour search at 1M sparks over a 1.0 x 0.65 part of the domain, in random
+/// order (the worst case for the sort: positions arrive unsorted).
+fn neighbours_1m(c: &mut Criterion) {
+    let shape = GridShape::new(256, 256).expect("valid grid");
+    let mut rng = Rng(7);
+    let positions: Vec<Vector> = (0..1_000_000).map(|_| Vector::new(rng.next(), 0.65 * rng.next())).collect();
+    let radius = 2.0 * shape.h();
+    let mut grid = NeighbourGrid::new();
+    let mut nearest = Vec::new();
+    grid.find_nearest(&shape, &positions, radius, &mut nearest);
+
+    let mut group = c.benchmark_group("forces");
+    group.sample_size(10);
+    group.bench_function("neighbour_search_2h_1m", |b| {
+        b.iter(|| grid.find_nearest(&shape, black_box(&positions), radius, &mut nearest));
+    });
+    group.finish();
+}
+
+criterion_group!(benches, forces, neighbours_1m);
 criterion_main!(benches);

@@ -711,9 +711,108 @@ proptest! {
         let (cx, cy) = grid.cells();
         prop_assert!(cx * cy <= (4 * positions.len()).max(1));
         if radius > 0.0 && radius.is_finite() && cx > 1 && cy > 1 {
-            prop_assert!(grid.cell_size().min_element() >= radius);
+            // Cells follow the density, but never shrink below radius / 16.
+            prop_assert!(grid.cell_size().min_element() >= radius / 16.0 * 0.999);
         }
     }
+
+    /// Crowded sets: cells shrink towards radius / 16, so queries search rings of cells
+    /// beyond their 3 x 3 block (sparse sparks beside a dense cluster), and dense cells
+    /// hold many candidates each.
+    #[test]
+    fn neighbour_grid_matches_brute_force_when_crowded(
+        n_dense in 0usize..300,
+        n_sparse in 0usize..60,
+        spread in log_uniform(1e-5, 1e-2),
+        centre in vec_in(-0.05, 1.05),
+        radius in log_uniform(1e-3, 0.3),
+        seed in any::<u64>(),
+    ) {
+        let shape = GridShape::new(32, 32).unwrap();
+        let mut rng = Rng(seed);
+        let mut positions: Vec<Vector> =
+            (0..n_dense).map(|_| centre + rng.vector(-spread, spread)).collect();
+        positions.extend((0..n_sparse).map(|_| centre + rng.vector(-2.0 * radius, 2.0 * radius)));
+        // A few exact duplicates and a non-finite one among them.
+        if n_dense > 3 {
+            positions[1] = positions[0];
+            positions[n_dense - 1] = positions[0];
+            positions[2] = Vector::new(f32::NAN, 0.5);
+        }
+        let mut grid = NeighbourGrid::new();
+        let mut out = Vec::new();
+        grid.find_nearest(&shape, &positions, radius, &mut out);
+        prop_assert_eq!(&out, &brute_force_nearest(&positions, radius));
+    }
+}
+
+#[test]
+fn neighbour_grid_matches_brute_force_when_dense() {
+    // A dense core (cells shrink to radius / 16 and hold hundreds of sparks each) inside
+    // a sparse halo (whose queries search rings of cells beyond their block), spilling
+    // over the bottom edge of the domain (clamped into the edge cells), with duplicates
+    // and lattice ties.
+    let shape = GridShape::new(256, 256).unwrap();
+    let radius = 16.0 * shape.h();
+    let mut rng = Rng(5);
+    let mut positions: Vec<Vector> =
+        (0..20_000).map(|_| Vector::new(rng.range(0.4, 0.42), rng.range(0.0, 0.02))).collect();
+    positions.extend((0..2000).map(|_| Vector::new(rng.range(0.3, 0.52), rng.range(-0.05, 0.1))));
+    positions.extend((0..200).map(|_| Vector::new(rng.range(0.4, 0.42), rng.range(-0.01, 0.0))));
+    positions.extend(std::iter::repeat_n(positions[7], 50));
+    // A lattice at exactly a quarter of the radius (exact binary fractions): ties.
+    positions.extend(
+        (0..20 * 20).map(|k| Vector::new(0.625 + (k % 20) as f32 / 64.0, 0.5 + (k / 20) as f32 / 64.0)),
+    );
+    let mut grid = NeighbourGrid::new();
+    let mut out = Vec::new();
+    grid.find_nearest(&shape, &positions, radius, &mut out);
+    assert!(grid.cell_size().max_element() < radius / 8.0, "cells {:?}", grid.cell_size());
+    assert_eq!(out, brute_force_nearest(&positions, radius));
+    let lattice = positions.len() - 400;
+    assert_eq!(out[lattice + 21], lattice as u32 + 1); // below beats left, right, above
+}
+
+#[test]
+fn neighbour_grid_matches_brute_force_when_sparse() {
+    // Few sparks and a large radius: cells sized by the density, far wider than
+    // radius / 16, and queries whose rings reach the edges of the grid.
+    let shape = GridShape::new(64, 48).unwrap();
+    let mut rng = Rng(17);
+    let mut grid = NeighbourGrid::new();
+    let mut out = Vec::new();
+    for n in [1, 2, 3, 7, 40, 150] {
+        let mut positions: Vec<Vector> = (0..n).map(|_| rng.vector(-0.1, 1.1)).collect();
+        positions.push(Vector::new(0.5, 0.5));
+        positions.push(Vector::new(0.5, 0.5 + 1.0 / 32.0));
+        for radius in [2.0, 0.7, 0.3, 1.0 / 32.0, 0.01] {
+            grid.find_nearest(&shape, &positions, radius, &mut out);
+            assert_eq!(out, brute_force_nearest(&positions, radius), "n {n} radius {radius}");
+        }
+    }
+}
+
+#[test]
+fn neighbour_grid_is_the_same_on_any_thread_count() {
+    let shape = GridShape::new(256, 256).unwrap();
+    let mut rng = Rng(3);
+    // Dense and sparse parts, so that bands and chunks differ in size.
+    let mut positions: Vec<Vector> = (0..60_000).map(|_| rng.vector(0.0, 1.0)).collect();
+    positions.extend((0..40_000).map(|_| rng.vector(0.3, 0.35)));
+    positions[123] = Vector::new(f32::INFINITY, 0.0);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut grid = NeighbourGrid::new();
+            let mut out = Vec::new();
+            grid.find_nearest(&shape, &positions, 2.0 * shape.h(), &mut out);
+            (out, grid.sorted_indices().to_vec())
+        })
+    };
+    let one = run(1);
+    assert!(one == run(2) && one == run(3), "the search differs between thread counts");
+    assert_eq!(one.0[123], NO_NEIGHBOUR);
+    assert_eq!(*one.1.last().unwrap(), 123);
 }
 
 #[test]

@@ -2,6 +2,9 @@
 //! metrics) at 10k, 100k and 1M sparks, for both presets, over a warmed-up 256^2 flame
 //! that is held still (`Simulation::advance_sparks`), so the fluid step is not timed.
 //!
+//! The sparks start sorted by cell, as a running simulation keeps them; every eighth
+//! iteration includes the periodic re-sort.
+//!
 //! Throughput is reported in spark-steps per second (criterion's elements/s).
 
 use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
@@ -36,7 +39,10 @@ fn bench(c: &mut Criterion) {
             sim.step().expect("flame stays finite");
         }
         for n in [10_000usize, 100_000, 1_000_000] {
-            let initial = sparks(n);
+            // Sorted by cell once, as a running simulation keeps them (every 8 steps).
+            sim.replace_sparks(sparks(n));
+            sim.sort_sparks();
+            let initial = sim.replace_sparks(SparkSet::new());
             g.throughput(Throughput::Elements(n as u64));
             g.bench_function(BenchmarkId::new(method.as_str(), n), |b| {
                 b.iter_batched(

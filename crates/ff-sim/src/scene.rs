@@ -163,6 +163,18 @@ impl std::fmt::Display for SceneProblem {
     }
 }
 
+/// Records a problem unless `x` is finite and `> 0` and at most `hi`.
+fn check_positive(out: &mut Vec<SceneProblem>, field: &str, x: Real, hi: Real) {
+    if !(x.is_finite() && x > 0.0) {
+        out.push(SceneProblem {
+            field: field.into(),
+            problem: format!("must be a finite number > 0, got {x}"),
+        });
+    } else {
+        check(out, field, x, 0.0, hi);
+    }
+}
+
 fn check(out: &mut Vec<SceneProblem>, field: &str, x: Real, lo: Real, hi: Real) {
     let problem = if !x.is_finite() {
         Some(format!("must be a finite number, got {x}"))
@@ -208,10 +220,10 @@ impl Scene {
         }
         let big = 1e12;
         let s = &self.sparks;
-        check(&mut out, "sparks.t_max", s.t_max, Real::MIN_POSITIVE, big);
+        check_positive(&mut out, "sparks.t_max", s.t_max, big);
         check(&mut out, "sparks.max_age", s.max_age, 0.0, big);
         check(&mut out, "sparks.glow_threshold", s.glow_threshold, 0.0, 1.0);
-        check(&mut out, "sparks.speed_limit", s.speed_limit, Real::MIN_POSITIVE, big);
+        check_positive(&mut out, "sparks.speed_limit", s.speed_limit, big);
         check(&mut out, "sparks.mass_density", s.mass_density, 0.0, big);
         check(&mut out, "sparks.cool_threshold", s.cool_threshold, 0.0, 1.0);
         let f = &self.forces;

@@ -6,8 +6,8 @@ use ff_chaos::{ChaosError, ChaosSparks, ChaoticAdvection};
 use ff_emit::{EmitError, EmitStats, Emitter, Spawn};
 use ff_fluid::{FluidConfig, FluidError, FluidSim, StepStats};
 use ff_forces::{
-    Airflow, Buoyancy, Drag, FluidView, ForceSet, Lift, MassModel, NewSpark, SparkForce, SparkKind, SparkSet,
-    SparkVorticity, VaryingBuoyancy,
+    Airflow, Buoyancy, Drag, FluidView, ForceSet, Lift, MassModel, NewSpark, ReorderScratch, SparkForce,
+    SparkKind, SparkSet, SparkVorticity, VaryingBuoyancy,
 };
 use ff_grid::{Real, Vector};
 use rayon::prelude::*;
@@ -20,6 +20,12 @@ use crate::scene::{Method, Scene, SceneProblem};
 /// its slices of position, velocity and age.
 type IntegrateChunk<'a> =
     (usize, ((&'a mut (u64, f64), &'a mut [Vector]), (&'a mut [Vector], &'a mut [Real])));
+
+/// Sparks are re-sorted by grid cell every this many steps, so that sparks near each other
+/// in space are near each other in memory (the gather, the forces and the neighbour search
+/// then read the grid and each other's columns mostly from cache). Newborn sparks are
+/// appended at the end between sorts.
+pub const SORT_EVERY: u64 = 8;
 
 /// Sparks per parallel task in the integration pass (fixed, so per-chunk partial sums are
 /// added in the same order at any thread count).
@@ -91,6 +97,8 @@ pub struct PhaseTimes {
     pub fluid: f64,
     /// Emission.
     pub emission: f64,
+    /// Sorting the sparks by cell (every [`SORT_EVERY`] steps).
+    pub sort: f64,
     /// The gather of the flame at the sparks.
     pub gather: f64,
     /// The shared neighbour search.
@@ -123,6 +131,7 @@ impl PhaseTimes {
     pub fn accumulate(&mut self, o: &PhaseTimes) {
         self.fluid += o.fluid;
         self.emission += o.emission;
+        self.sort += o.sort;
         self.gather += o.gather;
         self.neighbours += o.neighbours;
         self.forces += o.forces;
@@ -213,6 +222,9 @@ impl SimulationBuilder {
             v_old: Vec::new(),
             partials: Vec::new(),
             bins: SpreadBins::default(),
+            order: Vec::new(),
+            cell_starts: Vec::new(),
+            reorder: ReorderScratch::new(),
             step: 0,
             removed_total: Removed::default(),
             emitted_total: 0,
@@ -261,6 +273,9 @@ pub struct Simulation {
     v_old: Vec<Vector>,
     partials: Vec<(u64, f64)>,
     bins: SpreadBins,
+    order: Vec<u32>,
+    cell_starts: Vec<u32>,
+    reorder: ReorderScratch,
     step: u64,
     removed_total: Removed,
     emitted_total: u64,
@@ -383,6 +398,11 @@ impl Simulation {
         let dt = self.scene.fluid.dt;
         let step = self.step;
         let mut times = PhaseTimes::default();
+        if step.is_multiple_of(SORT_EVERY) {
+            let t0 = Instant::now();
+            self.sort_sparks();
+            times.sort = secs(t0.elapsed());
+        }
         let vel = self.fluid.velocity();
         let temp = self.fluid.temperature();
 
@@ -517,6 +537,39 @@ impl Simulation {
             metrics,
             times,
         }
+    }
+
+    /// Sorts the sparks by the grid cell they are in (row-major; stable, so sparks in one
+    /// cell keep their order). [`Simulation::advance_sparks`] does this every
+    /// [`SORT_EVERY`] steps; the order of sparks never changes any spark's result beyond
+    /// which of two exactly equidistant neighbours eq. 12 pairs it with.
+    pub fn sort_sparks(&mut self) {
+        let n = self.sparks.len();
+        if n < 2 {
+            return;
+        }
+        let shape = *self.fluid.shape();
+        let starts = &mut self.cell_starts;
+        starts.clear();
+        starts.resize(shape.n_cells() + 1, 0);
+        let cell = |p: Vector| {
+            let (i, j) = shape.cell_of(p);
+            j * shape.nx() + i
+        };
+        for &p in self.sparks.positions() {
+            starts[cell(p) + 1] += 1;
+        }
+        for c in 1..starts.len() {
+            starts[c] += starts[c - 1];
+        }
+        self.order.clear();
+        self.order.resize(n, 0);
+        for (k, &p) in self.sparks.positions().iter().enumerate() {
+            let c = cell(p);
+            self.order[starts[c] as usize] = k as u32;
+            starts[c] += 1;
+        }
+        self.sparks.reorder(&self.order, &mut self.reorder);
     }
 
     /// Removes dead sparks, counting why.

@@ -98,8 +98,7 @@ fn user_forces_run_after_the_preset() {
 
 #[test]
 fn every_scene_problem_is_named() {
-    let mut scene = Scene::default();
-    scene.version = 9;
+    let mut scene = Scene { version: 9, ..Scene::default() };
     scene.fluid.dt = -0.1;
     scene.fluid.nx = 1_000_000;
     scene.forces.drag.k_drag = f32::NAN;
@@ -147,6 +146,10 @@ fn emission_respects_the_cap_over_a_long_run() {
     }
     assert!(peak <= 150, "peak {peak}");
     assert!(peak >= 100, "the cap was never approached (peak {peak}), so the test shows nothing");
-    let ids = sim.sparks().ids();
-    assert!(ids.windows(2).all(|w| w[0] < w[1]), "ids are unique and in birth order");
+    // Sparks are kept sorted by cell, not by id; ids are still unique and below the
+    // emitter's next id.
+    let mut ids = sim.sparks().ids().to_vec();
+    ids.sort_unstable();
+    assert!(ids.windows(2).all(|w| w[0] < w[1]), "duplicate spark ids");
+    assert!(ids.last().is_some_and(|&m| m < sim.emitter().next_id()));
 }

@@ -214,12 +214,13 @@ pub fn progress(len: u64, quiet: bool, what: &str) -> ProgressBar {
 pub fn timing_lines(t: &Totals, note: &str) -> String {
     let p = &t.phases;
     format!(
-        "  time     {:.1} s: simulate {:.1} s (fluid {:.1}, emission {:.2}, gather {:.2}, neighbours {:.2}, \
+        "  time     {:.1} s: simulate {:.1} s (fluid {:.1}, emission {:.2}, sort {:.2}, gather {:.2}, neighbours {:.2}, \
          forces {:.2}, chaos {:.2}, integrate {:.2}, cull {:.2}{note}), render {:.1} s, write {:.1} s",
         t.wall,
         t.simulate,
         p.fluid,
         p.emission,
+        p.sort,
         p.gather,
         p.neighbours,
         p.forces,
