@@ -1,6 +1,7 @@
 //! A user-written force (a gusting cross-wind) added beside the paper's built-in forces.
 //!
-//! `cargo run -p ff-forces --example custom_force`
+//! `cargo run -p ff-forces --example gust_force_set` (the same force through a whole
+//! simulation: `cargo run -p ff-sim --example custom_force`)
 
 use ff_forces::{
     Airflow, Drag, FluidView, ForceContext, ForceSet, Lift, NewSpark, SparkForce, SparkSet, SparkVorticity,
