@@ -71,5 +71,6 @@ mod sim;
 pub use metrics::{MIN_NEIGHBOURS, NEIGHBOURHOOD_CELLS, REVERSAL_DEADBAND, RunMetrics, StepMetrics};
 pub use scene::{ForceParams, Method, SCENE_VERSION, Scene, SceneProblem, SparkParams};
 pub use sim::{
-    Diverged, PhaseTimes, Removed, SimError, Simulation, SimulationBuilder, StepReport, preset_forces,
+    Diverged, PhaseTimes, Removed, SORT_EVERY, SimError, Simulation, SimulationBuilder, StepReport,
+    preset_forces,
 };
