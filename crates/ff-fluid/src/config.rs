@@ -200,8 +200,9 @@ impl std::fmt::Display for ConfigProblem {
     }
 }
 
-/// Checks that a number is finite and within `[lo, hi]`, recording a problem otherwise.
-pub(crate) fn check_range(out: &mut Vec<ConfigProblem>, field: impl Into<String>, x: f64, lo: f64, hi: f64) {
+/// Records a problem for `field` unless `x` is finite and within `[lo, hi]`. Shared by
+/// every configuration that reports [`ConfigProblem`]s.
+pub fn check_range(out: &mut Vec<ConfigProblem>, field: impl Into<String>, x: Real, lo: Real, hi: Real) {
     let problem = if !x.is_finite() {
         Some(format!("must be a finite number, got {x}"))
     } else if x < lo || x > hi {
@@ -214,6 +215,18 @@ pub(crate) fn check_range(out: &mut Vec<ConfigProblem>, field: impl Into<String>
     }
 }
 
+/// Records a problem for `field` unless `x` is finite, `> 0` and at most `hi`.
+pub fn check_positive(out: &mut Vec<ConfigProblem>, field: impl Into<String>, x: Real, hi: Real) {
+    if x.is_finite() && x > 0.0 {
+        check_range(out, field, x, 0.0, hi);
+    } else {
+        out.push(ConfigProblem {
+            field: field.into(),
+            problem: format!("must be a finite number > 0, got {x}"),
+        });
+    }
+}
+
 impl FluidConfig {
     /// Every problem of this configuration, each naming its field. Empty when valid.
     #[must_use]
@@ -222,21 +235,13 @@ impl FluidConfig {
         if let Err(e) = GridShape::new(self.nx, self.ny) {
             out.push(ConfigProblem { field: "nx, ny".into(), problem: e.to_string() });
         }
-        let r = |x: Real| f64::from(x);
         let big = 1e6;
-        if !(self.dt.is_finite() && self.dt > 0.0) {
-            out.push(ConfigProblem {
-                field: "dt".into(),
-                problem: format!("must be a finite number > 0, got {}", self.dt),
-            });
-        } else {
-            check_range(&mut out, "dt", r(self.dt), 0.0, 100.0);
-        }
-        check_range(&mut out, "buoyancy", r(self.buoyancy), -big, big);
-        check_range(&mut out, "ambient_temperature", r(self.ambient_temperature), -big, big);
-        check_range(&mut out, "vorticity", r(self.vorticity), 0.0, big);
-        check_range(&mut out, "cooling", r(self.cooling), 0.0, big);
-        check_range(&mut out, "viscosity", r(self.viscosity), 0.0, big);
+        check_positive(&mut out, "dt", self.dt, 100.0);
+        check_range(&mut out, "buoyancy", self.buoyancy, -big, big);
+        check_range(&mut out, "ambient_temperature", self.ambient_temperature, -big, big);
+        check_range(&mut out, "vorticity", self.vorticity, 0.0, big);
+        check_range(&mut out, "cooling", self.cooling, 0.0, big);
+        check_range(&mut out, "viscosity", self.viscosity, 0.0, big);
         if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
             out.push(ConfigProblem {
                 field: "tolerance".into(),
@@ -246,12 +251,7 @@ impl FluidConfig {
         if self.max_iterations == 0 {
             out.push(ConfigProblem { field: "max_iterations".into(), problem: "must be at least 1".into() });
         }
-        if !(self.max_cfl.is_finite() && self.max_cfl > 0.0) {
-            out.push(ConfigProblem {
-                field: "max_cfl".into(),
-                problem: format!("must be a finite number > 0, got {}", self.max_cfl),
-            });
-        }
+        check_positive(&mut out, "max_cfl", self.max_cfl, big);
         if self.max_substeps == 0 || self.max_substeps > 1024 {
             out.push(ConfigProblem {
                 field: "max_substeps".into(),
@@ -260,21 +260,21 @@ impl FluidConfig {
         }
         for (k, s) in self.sources.iter().enumerate() {
             let f = |name: &str| format!("sources[{k}].{name}");
-            check_range(&mut out, f("temperature"), r(s.temperature), -big, big);
-            check_range(&mut out, f("velocity[0]"), r(s.velocity[0]), -big, big);
-            check_range(&mut out, f("velocity[1]"), r(s.velocity[1]), -big, big);
-            check_range(&mut out, f("turbulence"), r(s.turbulence), 0.0, 10.0);
+            check_range(&mut out, f("temperature"), s.temperature, -big, big);
+            check_range(&mut out, f("velocity[0]"), s.velocity[0], -big, big);
+            check_range(&mut out, f("velocity[1]"), s.velocity[1], -big, big);
+            check_range(&mut out, f("turbulence"), s.turbulence, 0.0, 10.0);
             match s.region {
                 SourceShape::Rect { centre, size } => {
-                    check_range(&mut out, f("region.centre[0]"), r(centre[0]), -big, big);
-                    check_range(&mut out, f("region.centre[1]"), r(centre[1]), -big, big);
-                    check_range(&mut out, f("region.size[0]"), r(size[0]), 0.0, big);
-                    check_range(&mut out, f("region.size[1]"), r(size[1]), 0.0, big);
+                    check_range(&mut out, f("region.centre[0]"), centre[0], -big, big);
+                    check_range(&mut out, f("region.centre[1]"), centre[1], -big, big);
+                    check_range(&mut out, f("region.size[0]"), size[0], 0.0, big);
+                    check_range(&mut out, f("region.size[1]"), size[1], 0.0, big);
                 }
                 SourceShape::Circle { centre, radius } => {
-                    check_range(&mut out, f("region.centre[0]"), r(centre[0]), -big, big);
-                    check_range(&mut out, f("region.centre[1]"), r(centre[1]), -big, big);
-                    check_range(&mut out, f("region.radius"), r(radius), 0.0, big);
+                    check_range(&mut out, f("region.centre[0]"), centre[0], -big, big);
+                    check_range(&mut out, f("region.centre[1]"), centre[1], -big, big);
+                    check_range(&mut out, f("region.radius"), radius, 0.0, big);
                 }
             }
         }

@@ -54,6 +54,8 @@ mod par;
 mod poisson;
 mod sim;
 
-pub use config::{Advection, ConfigProblem, FluidConfig, SolverKind, Source, SourceShape};
+pub use config::{
+    Advection, ConfigProblem, FluidConfig, SolverKind, Source, SourceShape, check_positive, check_range,
+};
 pub use poisson::{CellKind, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolveStats};
 pub use sim::{FluidError, FluidSim, StepStats};

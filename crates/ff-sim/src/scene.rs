@@ -2,7 +2,7 @@
 
 use ff_chaos::ChaosConfig;
 use ff_emit::EmitterConfig;
-use ff_fluid::FluidConfig;
+use ff_fluid::{FluidConfig, check_positive, check_range as check};
 use ff_forces::{Airflow, Buoyancy, Drag, Lift, SparkVorticity, VaryingBuoyancy};
 use ff_grid::Real;
 use serde::{Deserialize, Serialize};
@@ -148,45 +148,9 @@ impl Default for Scene {
     }
 }
 
-/// One problem of a scene: the dotted path of the field and what is wrong with it.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SceneProblem {
-    /// E.g. `fluid.dt`, `forces.drag.k_drag`, `fluid.sources[0].region.radius`.
-    pub field: String,
-    /// What is wrong.
-    pub problem: String,
-}
-
-impl std::fmt::Display for SceneProblem {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.field, self.problem)
-    }
-}
-
-/// Records a problem unless `x` is finite and `> 0` and at most `hi`.
-fn check_positive(out: &mut Vec<SceneProblem>, field: &str, x: Real, hi: Real) {
-    if !(x.is_finite() && x > 0.0) {
-        out.push(SceneProblem {
-            field: field.into(),
-            problem: format!("must be a finite number > 0, got {x}"),
-        });
-    } else {
-        check(out, field, x, 0.0, hi);
-    }
-}
-
-fn check(out: &mut Vec<SceneProblem>, field: &str, x: Real, lo: Real, hi: Real) {
-    let problem = if !x.is_finite() {
-        Some(format!("must be a finite number, got {x}"))
-    } else if x < lo || x > hi {
-        Some(format!("must be in [{lo}, {hi}], got {x}"))
-    } else {
-        None
-    };
-    if let Some(problem) = problem {
-        out.push(SceneProblem { field: field.into(), problem });
-    }
-}
+/// One problem of a scene: the dotted path of the field (e.g. `fluid.dt`,
+/// `forces.drag.k_drag`, `fluid.sources[0].region.radius`) and what is wrong with it.
+pub type SceneProblem = ff_fluid::ConfigProblem;
 
 impl Scene {
     /// Every problem of the scene, each naming its field. Empty when the scene is valid.
