@@ -485,16 +485,10 @@ impl PressureSolver for Mgpcg {
     ) -> SolveStats {
         self.prepare(problem);
         let (s, ny) = (problem.stride(), problem.ny());
-        let b_max = max_abs(b, s, ny);
-        if b_max == 0.0 {
-            x.fill(0.0);
-            return SolveStats { iterations: 0, relative_residual: 0.0, converged: true };
-        }
-        problem.op.residual(b, x, &mut self.r);
-        let mut rel = max_abs(&self.r, s, ny) / b_max;
-        if rel <= tol {
-            return SolveStats { iterations: 0, relative_residual: rel, converged: true };
-        }
+        let (b_max, mut rel) = match start(problem, b, x, &mut self.r, tol) {
+            Ok(started) => started,
+            Err(done) => return done,
+        };
         self.precondition();
         self.p.copy_from_slice(&self.z);
         let mut rz = dot(&self.r, &self.z, s, ny, &mut self.partials);
@@ -524,6 +518,29 @@ impl PressureSolver for Mgpcg {
         }
         SolveStats { iterations: max_iters, relative_residual: rel, converged: false }
     }
+}
+
+/// The start every solver shares: `r = b - A x` and `Ok((max|b|, relative residual))`, or
+/// `Err(stats)` when there is nothing to iterate: `b = 0` (then `x` is set to 0) or the
+/// starting `x` already meets `tol`.
+fn start(
+    problem: &PoissonProblem,
+    b: &[f64],
+    x: &mut [f64],
+    r: &mut [f64],
+    tol: f64,
+) -> Result<(f64, f64), SolveStats> {
+    let (s, ny) = (problem.stride(), problem.ny());
+    let b_max = max_abs(b, s, ny);
+    if b_max == 0.0 {
+        x.fill(0.0);
+        return Err(SolveStats { iterations: 0, relative_residual: 0.0, converged: true });
+    }
+    let rel = problem.residual_max(b, x, r) / b_max;
+    if rel <= tol {
+        return Err(SolveStats { iterations: 0, relative_residual: rel, converged: true });
+    }
+    Ok((b_max, rel))
 }
 
 /// Dot product over the interior, reduced in fixed blocks (deterministic).
@@ -591,16 +608,13 @@ impl PressureSolver for Jacobi {
         tol: f64,
         max_iters: usize,
     ) -> SolveStats {
-        let (s, ny) = (problem.stride(), problem.ny());
         self.t.resize(problem.len(), 0.0);
         self.r.resize(problem.len(), 0.0);
         self.t.fill(0.0);
-        let b_max = max_abs(b, s, ny);
-        if b_max == 0.0 {
-            x.fill(0.0);
-            return SolveStats { iterations: 0, relative_residual: 0.0, converged: true };
-        }
-        let mut rel = problem.residual_max(b, x, &mut self.r) / b_max;
+        let (b_max, mut rel) = match start(problem, b, x, &mut self.r, tol) {
+            Ok(started) => started,
+            Err(done) => return done,
+        };
         let mut it = 0;
         while rel > tol && it < max_iters {
             let n = self.check_every.max(1).min(max_iters - it);
