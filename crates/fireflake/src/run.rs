@@ -156,6 +156,7 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
         totals.write += secs(t0.elapsed());
     }
     totals.wall = secs(started.elapsed());
+    totals.peak_rss_bytes = session::peak_rss_bytes();
     let mut exports = Vec::new();
     if plan.particles {
         exports.push("particles");

@@ -176,6 +176,8 @@ pub struct Totals {
     pub write: f64,
     /// The whole command.
     pub wall: f64,
+    /// Peak resident memory of the process, bytes (Linux `VmHWM`; `null` elsewhere).
+    pub peak_rss_bytes: Option<u64>,
 }
 
 impl Totals {
@@ -186,6 +188,16 @@ impl Totals {
         self.render += t.render;
         self.write += t.write;
     }
+}
+
+/// Peak resident memory of this process so far, bytes: `VmHWM` of `/proc/self/status`
+/// (Linux only; `None` where that file does not exist).
+#[must_use]
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.trim_start_matches("VmHWM:").trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(kb * 1024)
 }
 
 /// Seconds of a duration.
