@@ -64,10 +64,12 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod checkpoint;
 mod metrics;
 mod scene;
 mod sim;
 
+pub use checkpoint::{CHECKPOINT_FORMAT, CheckpointError};
 pub use metrics::{MIN_NEIGHBOURS, NEIGHBOURHOOD_CELLS, REVERSAL_DEADBAND, RunMetrics, StepMetrics};
 pub use scene::{ForceParams, Method, SCENE_VERSION, Scene, SceneProblem, SparkParams};
 pub use sim::{

@@ -74,6 +74,75 @@ struct Sums {
 }
 
 impl RunMetrics {
+    /// The metrics and their sums as 64-bit words (floats by their bits), for checkpoints.
+    pub(crate) fn to_words(self) -> Vec<u64> {
+        let s = &self.sums;
+        vec![
+            self.steps,
+            self.cool_fraction.to_bits(),
+            self.speed_spread.to_bits(),
+            self.reversals_per_rise.to_bits(),
+            self.dispersed_fraction.to_bits(),
+            self.dispersed_cool_fraction.to_bits(),
+            self.coverage.to_bits(),
+            s.cool.to_bits(),
+            s.cool_n,
+            s.spread.to_bits(),
+            s.spread_n,
+            s.reversals,
+            s.rise.to_bits(),
+            s.dispersed.to_bits(),
+            s.dispersed_cool.to_bits(),
+            s.coverage.to_bits(),
+        ]
+    }
+
+    /// The inverse of [`RunMetrics::to_words`]; `None` for the wrong number of words.
+    pub(crate) fn from_words(w: &[u64]) -> Option<Self> {
+        let &[
+            steps,
+            cool_f,
+            spread_f,
+            rpr,
+            disp_f,
+            disp_cool_f,
+            cov_f,
+            cool,
+            cool_n,
+            spread,
+            spread_n,
+            reversals,
+            rise,
+            dispersed,
+            dispersed_cool,
+            coverage,
+        ] = w
+        else {
+            return None;
+        };
+        let f = f64::from_bits;
+        Some(Self {
+            steps,
+            cool_fraction: f(cool_f),
+            speed_spread: f(spread_f),
+            reversals_per_rise: f(rpr),
+            dispersed_fraction: f(disp_f),
+            dispersed_cool_fraction: f(disp_cool_f),
+            coverage: f(cov_f),
+            sums: Sums {
+                cool: f(cool),
+                cool_n,
+                spread: f(spread),
+                spread_n,
+                reversals,
+                rise: f(rise),
+                dispersed: f(dispersed),
+                dispersed_cool: f(dispersed_cool),
+                coverage: f(coverage),
+            },
+        })
+    }
+
     /// Adds one step (`live` sparks, `spread_valid` when a spread could be measured).
     pub fn add(&mut self, m: &StepMetrics, live: usize, spread_valid: bool) {
         self.steps += 1;

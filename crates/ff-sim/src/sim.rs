@@ -358,6 +358,38 @@ impl Simulation {
         &self.run_metrics
     }
 
+    /// Restores the flame and the emitter (for [`Simulation::restore_checkpoint`]).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn restore_parts(
+        &mut self,
+        velocity: ff_grid::MacGrid,
+        temperature: ff_grid::Field,
+        pressure: Vec<f64>,
+        time: f64,
+        fluid_steps: u64,
+        energy: Option<ff_grid::Field>,
+        next_id: u64,
+    ) -> Result<(), String> {
+        self.fluid.restore(velocity, temperature, pressure, time, fluid_steps).map_err(|e| e.to_string())?;
+        self.emitter.restore_state(energy, next_id).map_err(|e| e.to_string())
+    }
+
+    /// Restores the counters and the sparks (for [`Simulation::restore_checkpoint`]).
+    pub(crate) fn restore_counters(
+        &mut self,
+        step: u64,
+        emitted: u64,
+        removed: Removed,
+        metrics: RunMetrics,
+        sparks: SparkSet,
+    ) {
+        self.step = step;
+        self.emitted_total = emitted;
+        self.removed_total = removed;
+        self.run_metrics = metrics;
+        self.sparks = sparks;
+    }
+
     /// Replaces the live sparks (e.g. a restored checkpoint, or a benchmark's fixed set),
     /// returning the previous ones. Ids must be unique and below
     /// [`Emitter::next_id`](ff_emit::Emitter::next_id) for new ids to stay unique.

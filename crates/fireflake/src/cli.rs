@@ -9,8 +9,9 @@ use crate::compare::{ComparePlan, compare};
 use crate::error::{CliError, CliResult};
 use crate::output::Policy;
 use crate::render::{ColorBy, RenderSettings};
-use crate::run::{RunPlan, run};
-use crate::scene_file;
+use crate::resume;
+use crate::run::{Resume, RunPlan, run};
+use crate::scene_file::{self, LoadedScene, SceneSource};
 use crate::scenes::{self, BUILTINS};
 use crate::session::{self, Overrides, slug};
 use crate::trace::{TracePlan, run_trace};
@@ -22,7 +23,8 @@ Exit codes:
   2  usage error: unknown command or flag, bad flag value
   3  invalid scene: TOML syntax, unknown key, wrong type, a value out of range
   4  I/O error: scene file missing or unreadable, output folder refused or not writable
-  5  the simulation diverged (the frames before it are kept)";
+  5  the simulation diverged (the frames before it are kept)
+  130  stopped by Ctrl-C after a whole frame (continue with `run --resume DIR`)";
 
 const ABOUT: &str = "Fire sparks over a simulated flame (Kim 2023, \"Chaotic Advection and Varying Buoyant \
 Flows for Dispersed Fire-Flake Simulations\").";
@@ -84,8 +86,12 @@ Files are written whole (temporary name, then rename). A folder holding anything
 --force, or unless it is the default folder and holds only an earlier run; --force replaces an earlier \
 run's files and never touches files fireflake did not write.
 
+Checkpoints: DIR/checkpoint.ffc holds the scene, the options, the frames done and the whole simulation \
+state (fields, sparks, emitter memory, step counter; random draws are keyed by seed, spark id and step). \
+`run --resume DIR` continues from it bit for bit: the frames it writes are the bytes a straight run writes.
+
 Exit codes:
-  0 success, 2 usage, 3 invalid scene, 4 I/O, 5 simulation diverged";
+  0 success, 2 usage, 3 invalid scene, 4 I/O, 5 simulation diverged, 130 interrupted (Ctrl-C)";
 
 const COMPARE_HELP: &str = "\
 Output (DIR, default out/SCENE-NAME-compare):
@@ -207,6 +213,18 @@ pub struct RunArgs {
     /// Also write preview.gif (every few frames, at most 256 pixels across).
     #[arg(long, conflicts_with = "no_render")]
     gif: bool,
+    /// Write DIR/checkpoint.ffc every K frames and at the last frame (it is always written
+    /// when Ctrl-C stops a run), to continue from with --resume.
+    #[arg(long, value_name = "K", help_heading = "Checkpoints",
+          value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    checkpoint_every: Option<u64>,
+    /// Continue the run in DIR from its checkpoint, writing into DIR, up to --frames
+    /// [default: the frame count it was started with]. The scene and every output option
+    /// come from the checkpoint.
+    #[arg(long, value_name = "DIR", help_heading = "Checkpoints",
+          conflicts_with_all = ["scene", "seed", "size", "method", "out", "force", "export", "no_render",
+                                "gif", "color_by", "scale", "shutter", "speed_max"])]
+    resume: Option<PathBuf>,
 }
 
 /// `fireflake compare`.
@@ -291,6 +309,7 @@ pub fn execute(cli: Cli) -> CliResult<()> {
         return Err(CliError::usage("no command"));
     };
     match command {
+        Command::Run(a) if a.resume.is_some() => run(&resume_plan(&a, quiet)?),
         Command::Run(a) => {
             let scene =
                 session::load_valid(a.scene.scene.as_deref(), &overrides(&a.scene, a.method, a.frames))?;
@@ -305,6 +324,8 @@ pub fn execute(cli: Cli) -> CliResult<()> {
                 fields: a.export.contains(&Export::Fields),
                 gif: a.gif,
                 quiet,
+                checkpoint_every: a.checkpoint_every.map(|k| k as usize),
+                resume: None,
             };
             run(&plan)
         }
@@ -362,6 +383,48 @@ pub fn execute(cli: Cli) -> CliResult<()> {
         }
         Command::Validate(a) => validate(&a.scenes, quiet),
     }
+}
+
+/// The plan of `run --resume DIR`: everything from DIR's checkpoint but `--frames`,
+/// `--checkpoint-every` and `--quiet`.
+fn resume_plan(a: &RunArgs, quiet: bool) -> CliResult<RunPlan> {
+    let dir = a.resume.clone().unwrap_or_default();
+    let (state, sim) = resume::read(&dir)?;
+    let file = dir.join(resume::CHECKPOINT_FILE);
+    let doc = scene_file::parse(&state.scene_toml)
+        .map_err(|p| scene_file::scene_error(&format!("{} (its scene)", file.display()), &p))?;
+    if resume::doc_fingerprint(&doc) != state.scene_fingerprint {
+        return Err(CliError::io(format!(
+            "`{}`: the scene does not read back exactly as it was written; the checkpoint cannot \
+             continue the run bit for bit",
+            file.display()
+        )));
+    }
+    let problems = scene_file::problems(&doc, Some(&state.scene_toml));
+    if !problems.is_empty() {
+        return Err(scene_file::scene_error(&format!("{} (its scene)", file.display()), &problems));
+    }
+    let frames = a.frames.map_or(state.frames_requested, |f| f as usize);
+    if frames < state.frame {
+        return Err(CliError::usage(format!(
+            "the checkpoint in `{}` is at frame {}; --frames must be at least that",
+            dir.display(),
+            state.frame
+        )));
+    }
+    Ok(RunPlan {
+        scene: LoadedScene { doc, source: SceneSource::Checkpoint(state.scene_source.clone()), text: None },
+        out: dir,
+        policy: Policy::Resume,
+        frames,
+        render: state.render,
+        particles: state.particles,
+        fields: state.fields,
+        gif: state.gif,
+        quiet,
+        checkpoint_every: a.checkpoint_every.map(|k| k as usize).or(state.checkpoint_every),
+        resume: Some(Resume { state, sim }),
+    })
 }
 
 fn validate(args: &[String], quiet: bool) -> CliResult<()> {

@@ -14,6 +14,8 @@ pub enum ErrorKind {
     Io,
     /// The simulation diverged (exit 5).
     Diverged,
+    /// Stopped by Ctrl-C (exit 130, as a shell reports SIGINT).
+    Interrupted,
 }
 
 impl ErrorKind {
@@ -25,6 +27,7 @@ impl ErrorKind {
             ErrorKind::InvalidScene => 3,
             ErrorKind::Io => 4,
             ErrorKind::Diverged => 5,
+            ErrorKind::Interrupted => 130,
         }
     }
 }
@@ -62,6 +65,12 @@ impl CliError {
     #[must_use]
     pub fn io_at(what: &str, path: &Path, err: &std::io::Error) -> Self {
         Self::io(format!("{what} `{}`: {}", path.display(), io_reason(err)))
+    }
+
+    /// Stopped by Ctrl-C after a whole frame (exit 130).
+    #[must_use]
+    pub fn interrupted(message: impl Into<String>) -> Self {
+        Self { kind: ErrorKind::Interrupted, message: message.into() }
     }
 
     /// The simulation diverged (exit 5).

@@ -43,6 +43,7 @@ pub mod output;
 pub mod plot;
 mod preview;
 pub mod render;
+pub mod resume;
 pub mod run;
 pub mod scene_file;
 pub mod scenes;

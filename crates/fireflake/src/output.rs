@@ -31,6 +31,9 @@ pub enum Policy {
     Force,
     /// The default folder: an earlier run is replaced, foreign files are refused.
     ReplaceEarlierRun,
+    /// `run --resume`: the folder's run goes on; its files stay (and stay listed) unless
+    /// rewritten, foreign files are kept.
+    Resume,
 }
 
 /// An output folder being written.
@@ -61,7 +64,7 @@ impl OutDir {
         planned: impl IntoIterator<Item = String>,
         policy: Policy,
     ) -> CliResult<Self> {
-        let planned: BTreeSet<String> = planned.into_iter().collect();
+        let mut planned: BTreeSet<String> = planned.into_iter().collect();
         let shown = root.display();
         match fs::symlink_metadata(root) {
             Ok(m) if m.is_dir() => {}
@@ -78,7 +81,10 @@ impl OutDir {
         }
         let scan = scan(root)?;
         let earlier: Vec<&String> = scan.ours.iter().filter(|f| f.as_str() != MANIFEST).collect();
-        if !scan.foreign.is_empty() && policy != Policy::Force {
+        if policy == Policy::Resume {
+            planned.extend(scan.ours.iter().filter(|f| f.as_str() != MANIFEST && !is_tmp(f)).cloned());
+        }
+        if !scan.foreign.is_empty() && !matches!(policy, Policy::Force | Policy::Resume) {
             return Err(CliError::io(format!(
                 "output folder `{shown}` holds files fireflake did not write ({}); pass --force to \
                  write beside them (they are never changed or removed), or choose an empty --out",
@@ -154,6 +160,23 @@ impl OutDir {
         Ok(())
     }
 
+    /// Like [`OutDir::write`], and the file's bytes are flushed to the disk before the
+    /// rename (and the rename itself after it): for checkpoints, which must survive a
+    /// power cut.
+    pub fn write_durable(&mut self, rel: &str, bytes: &[u8]) -> CliResult<()> {
+        if !self.planned.contains(rel) {
+            return Err(CliError::io(format!(
+                "internal: `{rel}` was not planned for `{}`",
+                self.root.display()
+            )));
+        }
+        let path = self.root.join(rel);
+        write_file(&path, bytes, true)?;
+        self.written.push(rel.to_owned());
+        self.bytes += bytes.len() as u64;
+        Ok(())
+    }
+
     /// Files written so far, in order.
     #[must_use]
     pub fn written(&self) -> &[String] {
@@ -193,6 +216,14 @@ impl OutDir {
 /// Writes `bytes` to `path` whole or not at all: a temporary file beside it, then a
 /// rename. Creates the parent folders.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> CliResult<()> {
+    write_file(path, bytes, false)
+}
+
+fn is_tmp(rel: &str) -> bool {
+    rel.rsplit('/').next().is_some_and(|n| n.starts_with('.') && n.ends_with(TMP_SUFFIX))
+}
+
+fn write_file(path: &Path, bytes: &[u8], durable: bool) -> CliResult<()> {
     let parent = path.parent().unwrap_or(Path::new("."));
     fs::create_dir_all(parent).map_err(|e| CliError::io_at("cannot create folder", parent, &e))?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -201,8 +232,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> CliResult<()> {
         let mut f = fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.flush()?;
+        if durable {
+            f.sync_all()?;
+        }
         drop(f);
-        fs::rename(&tmp, path)
+        fs::rename(&tmp, path)?;
+        if durable {
+            // The rename is durable once the folder's entry is; not every platform can
+            // open a folder for this, which costs only durability, not correctness.
+            if let Ok(d) = fs::File::open(parent) {
+                let _ = d.sync_all();
+            }
+        }
+        Ok(())
     })();
     result.map_err(|e| {
         let _ = fs::remove_file(&tmp);

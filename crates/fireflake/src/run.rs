@@ -12,6 +12,7 @@ use crate::export;
 use crate::output::{OutDir, Policy};
 use crate::preview::Preview;
 use crate::render::{FrameInput, RenderSettings, Renderer, encode_png};
+use crate::resume::{self, RunState};
 use crate::scene_file::{LoadedScene, SceneDoc};
 use crate::session::{self, FrameStats, Totals, VERSION, secs};
 
@@ -36,6 +37,19 @@ pub struct RunPlan {
     pub gif: bool,
     /// Print nothing but errors.
     pub quiet: bool,
+    /// Write a checkpoint every this many frames (and at the last frame).
+    pub checkpoint_every: Option<usize>,
+    /// The checkpoint this run continues from.
+    pub resume: Option<Resume>,
+}
+
+/// A checkpoint read back for `run --resume`.
+#[derive(Debug, Clone)]
+pub struct Resume {
+    /// The run's state at the checkpoint.
+    pub state: RunState,
+    /// The simulation's checkpoint.
+    pub sim: Vec<u8>,
 }
 
 /// `run.json`.
@@ -45,7 +59,10 @@ struct RunJson<'a> {
     version: &'static str,
     command: &'static str,
     completed: bool,
+    interrupted: bool,
     diverged: Option<DivergedJson>,
+    checkpoint: Option<CheckpointJson>,
+    resumed_from: Option<usize>,
     scene_source: String,
     method: String,
     seed: u64,
@@ -75,6 +92,14 @@ impl From<&Diverged> for DivergedJson {
     }
 }
 
+/// The latest checkpoint in the folder.
+#[derive(Debug, Serialize)]
+struct CheckpointJson {
+    file: &'static str,
+    frame: usize,
+    every: Option<usize>,
+}
+
 #[derive(Debug, Serialize)]
 struct RenderJson {
     settings: RenderSettings,
@@ -96,7 +121,7 @@ pub fn frame_png(k: usize) -> String {
 }
 
 fn planned(plan: &RunPlan) -> Vec<String> {
-    let mut v = vec!["run.json".to_owned()];
+    let mut v = vec!["run.json".to_owned(), resume::CHECKPOINT_FILE.to_owned()];
     for k in 1..=plan.frames {
         if plan.render.is_some() {
             v.push(frame_png(k));
@@ -117,19 +142,34 @@ fn planned(plan: &RunPlan) -> Vec<String> {
     v
 }
 
-/// Runs the plan: exit 0, or the error (exit 4 on I/O, 5 on divergence).
+/// Runs the plan: exit 0, or the error (exit 4 on I/O, 5 on divergence, 130 when
+/// interrupted).
 pub fn run(plan: &RunPlan) -> CliResult<()> {
     let started = Instant::now();
     let doc = &plan.scene.doc;
     let mut sim = session::build_sim(doc, true)?;
+    let (start, mut frames, mut totals) = match &plan.resume {
+        Some(r) => {
+            sim.restore_checkpoint(&r.sim).map_err(|e| {
+                CliError::io(format!("`{}`: {e}", plan.out.join(resume::CHECKPOINT_FILE).display()))
+            })?;
+            (r.state.frame, r.state.frames.clone(), r.state.totals)
+        }
+        None => (0, Vec::with_capacity(plan.frames), Totals::default()),
+    };
+    let prior_wall = totals.wall;
     let mut out = OutDir::prepare(&plan.out, planned(plan), plan.policy)?;
     let mut renderer = plan.render.map(|s| Renderer::new(*sim.fluid().shape(), s));
     let mut preview = (plan.gif && plan.render.is_some()).then(|| Preview::new(plan.frames));
-    let bar = session::progress(plan.frames as u64, plan.quiet, "simulating");
-    let mut frames = Vec::with_capacity(plan.frames);
-    let mut totals = Totals::default();
+    if let Some(p) = preview.as_mut() {
+        reload_preview(p, &plan.out, start);
+    }
+    resume::install_interrupt_handler();
+    let bar = session::progress((plan.frames - start) as u64, plan.quiet, "simulating");
     let mut diverged = None;
-    for k in 1..=plan.frames {
+    let mut interrupted = false;
+    let mut checkpoint_frame = plan.resume.as_ref().map(|r| r.state.frame);
+    for k in start + 1..=plan.frames {
         let t0 = Instant::now();
         let report = match sim.step() {
             Ok(r) => r,
@@ -139,8 +179,8 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
             }
         };
         let mut stats = FrameStats::new(k, &report, secs(t0.elapsed()));
-        if let Err(e) = write_frame(&sim, k, plan, &mut out, renderer.as_mut(), preview.as_mut(), &mut stats)
-        {
+        let written = write_frame(&sim, k, plan, &mut out, renderer.as_mut(), preview.as_mut(), &mut stats);
+        if let Err(e) = written {
             bar.finish_and_clear();
             let _ = out.finish();
             return Err(e);
@@ -148,14 +188,29 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
         totals.add(&stats.times);
         frames.push(stats);
         bar.inc(1);
+        interrupted = resume::interrupted() && k < plan.frames;
+        let due = plan.checkpoint_every.is_some_and(|e| k % e == 0 || k == plan.frames);
+        if due || interrupted {
+            totals.wall = prior_wall + secs(started.elapsed());
+            if let Err(e) = write_checkpoint(plan, &sim, &frames, &totals, &mut out) {
+                bar.finish_and_clear();
+                let _ = out.finish();
+                return Err(e);
+            }
+            checkpoint_frame = Some(k);
+        }
+        if interrupted {
+            break;
+        }
     }
     bar.finish_and_clear();
-    if let Some(p) = preview.take().filter(|_| diverged.is_none()) {
+    let complete = diverged.is_none() && !interrupted;
+    if let Some(p) = preview.take().filter(|_| complete) {
         let t0 = Instant::now();
         out.write("preview.gif", &p.encode())?;
         totals.write += secs(t0.elapsed());
     }
-    totals.wall = secs(started.elapsed());
+    totals.wall = prior_wall + secs(started.elapsed());
     totals.peak_rss_bytes = session::peak_rss_bytes();
     let mut exports = Vec::new();
     if plan.particles {
@@ -168,8 +223,15 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
         tool: "fireflake",
         version: VERSION,
         command: "run",
-        completed: diverged.is_none(),
+        completed: complete,
+        interrupted,
         diverged: diverged.as_ref().map(DivergedJson::from),
+        checkpoint: checkpoint_frame.map(|frame| CheckpointJson {
+            file: resume::CHECKPOINT_FILE,
+            frame,
+            every: plan.checkpoint_every,
+        }),
+        resumed_from: plan.resume.as_ref().map(|r| r.state.frame),
         scene_source: plan.scene.source.to_string(),
         method: doc.method.to_string(),
         seed: doc.seed,
@@ -195,13 +257,62 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
         .map_err(|e| CliError::io(format!("cannot format run.json: {e}")))?;
     out.write("run.json", text.as_bytes())?;
     out.finish()?;
+    let what = format!("{} ({})", doc.name, doc.method);
     if let Some(d) = diverged {
-        return Err(session::diverged_error(&d, &format!("{} ({})", doc.name, doc.method)));
+        return Err(session::diverged_error(&d, &what));
+    }
+    if interrupted {
+        return Err(CliError::interrupted(format!(
+            "{what}: interrupted after frame {} of {}; every frame written is whole and run.json is \
+             marked incomplete; continue with `fireflake run --resume {}`",
+            frames.len(),
+            plan.frames,
+            plan.out.display()
+        )));
     }
     if !plan.quiet {
         eprintln!("{}", summary(plan, &sim, &totals, &out, renderer.as_ref()));
     }
     Ok(())
+}
+
+/// Writes `checkpoint.ffc` (replacing the previous one atomically).
+fn write_checkpoint(
+    plan: &RunPlan,
+    sim: &Simulation,
+    frames: &[FrameStats],
+    totals: &Totals,
+    out: &mut OutDir,
+) -> CliResult<()> {
+    let doc = &plan.scene.doc;
+    let state = RunState {
+        version: VERSION.to_owned(),
+        frame: frames.len(),
+        frames_requested: plan.frames,
+        scene_toml: doc.to_toml(),
+        scene_source: plan.scene.source.to_string(),
+        scene_fingerprint: resume::doc_fingerprint(doc),
+        render: plan.render,
+        particles: plan.particles,
+        fields: plan.fields,
+        gif: plan.gif,
+        checkpoint_every: plan.checkpoint_every,
+        frames: frames.to_vec(),
+        totals: *totals,
+    };
+    let bytes = resume::encode(&state, &sim.checkpoint())?;
+    out.write_durable(resume::CHECKPOINT_FILE, &bytes)?;
+    Ok(())
+}
+
+/// Puts frames `1..=upto` already on disk into the preview (a resumed run's GIF covers
+/// the whole run). A frame that cannot be read is left out of the preview.
+fn reload_preview(preview: &mut Preview, root: &std::path::Path, upto: usize) {
+    for k in 1..=upto {
+        if let Ok(img) = image::open(root.join(frame_png(k))) {
+            preview.add(k, &img.to_rgb8());
+        }
+    }
 }
 
 fn write_frame(

@@ -128,6 +128,8 @@ pub enum SceneSource {
     File(PathBuf),
     /// A built-in scene, by name.
     Builtin(&'static str),
+    /// The scene of a checkpoint; the text is where that run's scene came from.
+    Checkpoint(String),
 }
 
 impl std::fmt::Display for SceneSource {
@@ -135,6 +137,7 @@ impl std::fmt::Display for SceneSource {
         match self {
             SceneSource::File(p) => write!(f, "{}", p.display()),
             SceneSource::Builtin(n) => write!(f, "built-in scene `{n}`"),
+            SceneSource::Checkpoint(s) => f.write_str(s),
         }
     }
 }

@@ -8,7 +8,7 @@ use ff_sim::{
     Diverged, Method, PhaseTimes, Removed, RunMetrics, SimError, Simulation, StepMetrics, StepReport,
 };
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{CliError, CliResult};
 use crate::scene_file::{self, LoadedScene, SceneDoc, SceneSource};
@@ -66,6 +66,7 @@ pub fn source_label(s: &SceneSource) -> String {
     match s {
         SceneSource::File(p) => p.display().to_string(),
         SceneSource::Builtin(n) => (*n).to_owned(),
+        SceneSource::Checkpoint(s) => s.clone(),
     }
 }
 
@@ -95,7 +96,7 @@ pub fn diverged_error(d: &Diverged, what: &str) -> CliError {
 }
 
 /// Wall-clock seconds of one frame beyond the simulation's phases.
-#[derive(Debug, Clone, Copy, Default, Serialize)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct FrameTimes {
     /// The simulation step, per phase.
     pub phases: PhaseTimes,
@@ -108,7 +109,7 @@ pub struct FrameTimes {
 }
 
 /// One frame's statistics in `run.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FrameStats {
     /// Frame number, from 1 (the file number).
     pub frame: usize,
@@ -164,7 +165,7 @@ impl FrameStats {
 }
 
 /// Totals over a run's frames.
-#[derive(Debug, Clone, Copy, Default, Serialize)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct Totals {
     /// Per simulation phase.
     pub phases: PhaseTimes,

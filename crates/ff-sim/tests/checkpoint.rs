@@ -1,0 +1,97 @@
+//! Checkpoints: a restored simulation continues bit for bit; damaged or foreign
+//! checkpoints are refused without changing anything.
+
+use ff_sim::{CheckpointError, Method, Scene, Simulation};
+use proptest::prelude::*;
+
+fn scene(method: Method) -> Scene {
+    let mut s = Scene { method, seed: 11, ..Scene::default() };
+    s.fluid.nx = 48;
+    s.fluid.ny = 64;
+    s
+}
+
+fn run(sim: &mut Simulation, steps: usize) {
+    for _ in 0..steps {
+        sim.step().expect("the flame stays finite");
+    }
+}
+
+#[test]
+fn restored_simulation_continues_bit_for_bit() {
+    for method in [Method::Paper, Method::Kim2017] {
+        // Straight: 60 steps. Split: 37 steps, checkpoint, a fresh simulation restores
+        // it and runs 23 more. 37 is not a multiple of the re-sort period on purpose.
+        let mut straight = Simulation::new(scene(method)).unwrap();
+        run(&mut straight, 60);
+        let mut first = Simulation::new(scene(method)).unwrap();
+        run(&mut first, 37);
+        let saved = first.checkpoint();
+        drop(first);
+        let mut resumed = Simulation::new(scene(method)).unwrap();
+        resumed.restore_checkpoint(&saved).unwrap();
+        assert_eq!(resumed.steps(), 37);
+        assert!(resumed.sparks().len() > 10, "{method}: the checkpoint holds live sparks");
+        run(&mut resumed, 23);
+        assert_eq!(resumed.steps(), 60);
+        assert_eq!(resumed.sparks().ids(), straight.sparks().ids(), "{method}");
+        assert_eq!(resumed.run_metrics(), straight.run_metrics(), "{method}");
+        assert_eq!(resumed.removed_total(), straight.removed_total(), "{method}");
+        assert!(resumed.checkpoint() == straight.checkpoint(), "{method}: the whole state is identical");
+    }
+}
+
+#[test]
+fn checkpoint_of_another_scene_is_refused() {
+    let mut a = Simulation::new(scene(Method::Paper)).unwrap();
+    run(&mut a, 5);
+    let saved = a.checkpoint();
+    let mut other = scene(Method::Paper);
+    other.forces.drag.k_drag *= 1.5;
+    let mut b = Simulation::new(other).unwrap();
+    assert!(matches!(b.restore_checkpoint(&saved), Err(CheckpointError::SceneMismatch { .. })));
+    let mut c = Simulation::new(scene(Method::Kim2017)).unwrap();
+    assert!(matches!(c.restore_checkpoint(&saved), Err(CheckpointError::SceneMismatch { .. })));
+    assert_eq!(c.steps(), 0, "a refused checkpoint changes nothing");
+}
+
+#[test]
+fn damaged_checkpoints_are_named() {
+    let mut a = Simulation::new(scene(Method::Paper)).unwrap();
+    run(&mut a, 8);
+    let saved = a.checkpoint();
+    let mut b = Simulation::new(scene(Method::Paper)).unwrap();
+    assert_eq!(b.restore_checkpoint(b"hello"), Err(CheckpointError::NotACheckpoint));
+    let mut future = saved.clone();
+    future[8] = 99;
+    assert!(matches!(b.restore_checkpoint(&future), Err(CheckpointError::Format { found: 99, .. })));
+    let truncated = &saved[..saved.len() - 100];
+    assert!(matches!(b.restore_checkpoint(truncated), Err(CheckpointError::Damaged(_))));
+    let mut flipped = saved.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x10;
+    assert!(matches!(b.restore_checkpoint(&flipped), Err(CheckpointError::Damaged(_))));
+    assert_eq!(b.steps(), 0);
+    b.restore_checkpoint(&saved).unwrap();
+    assert_eq!(b.steps(), 8);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+    /// Any truncation or byte change is an error, never a panic, and leaves the
+    /// simulation as it was.
+    #[test]
+    fn corrupt_bytes_never_panic(cut in 0usize..4096, at in 0usize..1_000_000, xor in 1u8..=255) {
+        let mut a = Simulation::new(scene(Method::Kim2017)).unwrap();
+        run(&mut a, 3);
+        let saved = a.checkpoint();
+        let mut b = Simulation::new(scene(Method::Kim2017)).unwrap();
+        let short = &saved[..saved.len().saturating_sub(cut + 1)];
+        prop_assert!(b.restore_checkpoint(short).is_err());
+        let mut bad = saved.clone();
+        let i = at % bad.len();
+        bad[i] ^= xor;
+        prop_assert!(b.restore_checkpoint(&bad).is_err());
+        prop_assert_eq!(b.steps(), 0);
+    }
+}

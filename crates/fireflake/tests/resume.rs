@@ -1,0 +1,228 @@
+//! Checkpoints, `run --resume` and Ctrl-C, end to end through the binary: a resumed run
+//! writes the same bytes as a straight one, an interrupted run leaves whole frames and a
+//! valid run.json, and bad resumes are refused with the right exit code.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(tag: &str) -> Self {
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let n = N.fetch_add(1, Ordering::Relaxed);
+        let p = std::env::temp_dir().join(format!("fireflake-resume-{tag}-{}-{n}", std::process::id()));
+        let _ = fs::remove_dir_all(&p);
+        fs::create_dir_all(&p).unwrap();
+        Self(p)
+    }
+
+    fn join(&self, p: &str) -> PathBuf {
+        self.0.join(p)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = fs::remove_dir_all(&self.0);
+    }
+}
+
+fn fireflake(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fireflake"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[track_caller]
+fn assert_ok(o: &Output) {
+    assert!(o.status.success(), "exit {:?}\nstderr:\n{}", o.status.code(), stderr(o));
+}
+
+fn run_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&fs::read(dir.join("run.json")).expect("run.json exists"))
+        .expect("run.json is valid JSON")
+}
+
+fn frame_count(dir: &Path) -> usize {
+    fs::read_dir(dir.join("frames")).map_or(0, |d| {
+        d.filter_map(Result::ok).filter(|e| e.file_name().to_string_lossy().ends_with(".png")).count()
+    })
+}
+
+/// Every frame and particle file of frames `1..=n` is byte-identical in `a` and `b`.
+#[track_caller]
+fn assert_same_frames(a: &Path, b: &Path, n: usize) {
+    for k in 1..=n {
+        for rel in [
+            format!("frames/frame_{k:05}.png"),
+            format!("particles/frame_{k:05}.csv"),
+            format!("particles/frame_{k:05}.ply"),
+        ] {
+            let x = fs::read(a.join(&rel)).unwrap_or_else(|e| panic!("{rel} in {}: {e}", a.display()));
+            let y = fs::read(b.join(&rel)).unwrap_or_else(|e| panic!("{rel} in {}: {e}", b.display()));
+            assert!(x == y, "{rel} differs between the straight and the resumed run");
+        }
+    }
+}
+
+const SCENE: &[&str] = &["campfire", "--size", "48", "--export", "particles"];
+
+#[test]
+fn k_frames_restart_then_the_rest_equals_a_straight_run() {
+    let t = TempDir::new("split");
+    let (n, k) = (30usize, 13usize);
+    let mut straight = vec!["run"];
+    straight.extend_from_slice(SCENE);
+    let n_s = n.to_string();
+    let k_s = k.to_string();
+    straight.extend_from_slice(&["--frames", &n_s, "--out", "straight", "--quiet"]);
+    assert_ok(&fireflake(&straight, &t.0));
+
+    // K frames with a checkpoint every 5 (so the latest is at K, the last frame), then
+    // the rest from the checkpoint.
+    let mut first = vec!["run"];
+    first.extend_from_slice(SCENE);
+    first.extend_from_slice(&["--frames", &k_s, "--checkpoint-every", "5", "--out", "split", "--quiet"]);
+    assert_ok(&fireflake(&first, &t.0));
+    let j = run_json(&t.join("split"));
+    assert_eq!(j["completed"], true);
+    assert_eq!(j["checkpoint"]["frame"], k);
+    assert!(t.join("split/checkpoint.ffc").is_file());
+
+    let resumed = fireflake(&["run", "--resume", "split", "--frames", &n_s, "--quiet"], &t.0);
+    assert_ok(&resumed);
+    assert_same_frames(&t.join("straight"), &t.join("split"), n);
+    let j = run_json(&t.join("split"));
+    assert_eq!(j["completed"], true);
+    assert_eq!(j["resumed_from"], k);
+    assert_eq!(j["frames_done"], n);
+    assert_eq!(j["frames"].as_array().map(Vec::len), Some(n), "run.json lists every frame of the run");
+    let straight_json = run_json(&t.join("straight"));
+    assert_eq!(j["totals"], straight_json["totals"], "emitted, removed and live counts agree");
+    assert_eq!(j["metrics"], straight_json["metrics"], "the run's metrics agree");
+}
+
+#[test]
+fn resume_from_a_mid_run_checkpoint_rewrites_the_later_frames_identically() {
+    // A run that wrote frames past its last checkpoint (as after a crash): resuming
+    // goes back to the checkpoint and rewrites those frames with the same bytes.
+    let t = TempDir::new("mid");
+    let mut full = vec!["run"];
+    full.extend_from_slice(SCENE);
+    full.extend_from_slice(&["--frames", "22", "--checkpoint-every", "8", "--out", "a", "--quiet"]);
+    assert_ok(&fireflake(&full, &t.0));
+    // The run's last checkpoint is at frame 22; put back the one of frame 16 by running
+    // 16 frames elsewhere and copying its checkpoint over.
+    let mut part = vec!["run"];
+    part.extend_from_slice(SCENE);
+    part.extend_from_slice(&["--frames", "16", "--checkpoint-every", "8", "--out", "b", "--quiet"]);
+    assert_ok(&fireflake(&part, &t.0));
+    let before = fs::read(t.join("a/frames/frame_00020.png")).unwrap();
+    fs::copy(t.join("b/checkpoint.ffc"), t.join("a/checkpoint.ffc")).unwrap();
+    let o = fireflake(&["run", "--resume", "a", "--frames", "22", "--quiet"], &t.0);
+    assert_ok(&o);
+    assert_eq!(fs::read(t.join("a/frames/frame_00020.png")).unwrap(), before);
+    assert_eq!(run_json(&t.join("a"))["resumed_from"], 16);
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_after_a_whole_frame_and_resume_finishes_the_run() {
+    let t = TempDir::new("sigint");
+    let mut args = vec!["run"];
+    args.extend_from_slice(SCENE);
+    args.extend_from_slice(&["--frames", "1000000", "--checkpoint-every", "50", "--out", "run", "--quiet"]);
+    let child = Command::new(env!("CARGO_BIN_EXE_fireflake"))
+        .args(&args)
+        .current_dir(&t.0)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !t.join("run/frames/frame_00012.png").exists() {
+        assert!(Instant::now() < deadline, "the run did not reach frame 12 in 120 s");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill runs");
+    assert!(kill.success());
+    let out = child.wait_with_output().expect("the run ends");
+    assert_eq!(out.status.code(), Some(130), "stderr:\n{}", stderr(&out));
+    assert!(stderr(&out).contains("--resume"), "the message says how to continue: {}", stderr(&out));
+
+    let dir = t.join("run");
+    let j = run_json(&dir);
+    assert_eq!(j["completed"], false);
+    assert_eq!(j["interrupted"], true);
+    let done = j["frames_done"].as_u64().unwrap() as usize;
+    assert!((12..1_000_000).contains(&done));
+    assert_eq!(j["checkpoint"]["frame"], done, "the interrupt writes a checkpoint of the last frame");
+    assert_eq!(frame_count(&dir), done, "one whole PNG per frame done, no partial frame");
+    for k in 1..=done {
+        let img = image::open(dir.join(format!("frames/frame_{k:05}.png")))
+            .unwrap_or_else(|e| panic!("frame {k} does not decode: {e}"));
+        assert_eq!((img.width(), img.height()), (48, 32), "campfire at 48 cells across is 48 x 32");
+    }
+    let leftovers: Vec<_> = fs::read_dir(dir.join("frames"))
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().contains("tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "no temporary files left: {leftovers:?}");
+
+    // Resume a few frames further and compare with a straight run of that length.
+    let n = done + 6;
+    let n_s = n.to_string();
+    assert_ok(&fireflake(&["run", "--resume", "run", "--frames", &n_s, "--quiet"], &t.0));
+    let mut straight = vec!["run"];
+    straight.extend_from_slice(SCENE);
+    straight.extend_from_slice(&["--frames", &n_s, "--out", "straight", "--quiet"]);
+    assert_ok(&fireflake(&straight, &t.0));
+    assert_same_frames(&t.join("straight"), &dir, n);
+    assert_eq!(run_json(&dir)["completed"], true);
+}
+
+#[test]
+fn bad_resumes_are_refused_with_the_reason() {
+    let t = TempDir::new("bad");
+    fs::create_dir_all(t.join("empty")).unwrap();
+    let o = fireflake(&["run", "--resume", "empty"], &t.0);
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("holds no checkpoint"), "{}", stderr(&o));
+
+    let mut args = vec!["run"];
+    args.extend_from_slice(SCENE);
+    args.extend_from_slice(&["--frames", "6", "--checkpoint-every", "3", "--out", "r", "--quiet"]);
+    assert_ok(&fireflake(&args, &t.0));
+
+    // Fewer frames than the checkpoint holds: a usage error.
+    let o = fireflake(&["run", "--resume", "r", "--frames", "4"], &t.0);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("at frame 6"), "{}", stderr(&o));
+    // Scene options with --resume: the scene comes from the checkpoint.
+    let o = fireflake(&["run", "--resume", "r", "--seed", "5"], &t.0);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+
+    // A damaged checkpoint is named, and nothing in the folder changes.
+    let path = t.join("r/checkpoint.ffc");
+    let mut bytes = fs::read(&path).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x55;
+    fs::write(&path, &bytes).unwrap();
+    let frame = fs::read(t.join("r/frames/frame_00006.png")).unwrap();
+    let o = fireflake(&["run", "--resume", "r", "--frames", "9"], &t.0);
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("damaged"), "{}", stderr(&o));
+    assert_eq!(fs::read(t.join("r/frames/frame_00006.png")).unwrap(), frame);
+    assert!(!t.join("r/frames/frame_00007.png").exists());
+}
