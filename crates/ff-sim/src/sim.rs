@@ -218,6 +218,7 @@ impl SimulationBuilder {
             emission: self.emission,
             spawns: Vec::new(),
             keep: Vec::new(),
+            removed_parts: Vec::new(),
             dispersed: Vec::new(),
             v_old: Vec::new(),
             partials: Vec::new(),
@@ -269,6 +270,7 @@ pub struct Simulation {
     emission: bool,
     spawns: Vec<Spawn>,
     keep: Vec<bool>,
+    removed_parts: Vec<Removed>,
     dispersed: Vec<bool>,
     v_old: Vec<Vector>,
     partials: Vec<(u64, f64)>,
@@ -604,38 +606,54 @@ impl Simulation {
         self.sparks.reorder(&self.order, &mut self.reorder);
     }
 
-    /// Removes dead sparks, counting why.
+    /// Removes dead sparks, counting why. The test runs in parallel over fixed chunks
+    /// (integer counts: the order of adding them does not matter); the compaction after
+    /// it is one ordered pass.
     fn cull(&mut self) -> Removed {
         let extent = self.fluid.shape().extent();
         let (max_age, glow) = (self.scene.sparks.max_age, self.scene.sparks.glow_threshold);
-        let mut removed = Removed::default();
         let s = &self.sparks;
+        let n = s.len();
         self.keep.clear();
-        for i in 0..s.len() {
-            let (p, v) = (s.positions()[i], s.velocities()[i]);
-            let (t, eta, age, r) = (s.temperatures()[i], s.etas()[i], s.ages()[i], s.radii()[i]);
-            let finite = p.is_finite()
-                && v.is_finite()
-                && t.is_finite()
-                && eta.is_finite()
-                && age.is_finite()
-                && r.is_finite();
-            let keep = if !finite {
-                removed.non_finite += 1;
-                false
-            } else if p.x < 0.0 || p.y < 0.0 || p.x > extent.x || p.y > extent.y {
-                removed.left_domain += 1;
-                false
-            } else if age > max_age {
-                removed.too_old += 1;
-                false
-            } else if t < glow {
-                removed.cooled += 1;
-                false
-            } else {
-                true
-            };
-            self.keep.push(keep);
+        self.keep.resize(n, false);
+        self.removed_parts.clear();
+        self.removed_parts.resize(n.div_ceil(CHUNK), Removed::default());
+        let body = |(k, (keep, removed)): (usize, (&mut [bool], &mut Removed))| {
+            let base = k * CHUNK;
+            for (i, keep) in (base..base + keep.len()).zip(keep.iter_mut()) {
+                let (p, v) = (s.positions()[i], s.velocities()[i]);
+                let (t, eta, age, r) = (s.temperatures()[i], s.etas()[i], s.ages()[i], s.radii()[i]);
+                let finite = p.is_finite()
+                    && v.is_finite()
+                    && t.is_finite()
+                    && eta.is_finite()
+                    && age.is_finite()
+                    && r.is_finite();
+                *keep = if !finite {
+                    removed.non_finite += 1;
+                    false
+                } else if p.x < 0.0 || p.y < 0.0 || p.x > extent.x || p.y > extent.y {
+                    removed.left_domain += 1;
+                    false
+                } else if age > max_age {
+                    removed.too_old += 1;
+                    false
+                } else if t < glow {
+                    removed.cooled += 1;
+                    false
+                } else {
+                    true
+                };
+            }
+        };
+        if n >= 2 * CHUNK && rayon::current_num_threads() > 1 {
+            self.keep.par_chunks_mut(CHUNK).zip(self.removed_parts.par_iter_mut()).enumerate().for_each(body);
+        } else {
+            self.keep.chunks_mut(CHUNK).zip(self.removed_parts.iter_mut()).enumerate().for_each(body);
+        }
+        let mut removed = Removed::default();
+        for r in &self.removed_parts {
+            removed.add(r);
         }
         self.sparks.retain_mask(&self.keep);
         removed
@@ -645,14 +663,13 @@ impl Simulation {
         let s = &self.sparks;
         let n = s.len();
         let cool = self.scene.sparks.cool_threshold;
-        let n_cool = s.temperatures().iter().filter(|&&t| t < cool).count();
-        let n_disp = s.kinds().iter().filter(|&&k| k == SparkKind::Dispersed).count();
-        let n_disp_cool = s
-            .kinds()
-            .iter()
-            .zip(s.temperatures())
-            .filter(|&(&k, &t)| k == SparkKind::Dispersed && t < cool)
-            .count();
+        let (mut n_cool, mut n_disp, mut n_disp_cool) = (0usize, 0usize, 0usize);
+        for (&k, &t) in s.kinds().iter().zip(s.temperatures()) {
+            let (c, d) = (usize::from(t < cool), usize::from(k == SparkKind::Dispersed));
+            n_cool += c;
+            n_disp += d;
+            n_disp_cool += c & d;
+        }
         let frac = |c: usize| if n > 0 { c as f64 / n as f64 } else { 0.0 };
         let (spread, coverage) =
             self.bins.spread(self.fluid.shape(), s.positions(), s.velocities().iter().map(|v| v.length()));
