@@ -27,7 +27,7 @@ fn run(method: Method, steps: usize) -> (u64, usize) {
 /// Committed hashes after 30 steps of [`scene`]. They change only when the numerics change
 /// on purpose: rerun with `FF_UPDATE_GOLDEN=1` to see the new values, then commit them.
 const GOLDEN: [(Method, u64); 2] =
-    [(Method::Paper, 0xaf64_6655_76fc_d4bf), (Method::Kim2017, 0xb1c6_f66a_bc9c_b471)];
+    [(Method::Paper, 0xe9e2_16a6_d004_ae82), (Method::Kim2017, 0xfa00_0b28_d095_cb4f)];
 
 #[test]
 fn bit_identical_across_runs_and_thread_counts_and_golden() {

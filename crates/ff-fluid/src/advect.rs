@@ -1,6 +1,15 @@
-//! Semi-Lagrangian and MacCormack advection of one field by a MAC velocity.
+//! Semi-Lagrangian and MacCormack advection by a MAC velocity.
+//!
+//! The kernels work in *cell units* (a position divided by `h`), so a lattice point is
+//! `(i + ox, j + oy)` exactly and a back-trace moves by `dt / h` times the velocity. The
+//! RK2 (midpoint) back-trace needs the velocity at the lattice point itself, which on a MAC
+//! grid is an average of two or four stored faces (the bilinear interpolant there), and two
+//! general bilinear samples afterwards: the velocity at the midpoint and the advected field
+//! at the foot of the trace. Every sample clamps to the edge of its lattice as
+//! [`ff_grid::Field::sample`] does (NaN reads as the left or bottom edge), so no index is
+//! ever out of range.
 
-use ff_grid::{Field, MacGrid, Real, Vector};
+use ff_grid::{Field, Lattice, MacGrid, Real};
 use rayon::prelude::*;
 
 use crate::par::parallel;
@@ -16,25 +25,373 @@ pub(crate) fn field_rows(field: &mut Field, f: impl Fn(usize, &mut [Real]) + Syn
     }
 }
 
-/// Where the fluid at `p` was `dt` seconds ago: an RK2 (midpoint) back-trace.
-#[inline]
-pub(crate) fn trace_back(vel: &MacGrid, p: Vector, dt: Real) -> Vector {
-    let v1 = vel.sample(p);
-    let v2 = vel.sample(p - 0.5 * dt * v1);
-    p - dt * v2
+/// Calls `f(j, row_a, row_b)` for every row of two fields of the same lattice, in parallel
+/// for large fields.
+pub(crate) fn field_rows2(
+    a: &mut Field,
+    b: &mut Field,
+    f: impl Fn(usize, &mut [Real], &mut [Real]) + Sync + Send,
+) {
+    assert_eq!(a.width(), b.width(), "field_rows2 over different lattices");
+    let w = a.width();
+    let (da, db) = (a.as_mut_slice(), b.as_mut_slice());
+    if !parallel(da.len()) {
+        da.chunks_mut(w).zip(db.chunks_mut(w)).enumerate().for_each(|(j, (ra, rb))| f(j, ra, rb));
+    } else {
+        da.par_chunks_mut(w)
+            .zip(db.par_chunks_mut(w))
+            .enumerate()
+            .with_min_len(4)
+            .for_each(|(j, (ra, rb))| f(j, ra, rb));
+    }
+}
+
+/// One lattice of stored values, for bilinear sampling in cell units.
+#[derive(Clone, Copy)]
+struct Grid<'a> {
+    data: &'a [Real],
+    width: usize,
+    /// Offset of value `(0, 0)` in cell units.
+    ox: Real,
+    oy: Real,
+    /// Largest coordinate along each axis in lattice units (`width - 1`, `height - 1`).
+    max_x: Real,
+    max_y: Real,
+    /// Largest lower-left index along each axis (`width - 2`, `height - 2`).
+    last_i: i32,
+    last_j: i32,
+}
+
+impl<'a> Grid<'a> {
+    fn new(field: &'a Field) -> Self {
+        let (ox, oy) = field.lattice().offset();
+        let (w, h) = (field.width(), field.height());
+        Self {
+            data: field.as_slice(),
+            width: w,
+            ox,
+            oy,
+            max_x: (w - 1) as Real,
+            max_y: (h - 1) as Real,
+            last_i: i32::try_from(w - 2).expect("lattice narrower than 2^31"),
+            last_j: i32::try_from(h - 2).expect("lattice lower than 2^31"),
+        }
+    }
+
+    /// Bilinear sample at cell-unit position `(x, y)`, clamped to the lattice.
+    #[inline(always)]
+    fn sample(&self, x: Real, y: Real) -> Real {
+        // `max` returns the other operand for NaN: a NaN coordinate becomes 0.
+        let gx = (x - self.ox).max(0.0).min(self.max_x);
+        let gy = (y - self.oy).max(0.0).min(self.max_y);
+        // In range for `i32` (a lattice is far narrower than 2^31 values): 32-bit
+        // conversions are the cheap ones.
+        let i = (gx as i32).min(self.last_i);
+        let j = (gy as i32).min(self.last_j);
+        let (fx, fy) = (gx - i as Real, gy - j as Real);
+        let w = self.width;
+        let k = j as usize * w + i as usize;
+        let d = &self.data[k..k + w + 2];
+        let a = d[0] + (d[1] - d[0]) * fx;
+        let b = d[w] + (d[w + 1] - d[w]) * fx;
+        a + (b - a) * fy
+    }
+}
+
+/// Points handled together by the blocked kernels: the index and weight arithmetic of a
+/// block runs in SIMD registers; only the reads of the stencils are scalar.
+const LANES: usize = 16;
+
+/// A block of [`LANES`] values.
+type Lanes = [Real; LANES];
+
+impl Grid<'_> {
+    /// Whether [`Grid::sample_lanes`] applies: every clamped coordinate is below `2^22`.
+    fn lanes_apply(&self) -> bool {
+        self.max_x < FLOOR_SMALL_LIMIT && self.max_y < FLOOR_SMALL_LIMIT
+    }
+
+    /// [`Grid::sample`] at [`LANES`] points: the same arithmetic, so the same bits.
+    /// Only for grids where [`Grid::lanes_apply`].
+    #[inline(always)]
+    fn sample_lanes(&self, x: &Lanes, y: &Lanes) -> Lanes {
+        let w = self.width;
+        let mut idx = [0usize; LANES];
+        let (mut fx, mut fy) = ([0.0; LANES], [0.0; LANES]);
+        for k in 0..LANES {
+            let gx = (x[k] - self.ox).max(0.0).min(self.max_x);
+            let gy = (y[k] - self.oy).max(0.0).min(self.max_y);
+            let i = floor_small(gx).min(self.last_i);
+            let j = floor_small(gy).min(self.last_j);
+            fx[k] = gx - i as Real;
+            fy[k] = gy - j as Real;
+            idx[k] = j as usize * w + i as usize;
+        }
+        // The reads are scalar (no gathers in the baseline instruction set); the blend is
+        // done as each stencil arrives.
+        let mut out = [0.0; LANES];
+        for k in 0..LANES {
+            let d = &self.data[idx[k]..idx[k] + w + 2];
+            let a = d[0] + (d[1] - d[0]) * fx[k];
+            let b = d[w] + (d[w + 1] - d[w]) * fx[k];
+            out[k] = a + (b - a) * fy[k];
+        }
+        out
+    }
+}
+
+/// `x as i32` for `0 <= x < 2^22`, in operations that vectorise (the saturating `as`
+/// conversion does not): adding `2^23` rounds `x` to the nearest integer in the low
+/// mantissa bits, and one comparison turns the rounding into truncation.
+const FLOOR_SMALL_LIMIT: Real = 4_194_304.0; // 2^22
+
+#[inline(always)]
+fn floor_small(x: Real) -> i32 {
+    const MAGIC: Real = 8_388_608.0; // 2^23
+    let rounded = ((x + MAGIC).to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
+    rounded - i32::from(rounded as Real > x)
+}
+
+/// The advecting velocity: `u` on x faces, `v` on y faces.
+#[derive(Clone, Copy)]
+struct Velocity<'a> {
+    u: Grid<'a>,
+    v: Grid<'a>,
+    nx: usize,
+    ny: usize,
+}
+
+impl<'a> Velocity<'a> {
+    fn new(vel: &'a MacGrid) -> Self {
+        Self { u: Grid::new(&vel.u), v: Grid::new(&vel.v), nx: vel.shape().nx(), ny: vel.shape().ny() }
+    }
+
+    /// Velocity at cell-unit position `(x, y)`.
+    #[inline(always)]
+    fn sample(&self, x: Real, y: Real) -> (Real, Real) {
+        (self.u.sample(x, y), self.v.sample(x, y))
+    }
+
+    /// Follows the RK2 back-trace from cell-unit point `(x, y)`, whose velocity is
+    /// `(u1, v1)`, over `c` cells per unit of velocity: the foot of the trace.
+    #[inline(always)]
+    fn trace(&self, x: Real, y: Real, u1: Real, v1: Real, c: Real) -> (Real, Real) {
+        let half = 0.5 * c;
+        let (u2, v2) = self.sample(x - half * u1, y - half * v1);
+        (x - c * u2, y - c * v2)
+    }
+
+    /// [`Velocity::trace`] for the [`LANES`] points `(x0 + k, y)`, `k < LANES`, whose
+    /// velocities are `(u1[k], v1[k])`: the same arithmetic, so the same bits.
+    #[inline(always)]
+    fn trace_lanes(&self, x0: Real, y: Real, u1: &Lanes, v1: &Lanes, c: Real) -> (Lanes, Lanes) {
+        let half = 0.5 * c;
+        let (mut x, mut mx, mut my) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+        for k in 0..LANES {
+            x[k] = x0 + k as Real;
+            mx[k] = x[k] - half * u1[k];
+            my[k] = y - half * v1[k];
+        }
+        let (u2, v2) = (self.u.sample_lanes(&mx, &my), self.v.sample_lanes(&mx, &my));
+        let (mut px, mut py) = ([0.0; LANES], [0.0; LANES]);
+        for k in 0..LANES {
+            px[k] = x[k] - c * u2[k];
+            py[k] = y - c * v2[k];
+        }
+        (px, py)
+    }
+
+    /// The velocity at [`LANES`] lattice points `i0..i0 + LANES` of row `j` of lattice `L`
+    /// (interior points only for [`LATTICE_FACE_X`]: `1 <= i0`, `i0 + LANES <= nx`).
+    #[inline(always)]
+    fn at_lanes<const L: u8>(&self, j: usize, i0: usize) -> (Lanes, Lanes) {
+        let (nx, ny) = (self.nx, self.ny);
+        let (u, v) = (self.u.data, self.v.data);
+        let wu = nx + 1;
+        let (mut u1, mut v1) = ([0.0; LANES], [0.0; LANES]);
+        match L {
+            LATTICE_CENTRE => {
+                let ur = &u[j * wu + i0..j * wu + i0 + LANES + 1];
+                let v0 = &v[j * nx + i0..j * nx + i0 + LANES];
+                let vp = &v[(j + 1) * nx + i0..(j + 1) * nx + i0 + LANES];
+                for k in 0..LANES {
+                    u1[k] = 0.5 * (ur[k] + ur[k + 1]);
+                    v1[k] = 0.5 * (v0[k] + vp[k]);
+                }
+            }
+            LATTICE_FACE_X => {
+                let ur = &u[j * wu + i0..j * wu + i0 + LANES];
+                let v0 = &v[j * nx + i0 - 1..j * nx + i0 + LANES];
+                let vp = &v[(j + 1) * nx + i0 - 1..(j + 1) * nx + i0 + LANES];
+                for k in 0..LANES {
+                    u1[k] = ur[k];
+                    v1[k] = 0.25 * ((v0[k] + v0[k + 1]) + (vp[k] + vp[k + 1]));
+                }
+            }
+            _ => {
+                let (jd, ju) = (j.saturating_sub(1), j.min(ny - 1));
+                let u0 = &u[jd * wu + i0..jd * wu + i0 + LANES + 1];
+                let up = &u[ju * wu + i0..ju * wu + i0 + LANES + 1];
+                let vr = &v[j * nx + i0..j * nx + i0 + LANES];
+                for k in 0..LANES {
+                    u1[k] = 0.25 * ((u0[k] + u0[k + 1]) + (up[k] + up[k + 1]));
+                    v1[k] = vr[k];
+                }
+            }
+        }
+        (u1, v1)
+    }
+
+    /// Calls `out(i, x, y)` with the foot `(x, y)` of the back-trace from every lattice
+    /// point `i` of row `j` of lattice `L` (one of the `LATTICE_*` constants), except the
+    /// points in `skip`.
+    ///
+    /// The velocity at a lattice point is the exact bilinear value there: a stored face, or
+    /// the mean of the two or four faces around the point (edge columns and rows clamp as
+    /// the sampler does).
+    #[inline(always)]
+    fn trace_row<const L: u8>(
+        &self,
+        j: usize,
+        c: Real,
+        skip: std::ops::Range<usize>,
+        mut out: impl FnMut(usize, Real, Real),
+    ) {
+        let (nx, ny) = (self.nx, self.ny);
+        let (u, v) = (self.u.data, self.v.data);
+        let wu = nx + 1;
+        match L {
+            LATTICE_CENTRE => {
+                let y = j as Real + 0.5;
+                let ur = &u[j * wu..(j + 1) * wu];
+                let (v0, v1) = (&v[j * nx..(j + 1) * nx], &v[(j + 1) * nx..(j + 2) * nx]);
+                for (i, ((uu, vd), vu)) in ur.windows(2).zip(v0).zip(v1).enumerate() {
+                    if skip.contains(&i) {
+                        continue;
+                    }
+                    let x = i as Real + 0.5;
+                    let (px, py) = self.trace(x, y, 0.5 * (uu[0] + uu[1]), 0.5 * (vd + vu), c);
+                    out(i, px, py);
+                }
+            }
+            LATTICE_FACE_X => {
+                let y = j as Real + 0.5;
+                let ur = &u[j * wu..(j + 1) * wu];
+                let (v0, v1) = (&v[j * nx..(j + 1) * nx], &v[(j + 1) * nx..(j + 2) * nx]);
+                for (i, &uu) in ur.iter().enumerate() {
+                    if skip.contains(&i) {
+                        continue;
+                    }
+                    // Columns `i - 1` and `i` of `v`, clamped: at the walls both are the
+                    // edge column and the mean is exactly that column's.
+                    let (il, ir) = (i.saturating_sub(1), i.min(nx - 1));
+                    let vv = 0.25 * ((v0[il] + v0[ir]) + (v1[il] + v1[ir]));
+                    let (px, py) = self.trace(i as Real, y, uu, vv, c);
+                    out(i, px, py);
+                }
+            }
+            LATTICE_FACE_Y => {
+                let y = j as Real;
+                let vr = &v[j * nx..(j + 1) * nx];
+                // Rows `j - 1` and `j` of `u`, clamped (the same row twice at the edges).
+                let (jd, ju) = (j.saturating_sub(1), j.min(ny - 1));
+                let (u0, u1) = (&u[jd * wu..(jd + 1) * wu], &u[ju * wu..(ju + 1) * wu]);
+                for (i, ((a, b), &vv)) in u0.windows(2).zip(u1.windows(2)).zip(vr).enumerate() {
+                    if skip.contains(&i) {
+                        continue;
+                    }
+                    let uu = 0.25 * ((a[0] + a[1]) + (b[0] + b[1]));
+                    let (px, py) = self.trace(i as Real + 0.5, y, uu, vv, c);
+                    out(i, px, py);
+                }
+            }
+            _ => {
+                let y = j as Real;
+                for i in (0..=nx).filter(|i| !skip.contains(i)) {
+                    let x = i as Real;
+                    let (u1, v1) = self.sample(x, y);
+                    let (px, py) = self.trace(x, y, u1, v1, c);
+                    out(i, px, py);
+                }
+            }
+        }
+    }
+}
+
+const LATTICE_CENTRE: u8 = 0;
+const LATTICE_FACE_X: u8 = 1;
+const LATTICE_FACE_Y: u8 = 2;
+const LATTICE_NODE: u8 = 3;
+
+/// Calls `kernel::<L>()` with `L` the `LATTICE_*` constant of `lattice`, so that each
+/// lattice gets its own specialised loop.
+macro_rules! by_lattice {
+    ($lattice:expr, $kernel:ident ( $($arg:expr),* )) => {
+        match $lattice {
+            Lattice::Centre => $kernel::<LATTICE_CENTRE>($($arg),*),
+            Lattice::FaceX => $kernel::<LATTICE_FACE_X>($($arg),*),
+            Lattice::FaceY => $kernel::<LATTICE_FACE_Y>($($arg),*),
+            Lattice::Node => $kernel::<LATTICE_NODE>($($arg),*),
+        }
+    };
+}
+
+/// `out(x) = post(src(trace_back(x)))` at every lattice point of `out` (same lattice as
+/// `src`), with the RK2 back-trace over `dt` seconds.
+pub(crate) fn semi_lagrangian_with(
+    vel: &MacGrid,
+    src: &Field,
+    out: &mut Field,
+    dt: Real,
+    post: impl Fn(Real) -> Real + Sync + Send,
+) {
+    by_lattice!(src.lattice(), sl_kernel(vel, src, out, dt, &post));
+}
+
+fn sl_kernel<const L: u8>(
+    vel: &MacGrid,
+    src: &Field,
+    out: &mut Field,
+    dt: Real,
+    post: &(impl Fn(Real) -> Real + Sync + Send),
+) {
+    let velocity = Velocity::new(vel);
+    let grid = Grid::new(src);
+    // Cells moved per unit of velocity.
+    let c = dt * src.shape().inv_h();
+    let nx = velocity.nx;
+    field_rows(out, |j, row| {
+        // Whole blocks of lattice points through the blocked kernels, the rest (and the
+        // wall columns of `u`, whose velocity clamps) one by one, with the same arithmetic.
+        let (ox, oy) = match L {
+            LATTICE_CENTRE => (0.5, 0.5),
+            LATTICE_FACE_X => (0.0, 0.5),
+            LATTICE_FACE_Y => (0.5, 0.0),
+            _ => (0.0, 0.0),
+        };
+        let y = j as Real + oy;
+        let (first, end) = match L {
+            LATTICE_CENTRE | LATTICE_FACE_Y => (0, nx),
+            _ => (1, nx),
+        };
+        let lanes =
+            L != LATTICE_NODE && grid.lanes_apply() && velocity.u.lanes_apply() && velocity.v.lanes_apply();
+        let blocked = if lanes { (end - first) / LANES * LANES } else { 0 };
+        for i0 in (first..first + blocked).step_by(LANES) {
+            let (u1, v1) = velocity.at_lanes::<L>(j, i0);
+            let (px, py) = velocity.trace_lanes(i0 as Real + ox, y, &u1, &v1, c);
+            let s = grid.sample_lanes(&px, &py);
+            for (o, &v) in row[i0..i0 + LANES].iter_mut().zip(&s) {
+                *o = post(v);
+            }
+        }
+        velocity.trace_row::<L>(j, c, first..first + blocked, |i, x, y| row[i] = post(grid.sample(x, y)));
+    });
 }
 
 /// `out(x) = src(trace_back(x))` at every lattice point of `out` (same lattice as `src`).
 pub(crate) fn semi_lagrangian(vel: &MacGrid, src: &Field, out: &mut Field, dt: Real) {
-    let h = src.shape().h();
-    let (ox, oy) = src.lattice().offset();
-    field_rows(out, |j, row| {
-        let y = (j as Real + oy) * h;
-        for (i, o) in row.iter_mut().enumerate() {
-            let p = Vector::new((i as Real + ox) * h, y);
-            *o = src.sample(trace_back(vel, p, dt));
-        }
-    });
+    semi_lagrangian_with(vel, src, out, dt, |s| s);
 }
 
 /// MacCormack: `fwd = SL(src, dt)`, `back = SL(fwd, -dt)`,
@@ -50,27 +407,36 @@ pub(crate) fn maccormack(
 ) {
     semi_lagrangian(vel, src, fwd, dt);
     semi_lagrangian(vel, fwd, back, -dt);
-    let h = src.shape().h();
-    let (ox, oy) = src.lattice().offset();
-    let (w, ht) = (src.width(), src.height());
+    by_lattice!(src.lattice(), maccormack_kernel(vel, src, out, fwd, back, dt));
+}
+
+fn maccormack_kernel<const L: u8>(
+    vel: &MacGrid,
+    src: &Field,
+    out: &mut Field,
+    fwd: &Field,
+    back: &Field,
+    dt: Real,
+) {
+    let velocity = Velocity::new(vel);
+    let grid = Grid::new(src);
+    let c = dt * src.shape().inv_h();
+    let w = src.width();
     let (s, f, b) = (src.as_slice(), fwd.as_slice(), back.as_slice());
     field_rows(out, |j, row| {
-        let y = (j as Real + oy) * h;
-        for (i, o) in row.iter_mut().enumerate() {
-            let p = Vector::new((i as Real + ox) * h, y);
-            let q = trace_back(vel, p, dt);
+        velocity.trace_row::<L>(j, c, 0..0, |i, qx, qy| {
             // The same clamped cell the bilinear sample used.
-            let gx = (q.x / h - ox).max(0.0).min((w - 1) as Real);
-            let gy = (q.y / h - oy).max(0.0).min((ht - 1) as Real);
-            let i0 = (gx as usize).min(w - 2);
-            let j0 = (gy as usize).min(ht - 2);
-            let c = j0 * w + i0;
-            let (a, bb, cc, d) = (s[c], s[c + 1], s[c + w], s[c + w + 1]);
+            let gx = (qx - grid.ox).max(0.0).min(grid.max_x);
+            let gy = (qy - grid.oy).max(0.0).min(grid.max_y);
+            let i0 = (gx as i32).min(grid.last_i) as usize;
+            let j0 = (gy as i32).min(grid.last_j) as usize;
+            let c0 = j0 * w + i0;
+            let (a, bb, cc, d) = (s[c0], s[c0 + 1], s[c0 + w], s[c0 + w + 1]);
             let lo = a.min(bb).min(cc.min(d));
             let hi = a.max(bb).max(cc.max(d));
             let k = j * w + i;
             // `max`/`min` rather than `clamp`, which panics on NaN bounds.
-            *o = (f[k] + 0.5 * (s[k] - b[k])).max(lo).min(hi);
-        }
+            row[i] = (f[k] + 0.5 * (s[k] - b[k])).max(lo).min(hi);
+        });
     });
 }

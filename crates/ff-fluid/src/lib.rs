@@ -16,11 +16,16 @@
 //! near-constant number of iterations at any resolution; [`Jacobi`] is the classic
 //! baseline, kept behind the same [`PressureSolver`] trait for comparison. The solve runs
 //! in `f64` over `f32` fields: pressure differences across a 256-cell domain lose too many
-//! digits in `f32` to meet the tolerance.
+//! digits in `f32` to meet the tolerance. Only MGPCG's preconditioner (the V-cycle, which
+//! merely approximates the inverse) runs in `f32`.
 //!
 //! A step whose fastest face would cross more than `max_cfl` cells is split into equal
 //! substeps ([`StepStats::substeps`]); semi-Lagrangian advection is stable at any CFL, the
 //! split keeps it accurate.
+//!
+//! Advection traces back in cell units: the velocity at a lattice point is the exact mean
+//! of the faces around it, and the midpoint and foot samples run in blocks of points whose
+//! index and weight arithmetic vectorises.
 //!
 //! Every kernel writes each value from inputs nobody else writes, and every reduction sums
 //! fixed blocks of rows in order, so the same configuration gives bit-identical fields on

@@ -38,33 +38,6 @@ pub(crate) fn for_rows<T: Send>(
     }
 }
 
-/// Sums `f(j)` over interior rows `j` in `1..=ny`, in fixed blocks of rows, block sums added
-/// in order: bit-identical at any thread count. `partials` is reused scratch.
-pub(crate) fn sum_rows(
-    ny: usize,
-    stride: usize,
-    partials: &mut Vec<f64>,
-    f: impl Fn(usize) -> f64 + Sync + Send,
-) -> f64 {
-    let n_blocks = ny.div_ceil(ROWS_PER_BLOCK);
-    partials.resize(n_blocks, 0.0);
-    let block = |(b, out): (usize, &mut f64)| {
-        let start = 1 + b * ROWS_PER_BLOCK;
-        let end = (start + ROWS_PER_BLOCK).min(ny + 1);
-        let mut s = 0.0;
-        for j in start..end {
-            s += f(j);
-        }
-        *out = s;
-    };
-    if !parallel(stride * ny) {
-        partials.iter_mut().enumerate().for_each(block);
-    } else {
-        partials.par_iter_mut().enumerate().for_each(block);
-    }
-    partials.iter().sum()
-}
-
 /// Largest `f(j)` over interior rows (max is exact, so any order gives the same result).
 pub(crate) fn max_rows(ny: usize, stride: usize, f: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
     if !parallel(stride * ny) {
@@ -72,4 +45,137 @@ pub(crate) fn max_rows(ny: usize, stride: usize, f: impl Fn(usize) -> f64 + Sync
     } else {
         (1..=ny).into_par_iter().map(f).reduce(|| 0.0, f64::max)
     }
+}
+
+/// Calls `f(j, row)` for every interior row `j` in `1..=ny` of a padded vector (`stride`
+/// values per row, `ny + 2` rows, ghost rows left alone) and folds the values it returns
+/// with `combine`, in fixed blocks of [`ROWS_PER_BLOCK`] rows (rows in order within a block,
+/// then the block values in order): bit-identical at any thread count. `partials` is reused
+/// scratch.
+pub(crate) fn blocks<A: Send, T: Copy + Default + Send>(
+    a: &mut [A],
+    stride: usize,
+    ny: usize,
+    partials: &mut Vec<T>,
+    combine: impl Fn(T, T) -> T + Sync + Send,
+    f: impl Fn(usize, &mut [A]) -> T + Sync + Send,
+) -> T {
+    let block = |(k, (ca, out)): (usize, (&mut [A], &mut T))| {
+        let first = 1 + k * ROWS_PER_BLOCK;
+        let mut rows = ca.chunks_mut(stride).enumerate();
+        let mut acc = rows.next().map_or_else(T::default, |(_, r)| f(first, r));
+        for (r, row) in rows {
+            acc = combine(acc, f(first + r, row));
+        }
+        *out = acc;
+    };
+    let n_blocks = ny.div_ceil(ROWS_PER_BLOCK);
+    partials.resize(n_blocks, T::default());
+    let chunks = stride * ROWS_PER_BLOCK;
+    let interior = &mut a[stride..stride * (ny + 1)];
+    if !parallel(stride * ny) {
+        interior.chunks_mut(chunks).zip(partials.iter_mut()).enumerate().for_each(block);
+    } else {
+        interior.par_chunks_mut(chunks).zip(partials.par_iter_mut()).enumerate().for_each(block);
+    }
+    partials.iter().copied().reduce(&combine).unwrap_or_default()
+}
+
+/// [`blocks`] over the same rows of two padded vectors of the same layout.
+pub(crate) fn blocks2<A: Send, B: Send, T: Copy + Default + Send>(
+    a: &mut [A],
+    b: &mut [B],
+    stride: usize,
+    ny: usize,
+    partials: &mut Vec<T>,
+    combine: impl Fn(T, T) -> T + Sync + Send,
+    f: impl Fn(usize, &mut [A], &mut [B]) -> T + Sync + Send,
+) -> T {
+    let block = |k: usize, ca: &mut [A], cb: &mut [B], out: &mut T| {
+        let first = 1 + k * ROWS_PER_BLOCK;
+        let mut rows = ca.chunks_mut(stride).zip(cb.chunks_mut(stride)).enumerate();
+        let mut acc = rows.next().map_or_else(T::default, |(_, (ra, rb))| f(first, ra, rb));
+        for (r, (ra, rb)) in rows {
+            acc = combine(acc, f(first + r, ra, rb));
+        }
+        *out = acc;
+    };
+    let n_blocks = ny.div_ceil(ROWS_PER_BLOCK);
+    partials.resize(n_blocks, T::default());
+    let chunks = stride * ROWS_PER_BLOCK;
+    let ia = &mut a[stride..stride * (ny + 1)];
+    let ib = &mut b[stride..stride * (ny + 1)];
+    if !parallel(stride * ny) {
+        ia.chunks_mut(chunks)
+            .zip(ib.chunks_mut(chunks))
+            .zip(partials.iter_mut())
+            .enumerate()
+            .for_each(|(k, ((ca, cb), out))| block(k, ca, cb, out));
+    } else {
+        ia.par_chunks_mut(chunks)
+            .zip(ib.par_chunks_mut(chunks))
+            .zip(partials.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, ((ca, cb), out))| block(k, ca, cb, out));
+    }
+    partials.iter().copied().reduce(&combine).unwrap_or_default()
+}
+
+/// `sum a_i b_i` over two equal-length slices in a fixed order that vectorises: four
+/// interleaved partial sums (lane `k` takes every element `i = k mod 4`), combined
+/// pairwise, then the tail in order. The order depends only on the length.
+#[inline]
+pub(crate) fn dot_row(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ta, tb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ta.iter().zip(tb) {
+        s += x * y;
+    }
+    s
+}
+
+/// [`dot_row`] of an `f32` and an `f64` slice (the `f32` values widened), same order.
+#[inline]
+pub(crate) fn dot_row_f32(a: &[f32], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ta, tb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += f64::from(x[k]) * y[k];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ta.iter().zip(tb) {
+        s += f64::from(*x) * y;
+    }
+    s
+}
+
+/// Largest `|x|` of a slice (0 for an empty one), in a form that vectorises. NaN is skipped.
+#[inline]
+pub(crate) fn max_abs_row(a: &[f64]) -> f64 {
+    // Eight independent lanes (max is exact, so the grouping cannot change the result).
+    let mut m = [0.0f64; 8];
+    let chunks = a.chunks_exact(8);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for k in 0..8 {
+            let x = c[k].abs();
+            m[k] = if x > m[k] { x } else { m[k] };
+        }
+    }
+    let lanes = m.iter().fold(0.0, |acc: f64, &x| if x > acc { x } else { acc });
+    tail.iter().fold(lanes, |acc, &x| if x.abs() > acc { x.abs() } else { acc })
 }

@@ -14,7 +14,7 @@
 //! definite because every connected region of fluid reaches a Dirichlet cell: regions
 //! closed off from the top get one *pinned* cell (see [`PoissonProblem::new`]).
 
-use crate::par::{for_rows, max_rows, sum_rows};
+use crate::par::{blocks, blocks2, dot_row, dot_row_f32, for_rows, max_abs_row, max_rows};
 
 /// What a cell is for the pressure solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -261,7 +261,7 @@ impl PoissonProblem {
 
 /// Largest absolute interior value of a padded vector.
 pub(crate) fn max_abs(v: &[f64], stride: usize, ny: usize) -> f64 {
-    max_rows(ny, stride, |j| v[j * stride..(j + 1) * stride].iter().fold(0.0, |m, x| m.max(x.abs())))
+    max_rows(ny, stride, |j| max_abs_row(&v[j * stride..(j + 1) * stride]))
 }
 
 /// What one solve did.
@@ -296,33 +296,61 @@ pub trait PressureSolver: Send + Sync {
     ) -> SolveStats;
 }
 
-/// One level of the multigrid hierarchy: its operator and work vectors.
+/// One level of the multigrid hierarchy: its operator and work vectors, in `f32`.
+///
+/// The V-cycle only has to approximate `A^-1` (CG in `f64` corrects whatever it leaves), so
+/// it runs in single precision: half the memory traffic and twice the SIMD width.
 #[derive(Debug, Clone)]
 struct Level {
-    op: Operator,
-    x: Vec<f64>,
-    b: Vec<f64>,
-    t: Vec<f64>,
+    nx: usize,
+    ny: usize,
+    stride: usize,
+    kinds: Vec<CellKind>,
+    /// 1 at unknowns, 0 elsewhere.
+    mask: Vec<f32>,
+    /// `d_c` at unknowns, 0 elsewhere.
+    diag: Vec<f32>,
+    /// `1 / d_c` at unknowns, 0 elsewhere.
+    inv_diag: Vec<f32>,
+    x: Vec<f32>,
+    b: Vec<f32>,
+    t: Vec<f32>,
 }
 
 impl Level {
-    fn new(op: Operator) -> Self {
+    fn new(op: &Operator) -> Self {
         let len = op.len();
-        Self { op, x: vec![0.0; len], b: vec![0.0; len], t: vec![0.0; len] }
+        let narrow = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        Self {
+            nx: op.nx,
+            ny: op.ny,
+            stride: op.stride,
+            kinds: op.kinds.clone(),
+            mask: narrow(&op.mask),
+            diag: narrow(&op.diag),
+            inv_diag: narrow(&op.inv_diag),
+            x: vec![0.0; len],
+            b: vec![0.0; len],
+            t: vec![0.0; len],
+        }
     }
 
-    /// The next coarser level: `ceil(n / 2)` cells per axis; a coarse cell is fluid when any
-    /// of its children is, else pinned when any child is, else solid.
-    fn coarsen(op: &Operator) -> Operator {
-        let (nx, ny) = (op.nx.div_ceil(2), op.ny.div_ceil(2));
+    fn cells(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// The operator of the next coarser level: `ceil(n / 2)` cells per axis; a coarse cell
+    /// is fluid when any of its children is, else pinned when any child is, else solid.
+    fn coarsen(&self) -> Operator {
+        let (nx, ny) = (self.nx.div_ceil(2), self.ny.div_ceil(2));
         let mut kinds = vec![CellKind::Solid; nx * ny];
         for jc in 0..ny {
             for ic in 0..nx {
                 let mut k = CellKind::Solid;
                 for (di, dj) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
                     let (i, j) = (2 * ic + di, 2 * jc + dj);
-                    if i < op.nx && j < op.ny {
-                        match op.kinds[j * op.nx + i] {
+                    if i < self.nx && j < self.ny {
+                        match self.kinds[j * self.nx + i] {
                             CellKind::Fluid => k = CellKind::Fluid,
                             CellKind::Pinned if k == CellKind::Solid => k = CellKind::Pinned,
                             _ => {}
@@ -334,6 +362,90 @@ impl Level {
         }
         Operator::new(nx, ny, kinds)
     }
+
+    /// The first two damped-Jacobi sweeps from a zero guess, in one pass: the first sweep
+    /// gives `y = w D^-1 b` (zero at every non-unknown, where `D^-1` is 0), the second
+    /// `x = (1 - w) y + w D^-1 (b + sum of the neighbours' y)`.
+    fn smooth_twice_from_zero(&mut self, w: f32) {
+        let s = self.stride;
+        let (b, inv) = (&self.b, &self.inv_diag);
+        let nx = self.nx;
+        for_rows(&mut self.x, s, self.ny, |j, row| {
+            let r = |k: usize| (&b[k * s..(k + 1) * s], &inv[k * s..(k + 1) * s]);
+            let ((bm, im), (b0, i0), (bp, ip)) = (r(j - 1), r(j), r(j + 1));
+            let row = &mut row[1..=nx];
+            for (k, o) in row.iter_mut().enumerate() {
+                let i = k + 1;
+                let y = |bb: &[f32], ii: &[f32], c: usize| w * ii[c] * bb[c];
+                let nb = y(b0, i0, i - 1) + y(b0, i0, i + 1) + y(bm, im, i) + y(bp, ip, i);
+                *o = (1.0 - w) * y(b0, i0, i) + w * i0[i] * (b0[i] + nb);
+            }
+        });
+    }
+
+    /// One damped-Jacobi sweep `t = x + w D^-1 (b - A x)`, then `x <-> t`.
+    fn sweep(&mut self, w: f32) {
+        let s = self.stride;
+        let (x, b, inv) = (&self.x, &self.b, &self.inv_diag);
+        let nx = self.nx;
+        for_rows(&mut self.t, s, self.ny, |j, row| {
+            let (xm, x0, xp) = (&x[(j - 1) * s..j * s], &x[j * s..(j + 1) * s], &x[(j + 1) * s..(j + 2) * s]);
+            let (ii, bb) = (&inv[j * s..(j + 1) * s], &b[j * s..(j + 1) * s]);
+            let row = &mut row[1..=nx];
+            for (k, o) in row.iter_mut().enumerate() {
+                let i = k + 1;
+                let sum = bb[i] + x0[i - 1] + x0[i + 1] + xm[i] + xp[i];
+                *o = (1.0 - w) * x0[i] + w * ii[i] * sum;
+            }
+        });
+        std::mem::swap(&mut self.x, &mut self.t);
+    }
+
+    /// [`Level::sweep`] that also returns `r . x` of the new `x` (`r` in padded layout),
+    /// reduced in fixed blocks of rows.
+    fn sweep_dot(&mut self, w: f32, r: &[f64], partials: &mut Vec<f64>) -> f64 {
+        let s = self.stride;
+        let (x, b, inv) = (&self.x, &self.b, &self.inv_diag);
+        let nx = self.nx;
+        let dot = blocks(
+            &mut self.t,
+            s,
+            self.ny,
+            partials,
+            |a, b| a + b,
+            |j, row| {
+                let (xm, x0, xp) =
+                    (&x[(j - 1) * s..j * s], &x[j * s..(j + 1) * s], &x[(j + 1) * s..(j + 2) * s]);
+                let (ii, bb) = (&inv[j * s..(j + 1) * s], &b[j * s..(j + 1) * s]);
+                let out = &mut row[1..=nx];
+                for (k, o) in out.iter_mut().enumerate() {
+                    let i = k + 1;
+                    let sum = bb[i] + x0[i - 1] + x0[i + 1] + xm[i] + xp[i];
+                    *o = (1.0 - w) * x0[i] + w * ii[i] * sum;
+                }
+                dot_row_f32(&row[1..=nx], &r[j * s + 1..j * s + 1 + nx])
+            },
+        );
+        std::mem::swap(&mut self.x, &mut self.t);
+        dot
+    }
+
+    /// `t = b - A x`.
+    fn residual(&mut self) {
+        let s = self.stride;
+        let (x, b, m, d) = (&self.x, &self.b, &self.mask, &self.diag);
+        let nx = self.nx;
+        for_rows(&mut self.t, s, self.ny, |j, row| {
+            let (xm, x0, xp) = (&x[(j - 1) * s..j * s], &x[j * s..(j + 1) * s], &x[(j + 1) * s..(j + 2) * s]);
+            let r = j * s..(j + 1) * s;
+            let (mm, dd, bb) = (&m[r.clone()], &d[r.clone()], &b[r]);
+            let row = &mut row[1..=nx];
+            for (k, o) in row.iter_mut().enumerate() {
+                let i = k + 1;
+                *o = mm[i] * (bb[i] - (dd[i] * x0[i] - x0[i - 1] - x0[i + 1] - xm[i] - xp[i]));
+            }
+        });
+    }
 }
 
 /// Conjugate gradient preconditioned with one multigrid V-cycle: the default solver.
@@ -342,8 +454,11 @@ impl Level {
 /// four children (the transpose of piecewise-constant prolongation), re-discretises the
 /// operator on every level and smooths with `pre_smooth` damped-Jacobi sweeps before and as
 /// many after the coarse correction, so the preconditioner is symmetric and CG applies.
-/// The iteration count to a relative residual stays nearly flat as the grid grows
-/// (measured in the crate's tests), which plain Jacobi or unpreconditioned CG cannot offer.
+/// The V-cycle runs in `f32`: it only approximates the inverse, and CG, in `f64`, reaches
+/// the tolerance whatever it leaves (the preconditioner's rounding, about `1e-7` relative,
+/// is far below what it approximates). The iteration count to a
+/// relative residual stays nearly flat as the grid grows (measured in the crate's tests),
+/// which plain Jacobi or unpreconditioned CG cannot offer.
 #[derive(Debug, Clone)]
 pub struct Mgpcg {
     /// Damped-Jacobi sweeps before (and after) each coarse correction.
@@ -355,7 +470,6 @@ pub struct Mgpcg {
     levels: Vec<Level>,
     generation: u64,
     r: Vec<f64>,
-    z: Vec<f64>,
     p: Vec<f64>,
     q: Vec<f64>,
     partials: Vec<f64>,
@@ -370,7 +484,6 @@ impl Default for Mgpcg {
             levels: Vec::new(),
             generation: 0,
             r: Vec::new(),
-            z: Vec::new(),
             p: Vec::new(),
             q: Vec::new(),
             partials: Vec::new(),
@@ -390,82 +503,110 @@ impl Mgpcg {
             return;
         }
         self.levels.clear();
-        let mut op = problem.op.clone();
+        let mut level = Level::new(&problem.op);
         loop {
-            let coarse = (op.nx * op.ny > 64).then(|| Level::coarsen(&op));
-            self.levels.push(Level::new(op));
+            let coarse = (level.cells() > 64).then(|| Level::new(&level.coarsen()));
+            self.levels.push(level);
             match coarse {
-                Some(c) => op = c,
+                Some(c) => level = c,
                 None => break,
             }
         }
         let len = problem.len();
-        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.q] {
+        for v in [&mut self.r, &mut self.p, &mut self.q] {
             v.clear();
             v.resize(len, 0.0);
         }
         self.generation = problem.generation();
     }
 
-    /// `z = M r`: one V-cycle from a zero guess.
-    fn precondition(&mut self) {
-        self.levels[0].b.copy_from_slice(&self.r);
+    /// [`Mgpcg::precondition`] of `self.r` (moved out and back: no allocation).
+    fn precondition_r(&mut self) -> f64 {
+        let r = std::mem::take(&mut self.r);
+        let rz = self.precondition(&r);
+        self.r = r;
+        rz
+    }
+
+    /// `z = M r` by one V-cycle from a zero guess, with `levels[0].b` already holding `r`
+    /// in `f32`. `z` is left in `levels[0].x`; returns `r . z`.
+    fn precondition(&mut self, r: &[f64]) -> f64 {
         let n = self.levels.len();
-        let (nu, w) = (self.pre_smooth, self.omega);
+        let (nu, w) = (self.pre_smooth, self.omega as f32);
         for k in 0..n {
             let lvl = &mut self.levels[k];
-            if k + 1 == n {
+            let sweeps = if k + 1 == n { self.coarse_sweeps } else { nu };
+            if sweeps >= 2 {
+                lvl.smooth_twice_from_zero(w);
+                for _ in 2..sweeps {
+                    lvl.sweep(w);
+                }
+            } else {
                 lvl.x.fill(0.0);
-                smooth(lvl, self.coarse_sweeps, w);
+                for _ in 0..sweeps {
+                    lvl.sweep(w);
+                }
+            }
+            if k + 1 == n {
                 break;
             }
-            lvl.x.fill(0.0);
-            smooth(lvl, nu, w);
-            lvl.op.residual(&lvl.b, &lvl.x, &mut lvl.t);
+            lvl.residual();
             let (fine, coarse) = self.levels.split_at_mut(k + 1);
             restrict(&fine[k], &mut coarse[0]);
         }
         for k in (0..n - 1).rev() {
             let (fine, coarse) = self.levels.split_at_mut(k + 1);
             prolong_add(&coarse[0], &mut fine[k]);
-            smooth(&mut fine[k], nu, w);
+            let last = if k == 0 { nu.saturating_sub(1) } else { nu };
+            for _ in 0..last {
+                fine[k].sweep(w);
+            }
+            if k == 0 && nu > 0 {
+                // The last sweep of the finest level computes `r . z` as it goes.
+                return fine[0].sweep_dot(w, r, &mut self.partials);
+            }
         }
-        self.z.copy_from_slice(&self.levels[0].x);
-    }
-}
-
-/// `n` damped-Jacobi sweeps on `lvl.x` (ping-ponging through `lvl.t`).
-fn smooth(lvl: &mut Level, n: usize, w: f64) {
-    for _ in 0..n {
-        lvl.op.jacobi(&lvl.b, &lvl.x, &mut lvl.t, w);
-        std::mem::swap(&mut lvl.x, &mut lvl.t);
+        let lvl = &mut self.levels[0];
+        let (s, ny, x) = (lvl.stride, lvl.ny, &lvl.x);
+        blocks(
+            &mut lvl.t,
+            s,
+            ny,
+            &mut self.partials,
+            |a, b| a + b,
+            |j, _| dot_row_f32(&x[j * s + 1..(j + 1) * s - 1], &r[j * s + 1..(j + 1) * s - 1]),
+        )
     }
 }
 
 /// Coarse right-hand side = the sum of the four children's residuals (held in `fine.t`).
 fn restrict(fine: &Level, coarse: &mut Level) {
-    let (fs, cs) = (fine.op.stride, coarse.op.stride);
+    let (fs, cs) = (fine.stride, coarse.stride);
     let r = &fine.t;
-    let mask = &coarse.op.mask;
-    for_rows(&mut coarse.b, cs, coarse.op.ny, |jc, row| {
+    let mask = &coarse.mask;
+    let nx = coarse.nx;
+    for_rows(&mut coarse.b, cs, coarse.ny, |jc, row| {
         let (j0, j1) = (2 * jc - 1, 2 * jc);
-        for ic in 1..=coarse.op.nx {
+        let (r0, r1) = (&r[j0 * fs..(j0 + 1) * fs], &r[j1 * fs..(j1 + 1) * fs]);
+        let m = &mask[jc * cs..(jc + 1) * cs];
+        for ic in 1..=nx {
             let (i0, i1) = (2 * ic - 1, 2 * ic);
-            let s = r[j0 * fs + i0] + r[j0 * fs + i1] + r[j1 * fs + i0] + r[j1 * fs + i1];
-            row[ic] = mask[jc * cs + ic] * s;
+            row[ic] = m[ic] * ((r0[i0] + r0[i1]) + (r1[i0] + r1[i1]));
         }
     });
 }
 
 /// `fine.x += P coarse.x` (piecewise constant), at the fine unknowns only.
 fn prolong_add(coarse: &Level, fine: &mut Level) {
-    let (fs, cs) = (fine.op.stride, coarse.op.stride);
+    let (fs, cs) = (fine.stride, coarse.stride);
     let xc = &coarse.x;
-    let mask = &fine.op.mask;
-    for_rows(&mut fine.x, fs, fine.op.ny, |j, row| {
+    let mask = &fine.mask;
+    let nx = fine.nx;
+    for_rows(&mut fine.x, fs, fine.ny, |j, row| {
         let jc = j.div_ceil(2);
-        for i in 1..=fine.op.nx {
-            row[i] += mask[j * fs + i] * xc[jc * cs + i.div_ceil(2)];
+        let (c, m) = (&xc[jc * cs..(jc + 1) * cs], &mask[j * fs..(j + 1) * fs]);
+        for i in 1..=nx {
+            row[i] += m[i] * c[i.div_ceil(2)];
         }
     });
 }
@@ -489,31 +630,73 @@ impl PressureSolver for Mgpcg {
             Ok(started) => started,
             Err(done) => return done,
         };
-        self.precondition();
-        self.p.copy_from_slice(&self.z);
-        let mut rz = dot(&self.r, &self.z, s, ny, &mut self.partials);
+        // levels[0].b = r, narrowed.
+        for (o, &r) in self.levels[0].b.iter_mut().zip(&self.r) {
+            *o = r as f32;
+        }
+        let mut rz = self.precondition_r();
+        for (p, &z) in self.p.iter_mut().zip(&self.levels[0].x) {
+            *p = f64::from(z);
+        }
+        let add = |a: f64, b: f64| a + b;
         for it in 1..=max_iters {
-            problem.op.apply(&self.p, &mut self.q);
-            let pq = dot(&self.p, &self.q, s, ny, &mut self.partials);
+            // q = A p and p . q in one pass.
+            let p = &self.p;
+            let (mask, diag) = (&self.levels[0].mask, &self.levels[0].diag);
+            let pq = blocks(&mut self.q, s, ny, &mut self.partials, add, |j, row| {
+                let (pm, p0, pp) =
+                    (&p[(j - 1) * s..j * s], &p[j * s..(j + 1) * s], &p[(j + 1) * s..(j + 2) * s]);
+                let (m, d) = (&mask[j * s..(j + 1) * s], &diag[j * s..(j + 1) * s]);
+                for i in 1..s - 1 {
+                    let lap = f64::from(d[i]) * p0[i] - p0[i - 1] - p0[i + 1] - pm[i] - pp[i];
+                    row[i] = f64::from(m[i]) * lap;
+                }
+                dot_row(&p0[1..s - 1], &row[1..s - 1])
+            });
             if !(pq > 0.0 && rz.is_finite()) {
                 return SolveStats { iterations: it, relative_residual: rel, converged: false };
             }
             let alpha = rz / pq;
-            axpy_pair(x, &mut self.r, &self.p, &self.q, alpha, s, ny);
-            rel = max_abs(&self.r, s, ny) / b_max;
+            // r -= alpha q, levels[0].b = r narrowed, and max |r|, in one pass.
+            let q = &self.q;
+            let r_max = blocks2(
+                &mut self.r,
+                &mut self.levels[0].b,
+                s,
+                ny,
+                &mut self.partials,
+                f64::max,
+                |j, rr, br| {
+                    let qr = &q[j * s..(j + 1) * s];
+                    for i in 1..s - 1 {
+                        rr[i] -= alpha * qr[i];
+                        br[i] = rr[i] as f32;
+                    }
+                    max_abs_row(&rr[1..s - 1])
+                },
+            );
+            rel = r_max / b_max;
             if rel <= tol {
+                for_rows(x, s, ny, |j, row| {
+                    let pr = &p[j * s..(j + 1) * s];
+                    for i in 1..s - 1 {
+                        row[i] += alpha * pr[i];
+                    }
+                });
                 return SolveStats { iterations: it, relative_residual: rel, converged: true };
             }
-            self.precondition();
-            let rz_new = dot(&self.r, &self.z, s, ny, &mut self.partials);
+            let rz_new = self.precondition_r();
             let beta = rz_new / rz;
             rz = rz_new;
-            let z = &self.z;
-            for_rows(&mut self.p, s, ny, |j, row| {
+            // x += alpha p, then p = z + beta p, in one pass.
+            let z = &self.levels[0].x;
+            blocks2(x, &mut self.p, s, ny, &mut self.partials, add, |j, xr, pr| {
                 let zr = &z[j * s..(j + 1) * s];
                 for i in 1..s - 1 {
-                    row[i] = zr[i] + beta * row[i];
+                    xr[i] += alpha * pr[i];
+                    pr[i] = f64::from(zr[i]) + beta * pr[i];
                 }
+                0.0
             });
         }
         SolveStats { iterations: max_iters, relative_residual: rel, converged: false }
@@ -541,30 +724,6 @@ fn start(
         return Err(SolveStats { iterations: 0, relative_residual: rel, converged: true });
     }
     Ok((b_max, rel))
-}
-
-/// Dot product over the interior, reduced in fixed blocks (deterministic).
-fn dot(a: &[f64], b: &[f64], s: usize, ny: usize, partials: &mut Vec<f64>) -> f64 {
-    sum_rows(ny, s, partials, |j| {
-        let (ar, br) = (&a[j * s + 1..(j + 1) * s - 1], &b[j * s + 1..(j + 1) * s - 1]);
-        ar.iter().zip(br).map(|(x, y)| x * y).sum::<f64>()
-    })
-}
-
-/// `x += alpha p; r -= alpha q` in one pass.
-fn axpy_pair(x: &mut [f64], r: &mut [f64], p: &[f64], q: &[f64], alpha: f64, s: usize, ny: usize) {
-    for_rows(x, s, ny, |j, row| {
-        let pr = &p[j * s..(j + 1) * s];
-        for i in 1..s - 1 {
-            row[i] += alpha * pr[i];
-        }
-    });
-    for_rows(r, s, ny, |j, row| {
-        let qr = &q[j * s..(j + 1) * s];
-        for i in 1..s - 1 {
-            row[i] -= alpha * qr[i];
-        }
-    });
 }
 
 /// Plain Jacobi iteration: the baseline of the classic Stable Fluids codes.

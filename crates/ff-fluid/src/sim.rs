@@ -3,7 +3,7 @@
 use ff_grid::{Field, GridShape, Lattice, MacGrid, Real, Vector};
 use serde::{Deserialize, Serialize};
 
-use crate::advect::{field_rows, maccormack, semi_lagrangian};
+use crate::advect::{field_rows, field_rows2, maccormack, semi_lagrangian, semi_lagrangian_with};
 use crate::config::{Advection, ConfigProblem, FluidConfig, SolverKind};
 use crate::poisson::{Jacobi, Mgpcg, PoissonProblem, PressureSolver};
 
@@ -322,8 +322,7 @@ impl FluidSim {
             self.apply_buoyancy(dt);
             self.apply_vorticity_confinement(dt);
             self.enforce_boundaries();
-            self.advect(dt);
-            self.cool(dt);
+            self.advect_and_cool(dt);
             if self.config.viscosity > 0.0 {
                 self.diffuse(dt);
             }
@@ -391,72 +390,85 @@ impl FluidSim {
         if alpha == 0.0 {
             return;
         }
-        let ny = self.shape.ny();
-        let temp = &self.temp;
+        let (nx, ny) = (self.shape.nx(), self.shape.ny());
+        let temp = self.temp.as_slice();
+        let scale = dt * alpha;
         field_rows(&mut self.vel.v, |j, row| {
-            for (i, v) in row.iter_mut().enumerate() {
-                let below = if j > 0 { temp.get(i, j - 1) } else { temp.get(i, 0) };
-                let above = if j < ny { temp.get(i, j) } else { temp.get(i, ny - 1) };
-                *v += dt * alpha * (0.5 * (below + above) - amb);
+            // The temperature of the cells below and above the face (the edge row twice at
+            // the bottom and top).
+            let (jb, ja) = (j.saturating_sub(1), j.min(ny - 1));
+            let (below, above) = (&temp[jb * nx..(jb + 1) * nx], &temp[ja * nx..(ja + 1) * nx]);
+            for ((v, b), a) in row.iter_mut().zip(below).zip(above) {
+                *v += scale * (0.5 * (b + a) - amb);
             }
         });
     }
 
     /// Vorticity confinement `f = eps h (N x w)`, `N = grad|w| / |grad|w||`, computed at
-    /// cell centres and averaged onto the faces.
+    /// cell centres and averaged onto the faces. One-sided differences at the walls.
     fn apply_vorticity_confinement(&mut self, dt: Real) {
         let eps = self.config.vorticity;
         if eps == 0.0 {
             return;
         }
         let (nx, ny, h) = (self.shape.nx(), self.shape.ny(), self.shape.h());
-        let vel = &self.vel;
-        // Cell-centred velocity components.
-        let uc = |i: usize, j: usize| 0.5 * (vel.u.get(i, j) + vel.u.get(i + 1, j));
-        let vc = |i: usize, j: usize| 0.5 * (vel.v.get(i, j) + vel.v.get(i, j + 1));
+        let wu = nx + 1;
+        // Cell-centred velocity components, in the force fields (overwritten below).
+        let (u, v) = (self.vel.u.as_slice(), self.vel.v.as_slice());
+        field_rows2(&mut self.conf_x, &mut self.conf_y, |j, uc, vc| {
+            let (ur, v0, v1) =
+                (&u[j * wu..(j + 1) * wu], &v[j * nx..(j + 1) * nx], &v[(j + 1) * nx..(j + 2) * nx]);
+            for (i, (a, b)) in uc.iter_mut().zip(vc.iter_mut()).enumerate() {
+                *a = 0.5 * (ur[i] + ur[i + 1]);
+                *b = 0.5 * (v0[i] + v1[i]);
+            }
+        });
         let inv2h = 0.5 / h;
+        let (uc, vc) = (self.conf_x.as_slice(), self.conf_y.as_slice());
         field_rows(&mut self.vort, |j, row| {
+            let (jd, ju) = (j.saturating_sub(1), (j + 1).min(ny - 1));
+            let (vr, ud, uu) =
+                (&vc[j * nx..(j + 1) * nx], &uc[jd * nx..(jd + 1) * nx], &uc[ju * nx..(ju + 1) * nx]);
+            let dy = 2.0 / (ju - jd) as Real;
             for (i, w) in row.iter_mut().enumerate() {
                 let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
-                let (jd, ju) = (j.saturating_sub(1), (j + 1).min(ny - 1));
-                let dvdx = (vc(ir, j) - vc(il, j)) * inv2h * 2.0 / (ir - il) as Real;
-                let dudy = (uc(i, ju) - uc(i, jd)) * inv2h * 2.0 / (ju - jd) as Real;
+                let dvdx = (vr[ir] - vr[il]) * inv2h * 2.0 / (ir - il) as Real;
+                let dudy = (uu[i] - ud[i]) * inv2h * dy;
                 *w = dvdx - dudy;
             }
         });
-        let vort = &self.vort;
-        let force = |i: usize, j: usize| -> Vector {
-            let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
+        let vort = self.vort.as_slice();
+        let scale = eps * h;
+        field_rows2(&mut self.conf_x, &mut self.conf_y, |j, fx, fy| {
             let (jd, ju) = (j.saturating_sub(1), (j + 1).min(ny - 1));
-            let gx = (vort.get(ir, j).abs() - vort.get(il, j).abs()) / ((ir - il) as Real * h);
-            let gy = (vort.get(i, ju).abs() - vort.get(i, jd).abs()) / ((ju - jd) as Real * h);
-            let g = Vector::new(gx, gy);
-            let n = g * (1.0 / (g.length() + 1e-20));
-            let w = vort.get(i, j);
-            eps * h * Vector::new(n.y * w, -n.x * w)
-        };
-        field_rows(&mut self.conf_x, |j, row| {
-            for (i, f) in row.iter_mut().enumerate() {
-                *f = force(i, j).x;
+            let (wr, wd, wu) =
+                (&vort[j * nx..(j + 1) * nx], &vort[jd * nx..(jd + 1) * nx], &vort[ju * nx..(ju + 1) * nx]);
+            let hy = (ju - jd) as Real * h;
+            for (i, (a, b)) in fx.iter_mut().zip(fy.iter_mut()).enumerate() {
+                let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
+                let gx = (wr[ir].abs() - wr[il].abs()) / ((ir - il) as Real * h);
+                let gy = (wu[i].abs() - wd[i].abs()) / hy;
+                let s = 1.0 / ((gx * gx + gy * gy).sqrt() + 1e-20);
+                let w = wr[i];
+                *a = scale * ((gy * s) * w);
+                *b = scale * (-(gx * s) * w);
             }
         });
-        field_rows(&mut self.conf_y, |j, row| {
-            for (i, f) in row.iter_mut().enumerate() {
-                *f = force(i, j).y;
-            }
-        });
-        let (fx, fy) = (&self.conf_x, &self.conf_y);
+        let (fx, fy) = (self.conf_x.as_slice(), self.conf_y.as_slice());
+        let half_dt = dt * 0.5;
         field_rows(&mut self.vel.u, |j, row| {
-            for (i, u) in row.iter_mut().enumerate().take(nx).skip(1) {
-                *u += dt * 0.5 * (fx.get(i - 1, j) + fx.get(i, j));
+            let f = &fx[j * nx..(j + 1) * nx];
+            for (u, pair) in row[1..nx].iter_mut().zip(f.windows(2)) {
+                *u += half_dt * (pair[0] + pair[1]);
             }
         });
         field_rows(&mut self.vel.v, |j, row| {
             if j == 0 || j == ny {
                 return;
             }
-            for (i, v) in row.iter_mut().enumerate() {
-                *v += dt * 0.5 * (fy.get(i, j - 1) + fy.get(i, j));
+            let (fd, fu) = (&fy[(j - 1) * nx..j * nx], &fy[j * nx..(j + 1) * nx]);
+            for ((v, a), b) in row.iter_mut().zip(fd).zip(fu) {
+                *v += half_dt * (a + b);
             }
         });
     }
@@ -486,7 +498,12 @@ impl FluidSim {
         }
     }
 
-    fn advect(&mut self, dt: Real) {
+    /// Advects `u`, `v` and `T`, then cools `T` (exactly, `exp(-k dt)`); the semi-Lagrangian
+    /// scheme cools each advected value as it is written.
+    fn advect_and_cool(&mut self, dt: Real) {
+        let amb = self.config.ambient_temperature;
+        let decay = (-self.config.cooling * dt).exp();
+        let cool = move |t: Real| amb + (t - amb) * decay;
         let vel = &self.vel;
         let next = &mut self.vel_next;
         match self.aux.as_deref_mut() {
@@ -494,23 +511,18 @@ impl FluidSim {
                 maccormack(vel, &vel.u, &mut next.u, &mut u.0, &mut u.1, dt);
                 maccormack(vel, &vel.v, &mut next.v, &mut v.0, &mut v.1, dt);
                 maccormack(vel, &self.temp, &mut self.temp_next, &mut t.0, &mut t.1, dt);
+                for t in self.temp_next.as_mut_slice() {
+                    *t = cool(*t);
+                }
             }
             None => {
                 semi_lagrangian(vel, &vel.u, &mut next.u, dt);
                 semi_lagrangian(vel, &vel.v, &mut next.v, dt);
-                semi_lagrangian(vel, &self.temp, &mut self.temp_next, dt);
+                semi_lagrangian_with(vel, &self.temp, &mut self.temp_next, dt, cool);
             }
         }
         std::mem::swap(&mut self.vel, &mut self.vel_next);
         std::mem::swap(&mut self.temp, &mut self.temp_next);
-    }
-
-    fn cool(&mut self, dt: Real) {
-        let amb = self.config.ambient_temperature;
-        let decay = (-self.config.cooling * dt).exp();
-        for t in self.temp.as_mut_slice() {
-            *t = amb + (*t - amb) * decay;
-        }
     }
 
     /// Implicit viscosity `(I - nu dt lap) u = u*`, by Jacobi sweeps (the system is
@@ -605,16 +617,18 @@ impl FluidSim {
     fn build_rhs(&mut self) {
         let (nx, ny) = (self.shape.nx(), self.shape.ny());
         let (hf, s) = (f64::from(self.shape.h()), self.problem.stride());
-        let vel = &self.vel;
-        let problem = &self.problem;
+        let (u, v) = (self.vel.u.as_slice(), self.vel.v.as_slice());
+        let mask = &self.problem.op.mask;
+        let wu = nx + 1;
         crate::par::for_rows(&mut self.rhs, s, ny, |jp, row| {
             let j = jp - 1;
-            for i in 0..nx {
-                let c = jp * s + i + 1;
-                let flux = f64::from(vel.u.get(i + 1, j)) - f64::from(vel.u.get(i, j))
-                    + f64::from(vel.v.get(i, j + 1))
-                    - f64::from(vel.v.get(i, j));
-                row[i + 1] = if problem.is_unknown(c) { -hf * flux } else { 0.0 };
+            let (ur, v0, v1) =
+                (&u[j * wu..(j + 1) * wu], &v[j * nx..(j + 1) * nx], &v[(j + 1) * nx..(j + 2) * nx]);
+            let m = &mask[jp * s + 1..jp * s + 1 + nx];
+            let cells = row[1..=nx].iter_mut().zip(m).zip(ur.windows(2)).zip(v0.iter().zip(v1));
+            for (((o, &m), uu), (&vd, &vu)) in cells {
+                let flux = f64::from(uu[1]) - f64::from(uu[0]) + f64::from(vu) - f64::from(vd);
+                *o = if m != 0.0 { -hf * flux } else { 0.0 };
             }
         });
     }

@@ -271,7 +271,7 @@ fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
 /// The committed hash of the rising flame after 12 steps at 192^2. Changes only when the
 /// numerics change on purpose; regenerate with `FF_UPDATE_GOLDEN=1` and commit the new
 /// value printed by the failure.
-const GOLDEN_FLAME_HASH: u64 = 0x8607_f1d0_252a_87e4;
+const GOLDEN_FLAME_HASH: u64 = 0xf1fe_1d21_1832_9d75;
 
 #[test]
 fn flame_is_bit_identical_at_one_and_two_threads_and_matches_golden() {
