@@ -1,5 +1,6 @@
 //! Project tasks, run as `cargo xtask <task>`. With no task, lists the tasks.
 
+mod bench;
 mod ci;
 mod figures;
 
@@ -7,6 +8,7 @@ use anyhow::{Result, bail};
 
 const TASKS: &[(&str, &str)] = &[
     ("ci", "run every check CI runs: fmt, clippy, tests, docs, benches compile"),
+    ("bench", "measure fireflake on this machine: one table, target/bench/report.{md,json} (--help)"),
     ("figures", "regenerate docs/figures/ (the paper's Figs. 2-5) from the built-in scenes"),
 ];
 
@@ -14,6 +16,7 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("ci") => ci::run(),
+        Some("bench") => bench::run(&args[1..]),
         Some("figures") => figures::run(),
         None | Some("help" | "--help" | "-h") => {
             print_tasks();

@@ -5,7 +5,9 @@
 //! The sparks start sorted by cell, as a running simulation keeps them; every eighth
 //! iteration includes the periodic re-sort.
 //!
-//! Throughput is reported in spark-steps per second (criterion's elements/s).
+//! Throughput is reported in spark-steps per second (criterion's elements/s). Each
+//! method's flame and each spark set are built when their first benchmark runs, so a
+//! filter (`cargo bench -p ff-sim -- paper/1000000`) skips the others' setup.
 
 use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use ff_forces::{NewSpark, SparkSet};
@@ -29,22 +31,33 @@ fn sparks(n: usize) -> SparkSet {
     s
 }
 
+/// The simulation of `method` over a 30-step-old flame, emission off.
+fn held_flame(method: Method) -> Simulation {
+    let scene = Scene { method, ..Scene::default() };
+    let mut sim = Simulation::builder(scene).emission(false).build().expect("valid scene");
+    for _ in 0..30 {
+        sim.step().expect("flame stays finite");
+    }
+    sim
+}
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("spark_update");
     g.sample_size(10);
     for method in [Method::Paper, Method::Kim2017] {
-        let scene = Scene { method, ..Scene::default() };
-        let mut sim = Simulation::builder(scene).emission(false).build().expect("valid scene");
-        for _ in 0..30 {
-            sim.step().expect("flame stays finite");
-        }
+        // Built when the first benchmark of this method runs, so a filter skips the setup.
+        let mut sim = None;
         for n in [10_000usize, 100_000, 1_000_000] {
-            // Sorted by cell once, as a running simulation keeps them (every 8 steps).
-            sim.replace_sparks(sparks(n));
-            sim.sort_sparks();
-            let initial = sim.replace_sparks(SparkSet::new());
             g.throughput(Throughput::Elements(n as u64));
+            let mut initial = None;
             g.bench_function(BenchmarkId::new(method.as_str(), n), |b| {
+                let sim = sim.get_or_insert_with(|| held_flame(method));
+                // Sorted by cell once, as a running simulation keeps them (every 8 steps).
+                let initial = initial.get_or_insert_with(|| {
+                    sim.replace_sparks(sparks(n));
+                    sim.sort_sparks();
+                    sim.replace_sparks(SparkSet::new())
+                });
                 b.iter_batched(
                     || initial.clone(),
                     |set| {

@@ -1,0 +1,351 @@
+//! The measurements of `cargo xtask bench` that criterion does not give: pressure
+//! iteration counts, Jacobi's cost per sweep and its single solves, where a spark step
+//! spends its time (per phase and per force), and the memory a spark costs.
+//!
+//! Built and run in release by `cargo xtask bench`; prints one JSON object on stdout.
+//! Thread count: rayon's global pool, so `RAYON_NUM_THREADS` applies.
+//!
+//! ```text
+//! bench-probe fluid SIZES JACOBI_SIZES REPEATS   e.g. fluid 128,256,512 128 1
+//! bench-probe sparks SIZES STEPS                 e.g. sparks 10000,100000,1000000 16
+//! bench-probe memory N                           e.g. memory 1000000
+//! ```
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use ff_fluid::{FluidConfig, FluidSim, Jacobi, PressureSolver};
+use ff_forces::{NewSpark, SparkSet};
+use ff_grid::{Field, MacGrid, Vector};
+use ff_sim::{Method, PhaseTimes, Scene, Simulation};
+use serde_json::{Value, json};
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let sizes = |k: usize| -> Result<Vec<usize>> {
+        let s = args.get(k).map_or("", String::as_str);
+        if s.is_empty() || s == "-" {
+            return Ok(Vec::new());
+        }
+        s.split(',').map(|x| x.parse().with_context(|| format!("bad size `{x}`"))).collect()
+    };
+    let number = |k: usize| -> Result<usize> {
+        args.get(k).with_context(|| format!("argument {k} missing"))?.parse().context("bad number")
+    };
+    let out = match args.first().map(String::as_str) {
+        Some("fluid") => fluid(&sizes(1)?, &sizes(2)?, number(3)?),
+        Some("sparks") => sparks(&sizes(1)?, number(2)?),
+        Some("memory") => memory(number(1)?),
+        _ => bail!("usage: bench-probe fluid SIZES JACOBI_SIZES REPEATS | sparks SIZES STEPS | memory N"),
+    };
+    println!("{}", serde_json::to_string(&out)?);
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// Fluid: the same flames as crates/ff-fluid/benches/fluid.rs.
+
+const WARM_STEPS: usize = 40;
+const BASE: usize = 256;
+const SETTLE_STEPS: usize = 5;
+/// MGPCG steps whose pressure iterations are averaged.
+const COUNT_STEPS: usize = 3;
+
+fn config(n: usize) -> FluidConfig {
+    FluidConfig { nx: n, ny: n, max_iterations: 2_000_000, ..FluidConfig::default() }
+}
+
+fn resample(from: &Field, to: &mut Field) {
+    for j in 0..to.height() {
+        for i in 0..to.width() {
+            to.set(i, j, from.sample(to.position(i, j)));
+        }
+    }
+}
+
+/// A warm flame's state, to rebuild the same flame any number of times.
+struct Warm {
+    velocity: MacGrid,
+    temperature: Field,
+    pressure: Vec<f64>,
+    time: f64,
+    steps: u64,
+}
+
+impl Warm {
+    fn of(sim: &FluidSim) -> Self {
+        Self {
+            velocity: sim.velocity().clone(),
+            temperature: sim.temperature().clone(),
+            pressure: sim.pressure().to_vec(),
+            time: sim.time(),
+            steps: sim.steps(),
+        }
+    }
+
+    fn build(&self, n: usize) -> FluidSim {
+        let mut sim = FluidSim::new(config(n)).expect("valid config");
+        sim.restore(
+            self.velocity.clone(),
+            self.temperature.clone(),
+            self.pressure.clone(),
+            self.time,
+            self.steps,
+        )
+        .expect("same grid");
+        sim
+    }
+}
+
+fn warm_flame(n: usize, base: &mut Option<Warm>) -> Warm {
+    let simulate = |n: usize| {
+        let mut sim = FluidSim::new(config(n)).expect("valid config");
+        for _ in 0..WARM_STEPS {
+            sim.step();
+        }
+        sim
+    };
+    if n <= BASE {
+        let w = Warm::of(&simulate(n));
+        return w;
+    }
+    let b = base.get_or_insert_with(|| Warm::of(&simulate(BASE)));
+    let mut sim = FluidSim::new(config(n)).expect("valid config");
+    resample(&b.velocity.u, &mut sim.velocity_mut().u);
+    resample(&b.velocity.v, &mut sim.velocity_mut().v);
+    resample(&b.temperature, sim.temperature_mut());
+    sim.project();
+    for _ in 0..SETTLE_STEPS {
+        sim.step();
+    }
+    Warm::of(&sim)
+}
+
+/// The divergent input of the projection benchmark: the velocity plus one step's
+/// buoyancy impulse.
+fn projection_input(sim: &FluidSim) -> MacGrid {
+    let dt = sim.config().dt * sim.config().buoyancy;
+    let mut input = sim.velocity().clone();
+    for j in 1..sim.shape().ny() {
+        for i in 0..sim.shape().nx() {
+            let t = 0.5 * (sim.temperature().get(i, j - 1) + sim.temperature().get(i, j));
+            let v = input.v.get(i, j);
+            input.v.set(i, j, v + dt * t);
+        }
+    }
+    input
+}
+
+fn project_from_zero(sim: &mut FluidSim, input: &MacGrid) -> (usize, Duration) {
+    sim.velocity_mut().u.copy_from(&input.u);
+    sim.velocity_mut().v.copy_from(&input.v);
+    sim.reset_pressure();
+    let t0 = Instant::now();
+    let stats = sim.project();
+    (stats.iterations, t0.elapsed())
+}
+
+/// Seconds per Jacobi sweep on the `n x n` pressure problem (the residual check every
+/// ten sweeps included, as in a solve): the median of five timings of about 0.1 s each,
+/// and the sweeps per timing.
+fn jacobi_sweep_seconds(sim: &FluidSim) -> (f64, usize) {
+    const TIMINGS: usize = 5;
+    let problem = sim.poisson();
+    let cells = problem.nx() * problem.ny();
+    let sweeps = ((20_000_000 / cells).max(20) / 10) * 10;
+    let mut b = vec![0.0; problem.len()];
+    for j in 0..problem.ny() {
+        for i in 0..problem.nx() {
+            b[problem.index(i, j)] = ((i * 7 + j * 13) % 17) as f64 - 8.0;
+        }
+    }
+    let mut x = vec![0.0; problem.len()];
+    let mut jacobi = Jacobi::new();
+    // One short solve first so the scratch is allocated outside the timing.
+    jacobi.solve(problem, &b, &mut x, 0.0, 10);
+    let mut per_sweep: Vec<f64> = (0..TIMINGS)
+        .map(|_| {
+            x.fill(0.0);
+            let t0 = Instant::now();
+            let stats = jacobi.solve(problem, &b, &mut x, 0.0, sweeps);
+            t0.elapsed().as_secs_f64() / stats.iterations.max(1) as f64
+        })
+        .collect();
+    per_sweep.sort_by(f64::total_cmp);
+    (per_sweep[TIMINGS / 2], sweeps)
+}
+
+fn fluid(sizes: &[usize], jacobi_sizes: &[usize], repeats: usize) -> Value {
+    let mut base = None;
+    let mut all: Vec<usize> = sizes.iter().chain(jacobi_sizes).copied().collect();
+    all.sort_unstable();
+    all.dedup();
+    let mut rows = Vec::new();
+    for n in all {
+        let t0 = Instant::now();
+        let warm = warm_flame(n, &mut base);
+        let mut row = json!({ "n": n, "setup_s": t0.elapsed().as_secs_f64() });
+        // MGPCG: iterations per warm step and per projection from zero.
+        let mut sim = warm.build(n);
+        let input = projection_input(&sim);
+        let mut iters = 0;
+        let mut substeps = 0;
+        for _ in 0..COUNT_STEPS {
+            let s = sim.step();
+            iters += s.pressure_iterations;
+            substeps += s.substeps;
+        }
+        let mut sim = warm.build(n);
+        let (p_iters, _) = project_from_zero(&mut sim, &input);
+        row["mgpcg"] = json!({
+            "step_iterations": iters as f64 / COUNT_STEPS as f64,
+            "step_substeps": substeps as f64 / COUNT_STEPS as f64,
+            "projection_iterations": p_iters,
+        });
+        let (sweep_s, sweeps) = jacobi_sweep_seconds(&sim);
+        row["jacobi_sweep_s"] = json!(sweep_s);
+        row["jacobi_sweeps_timed"] = json!(sweeps);
+        if jacobi_sizes.contains(&n) {
+            let mut step_s = Vec::new();
+            let mut step_iters = 0;
+            let mut proj_s = Vec::new();
+            let mut proj_iters = 0;
+            for _ in 0..repeats.max(1) {
+                let mut sim = warm.build(n);
+                sim.set_solver(Box::new(Jacobi::new()));
+                let t0 = Instant::now();
+                let s = sim.step();
+                step_s.push(t0.elapsed().as_secs_f64());
+                step_iters = s.pressure_iterations;
+                let mut sim = warm.build(n);
+                sim.set_solver(Box::new(Jacobi::new()));
+                let (it, d) = project_from_zero(&mut sim, &input);
+                proj_s.push(d.as_secs_f64());
+                proj_iters = it;
+            }
+            row["jacobi"] = json!({
+                "step_iterations": step_iters,
+                "step_s": step_s,
+                "projection_iterations": proj_iters,
+                "projection_s": proj_s,
+            });
+        }
+        eprintln!("    fluid {n}x{n}: done in {:.1} s", t0.elapsed().as_secs_f64());
+        rows.push(row);
+    }
+    json!({ "threads": rayon::current_num_threads(), "sizes": rows })
+}
+
+// ---------------------------------------------------------------------------------------
+// Sparks: the same fixed sets over the same held flame as crates/ff-sim/benches/sparks.rs.
+
+fn spark_set(n: usize) -> SparkSet {
+    let mut s = SparkSet::with_capacity(n);
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (state >> 40) as f32 / (1u64 << 24) as f32
+    };
+    for id in 0..n as u64 {
+        let position = Vector::new(0.05 + 0.9 * next(), 0.02 + 0.65 * next());
+        let velocity = Vector::new(next() - 0.5, next()) * 0.3;
+        s.push(NewSpark { id, position, velocity, radius: 0.002 + 0.004 * next(), eta: 1.0 });
+    }
+    s
+}
+
+fn held_flame(method: Method) -> Simulation {
+    let scene = Scene { method, ..Scene::default() };
+    let mut sim = Simulation::builder(scene).emission(false).build().expect("valid scene");
+    for _ in 0..30 {
+        sim.step().expect("flame stays finite");
+    }
+    sim
+}
+
+fn sparks(sizes: &[usize], steps: usize) -> Value {
+    let mut rows = Vec::new();
+    for method in [Method::Paper, Method::Kim2017] {
+        let mut sim = held_flame(method);
+        for &n in sizes {
+            sim.replace_sparks(spark_set(n));
+            sim.sort_sparks();
+            let initial = sim.replace_sparks(SparkSet::new());
+            let mut times = PhaseTimes::default();
+            let names: Vec<String> = sim.forces().timings().forces.iter().map(|f| f.name.clone()).collect();
+            let mut per_force = vec![0.0f64; names.len()];
+            let mut wall = 0.0f64;
+            let mut live = 0usize;
+            // One untimed step first: buffers grow to the spark count.
+            sim.replace_sparks(initial.clone());
+            sim.advance_sparks();
+            for _ in 0..steps.max(1) {
+                sim.replace_sparks(initial.clone());
+                let t0 = Instant::now();
+                let report = sim.advance_sparks();
+                wall += t0.elapsed().as_secs_f64();
+                times.accumulate(&report.times);
+                live += report.live;
+                for (acc, f) in per_force.iter_mut().zip(&sim.forces().timings().forces) {
+                    *acc += (f.update_state + f.accelerations).as_secs_f64();
+                }
+            }
+            let forces: serde_json::Map<String, Value> =
+                names.iter().cloned().zip(per_force.iter().map(|&s| json!(s))).collect();
+            rows.push(json!({
+                "method": method.as_str(),
+                "n": n,
+                "steps": steps.max(1),
+                "wall_s": wall,
+                "mean_live_after": live as f64 / steps.max(1) as f64,
+                "phases_s": {
+                    "emission": times.emission,
+                    "sort": times.sort,
+                    "gather": times.gather,
+                    "neighbours": times.neighbours,
+                    "forces": times.forces,
+                    "chaos": times.chaos,
+                    "integrate": times.integrate,
+                    "cull": times.cull,
+                },
+                "forces_s": forces,
+            }));
+            eprintln!("    sparks {} {n}: done", method.as_str());
+        }
+    }
+    json!({ "threads": rayon::current_num_threads(), "runs": rows })
+}
+
+// ---------------------------------------------------------------------------------------
+// Memory: resident bytes per spark of a running `paper` simulation.
+
+/// Current resident memory, bytes (Linux `VmRSS`).
+fn rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+fn memory(n: usize) -> Value {
+    let mut sim = held_flame(Method::Paper);
+    // A few steps with a handful of sparks, so that everything sized by the grid exists.
+    sim.replace_sparks(spark_set(1000));
+    for _ in 0..2 * ff_sim::SORT_EVERY {
+        sim.advance_sparks();
+    }
+    sim.replace_sparks(SparkSet::new());
+    let before = rss_bytes();
+    sim.replace_sparks(spark_set(n));
+    // Past at least one periodic sort, so its scratch is counted too.
+    let mut live = n;
+    for _ in 0..=ff_sim::SORT_EVERY {
+        live = sim.advance_sparks().live;
+    }
+    let after = rss_bytes();
+    let per_spark = match (before, after) {
+        (Some(b), Some(a)) => json!(a.saturating_sub(b) as f64 / n as f64),
+        _ => Value::Null,
+    };
+    json!({ "n": n, "live_at_end": live, "rss_before": before, "rss_after": after, "bytes_per_spark": per_spark })
+}
