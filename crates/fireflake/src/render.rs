@@ -223,7 +223,9 @@ impl Renderer {
                     let g = glow_at(x, y);
                     for c in 0..3 {
                         let flame = (f[c] + g[c]) * flame_gain;
-                        let v = 1.0 - (1.0 - flame) * (-px[c]).exp();
+                        // exp(-0) is exactly 1: most pixels hold no spark light.
+                        let dark = if px[c] == 0.0 { 1.0 } else { (-px[c]).exp() };
+                        let v = 1.0 - (1.0 - flame) * dark;
                         out[c] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
                     }
                 }
@@ -342,31 +344,52 @@ fn box_blur(img: &mut [[f32; 3]], w: usize, h: usize, r: usize, scratch: &mut Ve
     scratch.clear();
     scratch.resize(img.len(), [0.0; 3]);
     let norm = 1.0 / (2 * r + 1) as f32;
-    let pass = |src: &[[f32; 3]],
-                dst: &mut [[f32; 3]],
-                n: usize,
-                lines: usize,
-                at: &dyn Fn(usize, usize) -> usize| {
-        for l in 0..lines {
-            let mut sum = [0.0f32; 3];
-            let get = |k: isize| src[at(l, k.clamp(0, n as isize - 1) as usize)];
-            for k in -(r as isize)..=(r as isize) {
-                let v = get(k);
-                for c in 0..3 {
-                    sum[c] += v[c];
-                }
-            }
-            for k in 0..n {
-                dst[at(l, k)] = sum.map(|s| s * norm);
-                let (add, sub) = (get(k as isize + r as isize + 1), get(k as isize - r as isize));
-                for c in 0..3 {
-                    sum[c] += add[c] - sub[c];
-                }
+    // Rows, in parallel: a running sum along each row (edges clamp).
+    img.par_chunks(w).zip(scratch.par_chunks_mut(w)).for_each(|(src, dst)| {
+        let n = src.len() as isize;
+        let get = |k: isize| src[k.clamp(0, n - 1) as usize];
+        let mut sum = [0.0f32; 3];
+        for k in -(r as isize)..=(r as isize) {
+            add3(&mut sum, get(k));
+        }
+        for (k, d) in dst.iter_mut().enumerate() {
+            *d = sum.map(|s| s * norm);
+            let k = k as isize;
+            let (add, sub) = (get(k + r as isize + 1), get(k - r as isize));
+            for c in 0..3 {
+                sum[c] += add[c] - sub[c];
             }
         }
+    });
+    // Columns: one running sum per column, advanced a whole row at a time (the same
+    // additions per column as a column-by-column pass, in a loop that vectorises).
+    let row = |k: isize| {
+        let j = k.clamp(0, h as isize - 1) as usize;
+        &scratch[j * w..(j + 1) * w]
     };
-    pass(img, scratch, w, h, &|l, k| l * w + k);
-    pass(scratch, img, h, w, &|l, k| k * w + l);
+    let mut sums = vec![[0.0f32; 3]; w];
+    for k in -(r as isize)..=(r as isize) {
+        for (s, v) in sums.iter_mut().zip(row(k)) {
+            add3(s, *v);
+        }
+    }
+    for (k, out) in img.chunks_mut(w).enumerate() {
+        let k = k as isize;
+        let (add, sub) = (row(k + r as isize + 1), row(k - r as isize));
+        for (((o, s), a), b) in out.iter_mut().zip(sums.iter_mut()).zip(add).zip(sub) {
+            *o = s.map(|x| x * norm);
+            for c in 0..3 {
+                s[c] += a[c] - b[c];
+            }
+        }
+    }
+}
+
+#[inline]
+fn add3(sum: &mut [f32; 3], v: [f32; 3]) {
+    for c in 0..3 {
+        sum[c] += v[c];
+    }
 }
 
 /// Adds one spark's light to the rows `row0..=row1` held in `hdr`.
@@ -383,11 +406,12 @@ fn splat(hdr: &mut [[f32; 3]], w: usize, row0: i32, row1: i32, s: &Splat) {
             // Brighter toward the head of the streak (the spark's position now).
             let d2 = (p - (s.a + ab * t)).length_squared();
             let head = 0.35 + 0.65 * t;
-            let core = (-d2 * s.inv_2s2).exp() * head;
+            // A pixel the halo leaves dark is skipped before the core's exponential.
             let glow = (-d2 * s.inv_2h2).exp() * head;
             if glow < 1e-3 {
                 continue;
             }
+            let core = (-d2 * s.inv_2s2).exp() * head;
             let px = &mut row[x as usize];
             for ((v, c), h) in px.iter_mut().zip(s.core).zip(s.halo) {
                 *v += c * core + h * glow;
