@@ -3,7 +3,7 @@
 use ff_grid::{Real, Vector};
 use rayon::prelude::*;
 
-use crate::{ChaosConfig, ChaosError, IrwinHall, spark_rng};
+use crate::{ChaosConfig, ChaosError, IrwinHall};
 
 /// Sparks per parallel work item of [`ChaoticAdvection::apply`]. Results do not depend
 /// on it: every spark's draws come from its own stream.
@@ -27,7 +27,7 @@ pub fn chaos_term(phi: Real, temperature: Real, velocity: Vector, delta: Real, g
 /// indexed by spark (structure of arrays). All five must have the same length.
 #[derive(Debug)]
 pub struct ChaosSparks<'a> {
-    /// A stable id per spark, the key of its random stream (see [`spark_rng`]).
+    /// A stable id per spark, the key of its random stream (see [`spark_rng`](crate::spark_rng)).
     pub ids: &'a [u64],
     /// Normalised temperature `T_i` of eq. 13 (Kim 2023), nominally in `[0, 1]`.
     pub temperature: &'a [Real],
@@ -47,6 +47,9 @@ pub struct ChaoticAdvection {
     config: ChaosConfig,
     dist: IrwinHall,
     seed: u64,
+    /// [`crate::stream::seed_key`] of `seed`, the part of every stream's key that is the
+    /// same for all sparks.
+    seed_key: u64,
 }
 
 impl ChaoticAdvection {
@@ -59,7 +62,7 @@ impl ChaoticAdvection {
     pub fn new(config: ChaosConfig, seed: u64) -> Result<Self, ChaosError> {
         config.validate().map_err(ChaosError::InvalidConfig)?;
         let dist = IrwinHall::new(config.zeta, config.nu)?;
-        Ok(Self { config, dist, seed })
+        Ok(Self { config, dist, seed, seed_key: crate::stream::seed_key(seed) })
     }
 
     /// The parameters (eq. 13 of Kim 2023).
@@ -82,7 +85,7 @@ impl ChaoticAdvection {
 
     /// The offset `g = (g_rand_x, g_rand_y) / (n_grid - 1)` of eq. 14 (Kim 2023) for spark
     /// `spark_id` at `step`: two independent draws (x first, then y) of eq. 16 from
-    /// [`spark_rng`]`(seed, spark_id, step)`. `n_grid` is the grid width in cells, so `g`
+    /// [`spark_rng`](crate::spark_rng)`(seed, spark_id, step)`. `n_grid` is the grid width in cells, so `g`
     /// is in domain units (the domain is one unit wide) and each component is bounded by
     /// `g_add / (n_grid - 1)`.
     ///
@@ -96,7 +99,7 @@ impl ChaoticAdvection {
 
     #[inline]
     fn offset_scaled(&self, spark_id: u64, step: u64, inv: Real) -> Vector {
-        let mut rng = spark_rng(self.seed, spark_id, step);
+        let mut rng = crate::stream::spark_rng_from_key(self.seed_key, spark_id, step);
         let x = self.dist.sample(&mut rng);
         let y = self.dist.sample(&mut rng);
         Vector::new(x, y) * inv
@@ -188,6 +191,7 @@ fn inv_spacing(n_grid: usize) -> Real {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::spark_rng;
 
     fn solver() -> ChaoticAdvection {
         ChaoticAdvection::new(ChaosConfig::default(), 42).unwrap()

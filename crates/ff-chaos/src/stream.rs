@@ -33,8 +33,22 @@ pub(crate) const fn mix64(mut z: u64) -> u64 {
 /// deterministic-parallel reading of it.
 #[must_use]
 pub fn spark_rng(seed: u64, spark_id: u64, step: u64) -> Xoshiro128PlusPlus {
-    let mut key = mix64(seed.wrapping_add(GAMMA));
-    key = mix64(key.wrapping_add(GAMMA) ^ spark_id);
+    spark_rng_from_key(seed_key(seed), spark_id, step)
+}
+
+/// The first absorption of [`spark_rng`]: the key of the scene seed alone, the same for
+/// every spark and step (computed once per batch).
+#[inline]
+#[must_use]
+pub(crate) const fn seed_key(seed: u64) -> u64 {
+    mix64(seed.wrapping_add(GAMMA))
+}
+
+/// [`spark_rng`] from a precomputed [`seed_key`]: the same stream, bit for bit.
+#[inline]
+#[must_use]
+pub(crate) fn spark_rng_from_key(seed_key: u64, spark_id: u64, step: u64) -> Xoshiro128PlusPlus {
+    let mut key = mix64(seed_key.wrapping_add(GAMMA) ^ spark_id);
     key = mix64(key.wrapping_add(GAMMA) ^ step);
     let lo = mix64(key.wrapping_add(GAMMA));
     let hi = mix64(key.wrapping_add(GAMMA.wrapping_mul(2)));

@@ -155,7 +155,7 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
             })?;
             (r.state.frame, r.state.frames.clone(), r.state.totals)
         }
-        None => (0, Vec::with_capacity(plan.frames), Totals::default()),
+        None => (0, Vec::new(), Totals::default()),
     };
     let prior_wall = totals.wall;
     let mut out = OutDir::prepare(&plan.out, planned(plan), plan.policy)?;
