@@ -412,7 +412,10 @@ impl Simulation {
         let t0 = Instant::now();
         let fluid_stats = self.fluid.step();
         let vel = self.fluid.velocity();
-        if !(fluid_stats.max_divergence.is_finite() && vel.max_abs().is_finite()) {
+        // Every face, not a maximum: `max` skips NaN, so a NaN face would pass a test of
+        // the largest magnitude.
+        let finite = |f: &ff_grid::Field| f.as_slice().iter().all(|x| x.is_finite());
+        if !(fluid_stats.max_divergence.is_finite() && finite(&vel.u) && finite(&vel.v)) {
             return Err(Diverged { step, field: "velocity" });
         }
         if !self.fluid.temperature().as_slice().iter().all(|t| t.is_finite()) {
