@@ -153,6 +153,12 @@ impl Default for Scene {
 pub type SceneProblem = ff_fluid::ConfigProblem;
 
 impl Scene {
+    /// The largest `emission.max_live` a simulation accepts, `u32::MAX - 1`: the step
+    /// indexes sparks with `u32` (the sort by cell, the neighbour search) and keeps
+    /// `u32::MAX` for "none", so a larger cap could never be held; refusing it up front
+    /// keeps a typo an error instead of a panic far into a run.
+    pub const MAX_LIVE: usize = u32::MAX as usize - 1;
+
     /// Every problem of the scene, each naming its field. Empty when the scene is valid.
     #[must_use]
     pub fn problems(&self) -> Vec<SceneProblem> {
@@ -176,6 +182,12 @@ impl Scene {
             for p in problems {
                 out.push(SceneProblem { field: format!("emission.{}", p.field), problem: p.problem });
             }
+        }
+        if self.emission.max_live > Self::MAX_LIVE {
+            out.push(SceneProblem {
+                field: "emission.max_live".into(),
+                problem: format!("must be at most {}, got {}", Self::MAX_LIVE, self.emission.max_live),
+            });
         }
         if let Err(problems) = self.chaos.validate() {
             for (field, problem) in problems {

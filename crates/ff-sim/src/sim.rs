@@ -522,7 +522,13 @@ impl Simulation {
             for (((p, v), a), o) in pos.iter_mut().zip(vel.iter_mut()).zip(age.iter_mut()).zip(old) {
                 let s = v.length();
                 if s > limit {
-                    *v *= limit / s;
+                    if s.is_finite() || !v.is_finite() {
+                        *v *= limit / s;
+                    } else {
+                        // |v|^2 overflowed f32: scale down first, keeping the direction.
+                        let d = *v / v.x.abs().max(v.y.abs());
+                        *v = d * (limit / d.length());
+                    }
                 }
                 let dy = dt * v.y;
                 *p += dt * *v;

@@ -198,7 +198,7 @@ pub struct RunArgs {
     #[arg(long, value_parser = parse_method, value_name = "M")]
     method: Option<Method>,
     /// Frames to write [default: the scene's `frames`, 300 for the built-ins].
-    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     frames: Option<u64>,
     #[command(flatten)]
     out: OutArgs,
@@ -216,7 +216,7 @@ pub struct RunArgs {
     /// Write DIR/checkpoint.ffc every K frames and at the last frame (it is always written
     /// when Ctrl-C stops a run), to continue from with --resume.
     #[arg(long, value_name = "K", help_heading = "Checkpoints",
-          value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+          value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     checkpoint_every: Option<u64>,
     /// Continue the run in DIR from its checkpoint, writing into DIR, up to --frames
     /// [default: the frame count it was started with]. The scene and every output option
@@ -233,7 +233,7 @@ pub struct CompareArgs {
     #[command(flatten)]
     scene: SceneArgs,
     /// Frames to write [default: the scene's `frames`].
-    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     frames: Option<u64>,
     #[command(flatten)]
     out: OutArgs,
@@ -276,6 +276,30 @@ pub struct ValidateArgs {
     /// Scene files (or built-in names) to check.
     #[arg(required = true, value_name = "SCENE")]
     scenes: Vec<String>,
+}
+
+/// Most pixels in one frame (4096 x 4096): the renderer holds 12 bytes per pixel.
+pub const MAX_FRAME_PIXELS: u64 = 4096 * 4096;
+
+/// Refuses (exit 2) a `--scale` that would make frames of more than
+/// [`MAX_FRAME_PIXELS`] for this grid, before anything is allocated; `panels` frames sit
+/// side by side (2 under `compare`).
+fn check_frame_size(
+    doc: &scene_file::SceneDoc,
+    render: Option<&RenderSettings>,
+    panels: u64,
+) -> CliResult<()> {
+    let Some(r) = render else { return Ok(()) };
+    let (w, h) =
+        (doc.fluid.nx as u64 * u64::from(r.scale) * panels, doc.fluid.ny as u64 * u64::from(r.scale));
+    if w.saturating_mul(h) > MAX_FRAME_PIXELS {
+        return Err(CliError::usage(format!(
+            "--scale {} makes {w} x {h} pixel frames of this {} x {} grid; frames are at most {MAX_FRAME_PIXELS} \
+             pixels (4096 x 4096): choose a smaller --scale or --size",
+            r.scale, doc.fluid.nx, doc.fluid.ny
+        )));
+    }
+    Ok(())
 }
 
 fn parse_method(s: &str) -> Result<Method, String> {
@@ -327,6 +351,7 @@ pub fn execute(cli: Cli) -> CliResult<()> {
                 checkpoint_every: a.checkpoint_every.map(|k| k as usize),
                 resume: None,
             };
+            check_frame_size(&plan.scene.doc, plan.render.as_ref(), 1)?;
             run(&plan)
         }
         Command::Compare(a) => {
@@ -343,6 +368,7 @@ pub fn execute(cli: Cli) -> CliResult<()> {
                 render: (!a.no_render).then(|| a.render.settings()),
                 quiet,
             };
+            check_frame_size(&plan.scene.doc, plan.render.as_ref(), 2)?;
             compare(&plan)
         }
         Command::Trace(a) => {

@@ -24,6 +24,11 @@ pub const MAX_RUN_AXIS: usize = 8192;
 pub const MAX_RUN_SPARKS: usize = 5_000_000;
 /// Most uniform draws per chaos sample (`chaos.zeta`).
 pub const MAX_ZETA: u32 = 1024;
+/// Most frames a run writes (`frames`, or `--frames`). A run lists the files it will
+/// write before it starts and keeps every frame's statistics for `run.json`, some 2 KB
+/// a frame in all: a million frames is about 2 GB, and more is refused before anything
+/// is allocated.
+pub const MAX_RUN_FRAMES: usize = 1_000_000;
 /// Scene files larger than this are refused unread.
 const MAX_FILE_BYTES: u64 = 16 << 20;
 
@@ -277,10 +282,18 @@ pub fn problems(doc: &SceneDoc, text: Option<&str>) -> Vec<Located> {
             ),
         ));
     }
-    if doc.emission.max_live > MAX_RUN_SPARKS {
+    // Where the simulation's own (larger) bound already names a field, one problem is
+    // enough.
+    if doc.emission.max_live > MAX_RUN_SPARKS && !out.iter().any(|(f, _)| f == "emission.max_live") {
         out.push((
             "emission.max_live".into(),
             format!("must be at most {MAX_RUN_SPARKS}, got {}", doc.emission.max_live),
+        ));
+    }
+    if doc.frames > MAX_RUN_FRAMES && !out.iter().any(|(f, _)| f == "frames") {
+        out.push((
+            "frames".into(),
+            format!("must be at most {MAX_RUN_FRAMES} for a run, got {}", doc.frames),
         ));
     }
     if doc.chaos.zeta > MAX_ZETA {
@@ -470,6 +483,23 @@ mod tests {
         let fields: Vec<&str> = p.iter().map(|p| p.field.as_str()).collect();
         assert_eq!(fields, ["fluid.cooling", "fluid.dt", "forces.drag.k_drag"]);
         assert_eq!(p[0].at, Some((3, 1)));
+    }
+
+    #[test]
+    fn huge_sizes_are_refused_naming_one_field_each() {
+        for (text, field) in [
+            ("version = 1\nframes = 1000001\n", "frames"),
+            ("version = 1\nframes = 9223372036854775807\n", "frames"),
+            ("version = 1\n[emission]\nmax_live = 5000001\n", "emission.max_live"),
+            ("version = 1\n[emission]\nmax_live = 9223372036854775807\n", "emission.max_live"),
+            ("version = 1\n[chaos]\nzeta = 4294967295\n", "chaos.zeta"),
+            ("version = 1\n[fluid]\nnx = 4294967296\nny = 4294967296\n", "fluid.nx"),
+        ] {
+            let p = problems(&parse(text).unwrap(), Some(text));
+            assert_eq!(p.len(), 1, "{text}: {p:?}");
+            assert!(p[0].field.starts_with(field) && p[0].at.is_some(), "{text}: {p:?}");
+        }
+        assert_eq!(problems(&parse("version = 1\nframes = 1000000\n").unwrap(), None), []);
     }
 
     #[test]

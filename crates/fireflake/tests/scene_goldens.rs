@@ -1,0 +1,166 @@
+//! Every built-in scene, built as the `fireflake` command builds it: the same bits across
+//! runs and at 1 and 2 threads, and against a committed golden hash.
+
+use ff_forces::SparkSet;
+use ff_sim::Simulation;
+use fireflake::Overrides;
+use fireflake::scene_file::{self, SceneDoc};
+use fireflake::scenes::BUILTINS;
+
+/// Steps before the state is hashed.
+const STEPS: usize = 30;
+
+/// Committed hashes (see [`hash_state`]) after [`STEPS`] steps of each built-in scene as
+/// [`scene`] sets it up. They change only when the numerics change on purpose: rerun with
+/// `FF_UPDATE_GOLDEN=1` to see the new values, then commit them.
+const GOLDEN: [(&str, u64); 3] = [
+    ("rising-flame", 0x6db7_f32c_c8f9_bea0),
+    ("campfire", 0x9080_6ee8_0379_3def),
+    ("torch-in-crosswind", 0x54e9_d6fa_d8f6_e22a),
+];
+
+/// FNV-1a over little-endian bytes: a stable hash (no dependency whose output could
+/// change with an upgrade).
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+
+    fn bytes(&mut self, data: &[u8]) {
+        for &b in data {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x100_0000_01b3);
+        }
+    }
+
+    fn floats(&mut self, data: &[f32]) {
+        for x in data {
+            self.bytes(&x.to_bits().to_le_bytes());
+        }
+    }
+}
+
+fn hash_sparks(h: &mut Fnv, s: &SparkSet) {
+    for &id in s.ids() {
+        h.bytes(&id.to_le_bytes());
+    }
+    for v in s.positions().iter().chain(s.velocities()) {
+        h.floats(&[v.x, v.y]);
+    }
+    h.floats(s.radii());
+    h.floats(s.temperatures());
+    h.floats(s.etas());
+    h.floats(s.ages());
+    h.bytes(&s.kinds().iter().map(|&k| k as u8).collect::<Vec<_>>());
+}
+
+/// Every spark column (in store order) and the flame's `u`, `v` and `T`.
+fn hash_state(sim: &Simulation) -> u64 {
+    let mut h = Fnv::new();
+    let f = sim.fluid();
+    h.floats(f.velocity().u.as_slice());
+    h.floats(f.velocity().v.as_slice());
+    h.floats(f.temperature().as_slice());
+    hash_sparks(&mut h, sim.sparks());
+    h.0
+}
+
+/// Cells across for each scene: the scenes' own flames, sources, winds, methods and
+/// seeds at a reduced size that still has at least 32 Ki cells, so that the flame's
+/// parallel kernels run on more than one thread.
+fn size(name: &str) -> usize {
+    match name {
+        "campfire" => 224, // 224 x 149
+        _ => 192,          // 192 x 192
+    }
+}
+
+/// The built-in scene `name` at [`size`], with emission opened up (every candidate cell
+/// spawns, up to 1500 a step and 40 000 live) so that more than 8192 sparks are alive and
+/// every per-spark pass runs in parallel too.
+fn scene(name: &str) -> SceneDoc {
+    let mut doc = fireflake::scenes::builtin(name).unwrap();
+    Overrides { size: Some(size(name)), ..Overrides::default() }.apply(&mut doc);
+    doc.emission.probability = 1.0;
+    doc.emission.budget_per_step = 1500;
+    doc.emission.max_live = 40_000;
+    let problems = scene_file::problems(&doc, None);
+    assert!(problems.is_empty(), "{name}: {problems:?}");
+    doc
+}
+
+/// Hash and live count after [`STEPS`] steps of the simulation `fireflake run` builds.
+fn run(name: &str) -> (u64, usize) {
+    let doc = scene(name);
+    let mut b = Simulation::builder(doc.scene());
+    if let Some(w) = scene_file::wind_of(&doc) {
+        b = b.force(w);
+    }
+    let mut sim = b.build().unwrap();
+    for _ in 0..STEPS {
+        sim.step().unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+    (hash_state(&sim), sim.sparks().len())
+}
+
+/// `0x` and four groups of four hex digits, as the constant is written.
+fn hex(h: u64) -> String {
+    format!("0x{:04x}_{:04x}_{:04x}_{:04x}", h >> 48, (h >> 32) & 0xffff, (h >> 16) & 0xffff, h & 0xffff)
+}
+
+fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(f)
+}
+
+/// The thread-count and run-to-run equalities are checked for every scene first and do
+/// not depend on the goldens; the goldens are compared after, all of them, and every new
+/// value is printed when any differs.
+#[test]
+fn built_in_scenes_are_bit_identical_across_runs_and_thread_counts_and_golden() {
+    let names: Vec<&str> = BUILTINS.iter().map(|b| b.name).collect();
+    assert_eq!(names, GOLDEN.map(|g| g.0), "one golden per built-in scene");
+    let mut hashes = Vec::new();
+    for name in names {
+        let doc = scene(name);
+        assert!(doc.fluid.nx * doc.fluid.ny >= 32 * 1024, "{name}: too small for the parallel flame");
+        let (one, n) = in_pool(1, || run(name));
+        let (two, n2) = in_pool(2, || run(name));
+        let (again, _) = in_pool(2, || run(name));
+        assert!(n > 8192, "{name}: only {n} sparks, the parallel spark passes did not run");
+        assert_eq!(n, n2, "{name}: 1 and 2 threads keep different numbers of sparks");
+        assert_eq!(one, two, "{name}: 1 and 2 threads differ");
+        assert_eq!(two, again, "{name}: two runs differ");
+        hashes.push((name, one));
+    }
+    let update = std::env::var_os("FF_UPDATE_GOLDEN").is_some();
+    let changed: Vec<String> = hashes
+        .iter()
+        .zip(GOLDEN)
+        .filter(|((_, h), (_, g))| update || h != g)
+        .map(|((name, h), _)| format!("    (\"{name}\", {}),", hex(*h)))
+        .collect();
+    if update {
+        eprintln!("new golden hashes:\n{}", changed.join("\n"));
+    } else {
+        assert!(changed.is_empty(), "golden hashes changed, new values:\n{}", changed.join("\n"));
+    }
+}
+
+/// The hash sees the seed (a guard against hashing something that does not change).
+#[test]
+fn a_different_seed_changes_the_hash() {
+    let name = "torch-in-crosswind";
+    let hash = |seed: u64| {
+        let mut doc = scene(name);
+        doc.seed = seed;
+        let mut sim =
+            Simulation::builder(doc.scene()).force(scene_file::wind_of(&doc).unwrap()).build().unwrap();
+        for _ in 0..10 {
+            sim.step().unwrap();
+        }
+        hash_state(&sim)
+    };
+    assert_ne!(hash(3), hash(4));
+}
