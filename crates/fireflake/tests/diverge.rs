@@ -2,9 +2,9 @@
 //! frame before the divergence intact, and a `run.json` that says what happened.
 
 use std::fs;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
+
+mod common;
+use common::{TempDir, fireflake, stderr};
 
 /// A valid scene that blows up in about 20 steps: the pressure solve is cut to one Jacobi
 /// sweep, so the velocity is never made divergence-free, and nothing then holds back
@@ -47,42 +47,6 @@ temperature = 1e6
 velocity = [1e6, 1e6]
 ";
 
-/// A folder under the system's temporary directory, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let n = N.fetch_add(1, Ordering::Relaxed);
-        let p = std::env::temp_dir().join(format!("fireflake-diverge-{tag}-{}-{n}", std::process::id()));
-        let _ = fs::remove_dir_all(&p);
-        fs::create_dir_all(&p).unwrap();
-        Self(p)
-    }
-
-    fn join(&self, p: &str) -> PathBuf {
-        self.0.join(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
-
-fn fireflake(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fireflake"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
 /// The number after `step ` in `text`.
 fn step_named_in(text: &str) -> Option<u64> {
     let at = text.find("step ")? + 5;
@@ -95,7 +59,7 @@ fn the_blow_up_scenes_are_valid() {
     let dir = TempDir::new("valid");
     fs::write(dir.join("blow-up.toml"), BLOW_UP).unwrap();
     fs::write(dir.join("nan-blow-up.toml"), NAN_BLOW_UP).unwrap();
-    let o = fireflake(&["validate", "blow-up.toml", "nan-blow-up.toml"], &dir.0);
+    let o = fireflake(&["validate", "blow-up.toml", "nan-blow-up.toml"], dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
@@ -106,7 +70,7 @@ fn the_blow_up_scenes_are_valid() {
 fn run_and_check(dir: &TempDir, scene: &str, out: &str, threads: &str) -> (u64, Vec<Vec<u8>>) {
     let o = fireflake(
         &["run", scene, "--out", out, "--threads", threads, "--export", "particles,fields"],
-        &dir.0,
+        dir.path(),
     );
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(5), "stderr:\n{err}");

@@ -9,7 +9,6 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use ff_sim::{Scene, Simulation};
@@ -18,6 +17,9 @@ use fireflake::scenes::BUILTINS;
 use fireflake::wind::Wind;
 use proptest::prelude::*;
 use proptest::strategy::ValueTree;
+
+mod common;
+use common::TempDir;
 
 // ---------------------------------------------------------------------------------------
 // The largest single allocation, to show that no size is allocated before it is checked.
@@ -681,30 +683,6 @@ fn deep_nesting_is_an_error_not_a_stack_overflow() {
 
 // ---------------------------------------------------------------------------------------
 // Through the command.
-
-/// A folder under the system's temporary directory, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let n = N.fetch_add(1, Ordering::Relaxed);
-        let p = std::env::temp_dir().join(format!("fireflake-hostile-{tag}-{}-{n}", std::process::id()));
-        let _ = fs::remove_dir_all(&p);
-        fs::create_dir_all(&p).unwrap();
-        Self(p)
-    }
-
-    fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
 
 /// Runs `fireflake` with at most 4 GiB of address space (on Linux; an attempt to
 /// allocate by an unchecked size aborts instead of swapping) and at most 60 seconds.

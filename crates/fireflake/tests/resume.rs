@@ -3,50 +3,12 @@
 //! valid run.json, and bad resumes are refused with the right exit code.
 
 use std::fs;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+mod common;
+use common::{TempDir, assert_ok, fireflake, stderr};
 use std::time::{Duration, Instant};
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let n = N.fetch_add(1, Ordering::Relaxed);
-        let p = std::env::temp_dir().join(format!("fireflake-resume-{tag}-{}-{n}", std::process::id()));
-        let _ = fs::remove_dir_all(&p);
-        fs::create_dir_all(&p).unwrap();
-        Self(p)
-    }
-
-    fn join(&self, p: &str) -> PathBuf {
-        self.0.join(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
-
-fn fireflake(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fireflake"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-#[track_caller]
-fn assert_ok(o: &Output) {
-    assert!(o.status.success(), "exit {:?}\nstderr:\n{}", o.status.code(), stderr(o));
-}
 
 fn run_json(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&fs::read(dir.join("run.json")).expect("run.json exists"))
@@ -86,20 +48,20 @@ fn k_frames_restart_then_the_rest_equals_a_straight_run() {
     let n_s = n.to_string();
     let k_s = k.to_string();
     straight.extend_from_slice(&["--frames", &n_s, "--out", "straight", "--quiet"]);
-    assert_ok(&fireflake(&straight, &t.0));
+    assert_ok(&fireflake(&straight, t.path()));
 
     // K frames with a checkpoint every 5 (so the latest is at K, the last frame), then
     // the rest from the checkpoint.
     let mut first = vec!["run"];
     first.extend_from_slice(SCENE);
     first.extend_from_slice(&["--frames", &k_s, "--checkpoint-every", "5", "--out", "split", "--quiet"]);
-    assert_ok(&fireflake(&first, &t.0));
+    assert_ok(&fireflake(&first, t.path()));
     let j = run_json(&t.join("split"));
     assert_eq!(j["completed"], true);
     assert_eq!(j["checkpoint"]["frame"], k);
     assert!(t.join("split/checkpoint.ffc").is_file());
 
-    let resumed = fireflake(&["run", "--resume", "split", "--frames", &n_s, "--quiet"], &t.0);
+    let resumed = fireflake(&["run", "--resume", "split", "--frames", &n_s, "--quiet"], t.path());
     assert_ok(&resumed);
     assert_same_frames(&t.join("straight"), &t.join("split"), n);
     let j = run_json(&t.join("split"));
@@ -120,16 +82,16 @@ fn resume_from_a_mid_run_checkpoint_rewrites_the_later_frames_identically() {
     let mut full = vec!["run"];
     full.extend_from_slice(SCENE);
     full.extend_from_slice(&["--frames", "22", "--checkpoint-every", "8", "--out", "a", "--quiet"]);
-    assert_ok(&fireflake(&full, &t.0));
+    assert_ok(&fireflake(&full, t.path()));
     // The run's last checkpoint is at frame 22; put back the one of frame 16 by running
     // 16 frames elsewhere and copying its checkpoint over.
     let mut part = vec!["run"];
     part.extend_from_slice(SCENE);
     part.extend_from_slice(&["--frames", "16", "--checkpoint-every", "8", "--out", "b", "--quiet"]);
-    assert_ok(&fireflake(&part, &t.0));
+    assert_ok(&fireflake(&part, t.path()));
     let before = fs::read(t.join("a/frames/frame_00020.png")).unwrap();
     fs::copy(t.join("b/checkpoint.ffc"), t.join("a/checkpoint.ffc")).unwrap();
-    let o = fireflake(&["run", "--resume", "a", "--frames", "22", "--quiet"], &t.0);
+    let o = fireflake(&["run", "--resume", "a", "--frames", "22", "--quiet"], t.path());
     assert_ok(&o);
     assert_eq!(fs::read(t.join("a/frames/frame_00020.png")).unwrap(), before);
     assert_eq!(run_json(&t.join("a"))["resumed_from"], 16);
@@ -144,7 +106,7 @@ fn ctrl_c_stops_after_a_whole_frame_and_resume_finishes_the_run() {
     args.extend_from_slice(&["--frames", "1000000", "--checkpoint-every", "50", "--out", "run", "--quiet"]);
     let child = Command::new(env!("CARGO_BIN_EXE_fireflake"))
         .args(&args)
-        .current_dir(&t.0)
+        .current_dir(t.path())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -183,11 +145,11 @@ fn ctrl_c_stops_after_a_whole_frame_and_resume_finishes_the_run() {
     // Resume a few frames further and compare with a straight run of that length.
     let n = done + 6;
     let n_s = n.to_string();
-    assert_ok(&fireflake(&["run", "--resume", "run", "--frames", &n_s, "--quiet"], &t.0));
+    assert_ok(&fireflake(&["run", "--resume", "run", "--frames", &n_s, "--quiet"], t.path()));
     let mut straight = vec!["run"];
     straight.extend_from_slice(SCENE);
     straight.extend_from_slice(&["--frames", &n_s, "--out", "straight", "--quiet"]);
-    assert_ok(&fireflake(&straight, &t.0));
+    assert_ok(&fireflake(&straight, t.path()));
     assert_same_frames(&t.join("straight"), &dir, n);
     assert_eq!(run_json(&dir)["completed"], true);
 }
@@ -196,21 +158,21 @@ fn ctrl_c_stops_after_a_whole_frame_and_resume_finishes_the_run() {
 fn bad_resumes_are_refused_with_the_reason() {
     let t = TempDir::new("bad");
     fs::create_dir_all(t.join("empty")).unwrap();
-    let o = fireflake(&["run", "--resume", "empty"], &t.0);
+    let o = fireflake(&["run", "--resume", "empty"], t.path());
     assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
     assert!(stderr(&o).contains("holds no checkpoint"), "{}", stderr(&o));
 
     let mut args = vec!["run"];
     args.extend_from_slice(SCENE);
     args.extend_from_slice(&["--frames", "6", "--checkpoint-every", "3", "--out", "r", "--quiet"]);
-    assert_ok(&fireflake(&args, &t.0));
+    assert_ok(&fireflake(&args, t.path()));
 
     // Fewer frames than the checkpoint holds: a usage error.
-    let o = fireflake(&["run", "--resume", "r", "--frames", "4"], &t.0);
+    let o = fireflake(&["run", "--resume", "r", "--frames", "4"], t.path());
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("at frame 6"), "{}", stderr(&o));
     // Scene options with --resume: the scene comes from the checkpoint.
-    let o = fireflake(&["run", "--resume", "r", "--seed", "5"], &t.0);
+    let o = fireflake(&["run", "--resume", "r", "--seed", "5"], t.path());
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 
     // A damaged checkpoint is named, and nothing in the folder changes.
@@ -220,7 +182,7 @@ fn bad_resumes_are_refused_with_the_reason() {
     bytes[mid] ^= 0x55;
     fs::write(&path, &bytes).unwrap();
     let frame = fs::read(t.join("r/frames/frame_00006.png")).unwrap();
-    let o = fireflake(&["run", "--resume", "r", "--frames", "9"], &t.0);
+    let o = fireflake(&["run", "--resume", "r", "--frames", "9"], t.path());
     assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
     assert!(stderr(&o).contains("damaged"), "{}", stderr(&o));
     assert_eq!(fs::read(t.join("r/frames/frame_00006.png")).unwrap(), frame);
