@@ -148,30 +148,24 @@ impl OutDir {
     /// Writes `bytes` to `rel` (a planned path): to a temporary name, then renamed into
     /// place.
     pub fn write(&mut self, rel: &str, bytes: &[u8]) -> CliResult<()> {
-        if !self.planned.contains(rel) {
-            return Err(CliError::io(format!(
-                "internal: `{rel}` was not planned for `{}`",
-                self.root.display()
-            )));
-        }
-        write_atomic(&self.root.join(rel), bytes)?;
-        self.written.push(rel.to_owned());
-        self.bytes += bytes.len() as u64;
-        Ok(())
+        self.put(rel, bytes, false)
     }
 
     /// Like [`OutDir::write`], and the file's bytes are flushed to the disk before the
     /// rename (and the rename itself after it): for checkpoints, which must survive a
     /// power cut.
     pub fn write_durable(&mut self, rel: &str, bytes: &[u8]) -> CliResult<()> {
+        self.put(rel, bytes, true)
+    }
+
+    fn put(&mut self, rel: &str, bytes: &[u8], durable: bool) -> CliResult<()> {
         if !self.planned.contains(rel) {
             return Err(CliError::io(format!(
                 "internal: `{rel}` was not planned for `{}`",
                 self.root.display()
             )));
         }
-        let path = self.root.join(rel);
-        write_file(&path, bytes, true)?;
+        write_file(&self.root.join(rel), bytes, durable)?;
         self.written.push(rel.to_owned());
         self.bytes += bytes.len() as u64;
         Ok(())
