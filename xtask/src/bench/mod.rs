@@ -769,6 +769,15 @@ fn fluid_entries(plan: &Plan, m: &Measured, limits: &Limits, threads: usize, out
                 .target(Target::at_most(TARGET_STEP_RATIO))
                 .note("1024^2 step over 256^2 step (16x the cells)"),
         );
+        // The same ratio per substep: the CFL rule takes more substeps at the finer grid
+        // for the same dt, and this separates that from the cost of one substep.
+        let substeps =
+            |n: usize| row(n).and_then(|r| r["mgpcg"]["step_substeps"].as_f64()).filter(|s| *s > 0.0);
+        if let (Some(sa), Some(sb)) = (substeps(1024), substeps(256)) {
+            out.push(Entry::new("fluid_substep_ratio_1024_256", (a / sa) / (b / sb), "x").note(format!(
+                "1024^2 substep over 256^2 substep ({sa:.1} and {sb:.1} substeps per step at the same dt)"
+            )));
+        }
     }
     let sizes_note = |pts: &[(f64, f64)]| {
         let lo = pts.first().map_or(0.0, |p| p.0.sqrt());
@@ -992,6 +1001,18 @@ fn markdown(plan: &Plan, m: &Measured, entries: &[Entry]) -> String {
         .iter()
         .flat_map(|me| plan.spark_sizes.iter().map(move |&n| ((*me).to_owned(), count_label(n))))
         .collect();
+    let missed: Vec<&Entry> = entries.iter().filter(|e| e.pass() == Some(false)).collect();
+    if !missed.is_empty() {
+        s += "\n## Missed targets\n\nEach is profiled, with the reason and what would close it, in \
+              docs/bench.md, section \"Why a target is missed\", under the entry's name.\n\n";
+        for e in missed {
+            let by = match (&e.target, e.value) {
+                (Some(t), Some(v)) => format!("{:.2}x", t.ratio(v)),
+                _ => "-".into(),
+            };
+            let _ = writeln!(s, "- `{}`: missed by {by} (docs/bench.md#{})", e.name, e.name);
+        }
+    }
     if let Some(t) = report::shares_table(entries, &columns) {
         s += "\n## Where a spark step goes\n\nShare of the wall time of `Simulation::advance_sparks`, \
               accumulated over the probe's steps (`force_other`: the force set's own work around the \
@@ -1113,6 +1134,8 @@ mod tests {
         assert!((v("scaling_exponent_fluid_step") - 1.0).abs() < 1e-9);
         assert!((v("scaling_exponent_sparks_paper") - 1.0).abs() < 1e-9);
         assert!((v("fluid_step_ratio_1024_256") - 16.0).abs() < 1e-9);
+        // One substep per step at both sizes in the synthetic data: the same ratio.
+        assert!((v("fluid_substep_ratio_1024_256") - 16.0).abs() < 1e-9);
         assert!((v("speedup_fluid_step_256") - 2.0).abs() < 1e-9);
         assert!((v("speedup_spark_paper_1m") - 2.0).abs() < 1e-9);
         assert!((v("default_scene_s") - 12.0).abs() < 1e-12);
@@ -1174,6 +1197,22 @@ mod tests {
         assert!(s.note.contains("not judged"));
         assert!(!plan.fluid_sizes.contains(&1024));
         assert!(e.iter().all(|e| e.name != "fluid_step_ratio_1024_256"));
+    }
+
+    #[test]
+    fn missed_targets_are_listed_with_where_they_are_explained() {
+        let (plan, mut m) = measured();
+        let md = markdown(&plan, &m, &entries(&plan, &m));
+        assert!(!md.contains("## Missed targets"), "every synthetic target passes");
+        // A 256^2 step of 19 ms: 9.5x over its 2 ms target.
+        m.crit.insert(id("fluid_step", "mgpcg", 256), 0.019);
+        let md = markdown(&plan, &m, &entries(&plan, &m));
+        assert!(md.contains("## Missed targets"), "{md}");
+        assert!(
+            md.contains("- `fluid_step_ms_256`: missed by 9.50x (docs/bench.md#fluid_step_ms_256)"),
+            "{md}"
+        );
+        assert!(!md.contains("- `spark_steps_per_s_paper_1m`"), "a passing target is not listed");
     }
 
     #[test]
