@@ -3,7 +3,7 @@
 
 use ff_grid::Real;
 
-use crate::IrwinHall;
+use crate::{IrwinHall, MAX_ZETA};
 
 /// The parameters of the chaotic-advection term `s_i = phi (1 - T_i) v_i + delta g_i`
 /// (eq. 13 of Kim 2023). [`Default`] gives the paper's values.
@@ -79,8 +79,8 @@ impl ChaosConfig {
     /// Checks every field; on failure, returns each bad field's name with what is wrong.
     ///
     /// `phi`, the two `delta`s and the two thresholds must be finite and non-negative;
-    /// `zeta` and `nu` must make a valid [`IrwinHall`] (eqs. 15-16 of Kim 2023): `zeta >= 1`,
-    /// `nu` finite and positive.
+    /// `zeta` and `nu` must make a valid [`IrwinHall`] (eqs. 15-16 of Kim 2023):
+    /// `1 <= zeta <=` [`MAX_ZETA`], `nu` finite and positive.
     ///
     /// # Errors
     ///
@@ -99,10 +99,10 @@ impl ChaosConfig {
         non_negative("speed_threshold", self.speed_threshold);
         non_negative("delta_slow", self.delta_slow);
         non_negative("accel_threshold", self.accel_threshold);
-        if self.zeta == 0 {
-            problems.push(("zeta", "must be at least 1".to_owned()));
+        if self.zeta == 0 || self.zeta > MAX_ZETA {
+            problems.push(("zeta", format!("must be in 1..={MAX_ZETA}, got {}", self.zeta)));
         }
-        if IrwinHall::new(self.zeta.max(1), self.nu).is_err() {
+        if IrwinHall::new(self.zeta.clamp(1, MAX_ZETA), self.nu).is_err() {
             problems.push(("nu", format!("{} is not a finite, positive (and not tiny) number", self.nu)));
         }
         if problems.is_empty() { Ok(()) } else { Err(problems) }
@@ -150,6 +150,18 @@ mod tests {
         };
         let names: Vec<_> = c.validate().unwrap_err().into_iter().map(|p| p.0).collect();
         assert_eq!(names, ["phi", "delta_fast", "speed_threshold", "accel_threshold", "zeta", "nu"]);
+    }
+
+    #[test]
+    fn validate_bounds_zeta() {
+        let with = |zeta| ChaosConfig { zeta, ..ChaosConfig::default() }.validate();
+        assert_eq!(with(MAX_ZETA), Ok(()));
+        for zeta in [MAX_ZETA + 1, u32::MAX] {
+            let problems = with(zeta).unwrap_err();
+            assert_eq!(problems.len(), 1, "{problems:?}");
+            assert_eq!(problems[0].0, "zeta");
+            assert!(problems[0].1.contains(&zeta.to_string()), "{problems:?}");
+        }
     }
 
     #[test]

@@ -5,8 +5,12 @@ use ff_grid::Real;
 /// Why a chaotic-advection parameter set was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ChaosError {
-    /// The Irwin-Hall sum of eq. 16 (Kim 2023) needs at least one uniform draw.
-    #[error("zeta = {0} is invalid: the Irwin-Hall sum needs at least one uniform draw")]
+    /// The Irwin-Hall sum of eq. 16 (Kim 2023) needs at least one uniform draw, and at
+    /// most [`MAX_ZETA`](crate::MAX_ZETA).
+    #[error(
+        "zeta = {0} is invalid: the Irwin-Hall sum needs at least one uniform draw and at most {max}",
+        max = crate::MAX_ZETA
+    )]
     InvalidZeta(u32),
     /// The upper end `nu` of the uniform draws of eq. 16 (Kim 2023) must be finite and
     /// positive.

@@ -42,15 +42,20 @@ pub struct IrwinHall {
     g_frac: Real,
 }
 
+/// Most uniform draws per sample. Every spark draws `2 zeta` per step, so the bound keeps
+/// a step's cost bounded (the paper uses 4; beyond a few dozen the sum is already as
+/// close to Gaussian as `f32` shows).
+pub const MAX_ZETA: u32 = 1024;
+
 impl IrwinHall {
     /// The distribution of eqs. 15-16 (Kim 2023) with `zeta` uniform draws on `[0, nu)`.
     ///
     /// # Errors
     ///
-    /// [`ChaosError::InvalidZeta`] if `zeta == 0`; [`ChaosError::InvalidNu`] if `nu` is
-    /// not finite and positive.
+    /// [`ChaosError::InvalidZeta`] unless `1 <= zeta <= MAX_ZETA`; [`ChaosError::InvalidNu`]
+    /// if `nu` is not finite and positive.
     pub fn new(zeta: u32, nu: Real) -> Result<Self, ChaosError> {
-        if zeta == 0 {
+        if zeta == 0 || zeta > MAX_ZETA {
             return Err(ChaosError::InvalidZeta(zeta));
         }
         if !(nu.is_finite() && nu > 0.0) {
@@ -133,6 +138,9 @@ mod tests {
     #[test]
     fn rejects_bad_parameters() {
         assert_eq!(IrwinHall::new(0, 1.0), Err(ChaosError::InvalidZeta(0)));
+        assert_eq!(IrwinHall::new(MAX_ZETA + 1, 1.0), Err(ChaosError::InvalidZeta(MAX_ZETA + 1)));
+        assert_eq!(IrwinHall::new(u32::MAX, 1.0), Err(ChaosError::InvalidZeta(u32::MAX)));
+        assert!(IrwinHall::new(MAX_ZETA, 1.0).is_ok());
         for nu in [0.0, -1.0, Real::INFINITY, Real::NEG_INFINITY] {
             assert_eq!(IrwinHall::new(4, nu), Err(ChaosError::InvalidNu(nu)));
         }

@@ -86,6 +86,6 @@ mod stream;
 
 pub use config::ChaosConfig;
 pub use error::ChaosError;
-pub use irwin_hall::IrwinHall;
+pub use irwin_hall::{IrwinHall, MAX_ZETA};
 pub use solver::{CHUNK_SIZE, ChaosSparks, ChaoticAdvection, chaos_term};
 pub use stream::spark_rng;

@@ -227,6 +227,16 @@ pub fn check_positive(out: &mut Vec<ConfigProblem>, field: impl Into<String>, x:
     }
 }
 
+/// Smallest accepted [`FluidConfig::tolerance`]. The solve runs in `f64`, whose rounding
+/// leaves a relative residual of about `1e-15` on the grids fireflake allows; a smaller
+/// tolerance could never be met, and every solve would run to its iteration limit.
+pub const MIN_TOLERANCE: f64 = 1e-12;
+
+/// Largest accepted [`FluidConfig::max_iterations`]. Enough for Jacobi to converge on a
+/// 1024^2 grid (about `10^7` sweeps to `1e-6`); MGPCG needs tens. The bound keeps a typo
+/// from turning a step into hours.
+pub const MAX_ITERATIONS: usize = 20_000_000;
+
 impl FluidConfig {
     /// Every problem of this configuration, each naming its field. Empty when valid.
     #[must_use]
@@ -242,14 +252,21 @@ impl FluidConfig {
         check_range(&mut out, "vorticity", self.vorticity, 0.0, big);
         check_range(&mut out, "cooling", self.cooling, 0.0, big);
         check_range(&mut out, "viscosity", self.viscosity, 0.0, big);
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
+        if !(self.tolerance.is_finite() && self.tolerance >= MIN_TOLERANCE && self.tolerance < 1.0) {
             out.push(ConfigProblem {
                 field: "tolerance".into(),
-                problem: format!("must be in (0, 1), got {}", self.tolerance),
+                problem: format!(
+                    "must be in [{MIN_TOLERANCE:e}, 1) (below that, rounding keeps the solve from ever \
+                     converging), got {}",
+                    self.tolerance
+                ),
             });
         }
-        if self.max_iterations == 0 {
-            out.push(ConfigProblem { field: "max_iterations".into(), problem: "must be at least 1".into() });
+        if !(1..=MAX_ITERATIONS).contains(&self.max_iterations) {
+            out.push(ConfigProblem {
+                field: "max_iterations".into(),
+                problem: format!("must be in 1..={MAX_ITERATIONS}, got {}", self.max_iterations),
+            });
         }
         check_positive(&mut out, "max_cfl", self.max_cfl, big);
         if self.max_substeps == 0 || self.max_substeps > 1024 {

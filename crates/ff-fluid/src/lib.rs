@@ -60,7 +60,8 @@ mod poisson;
 mod sim;
 
 pub use config::{
-    Advection, ConfigProblem, FluidConfig, SolverKind, Source, SourceShape, check_positive, check_range,
+    Advection, ConfigProblem, FluidConfig, MAX_ITERATIONS, MIN_TOLERANCE, SolverKind, Source, SourceShape,
+    check_positive, check_range,
 };
 pub use poisson::{CellKind, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolveStats};
 pub use sim::{FluidError, FluidSim, StepStats};

@@ -1,7 +1,10 @@
 //! Laws of the flame solver: projection, Poisson accuracy, advection, solver scaling,
 //! determinism.
 
-use ff_fluid::{Advection, FluidConfig, FluidSim, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolverKind};
+use ff_fluid::{
+    Advection, FluidConfig, FluidSim, Jacobi, MAX_ITERATIONS, MIN_TOLERANCE, Mgpcg, PoissonProblem,
+    PressureSolver, SolverKind,
+};
 use ff_grid::{Field, Lattice, MacGrid, Vector};
 use proptest::prelude::*;
 
@@ -308,5 +311,36 @@ fn invalid_configuration_names_every_problem() {
     let err = FluidSim::new(config).unwrap_err().to_string();
     for field in ["nx", "dt", "cooling", "tolerance"] {
         assert!(err.contains(field), "`{field}` missing from: {err}");
+    }
+}
+
+/// The solve's settings are bounded so that no configuration can stall a step: a
+/// tolerance below the `f64` rounding floor, or an iteration limit beyond any use, is
+/// refused naming the field; the smallest accepted tolerance is one MGPCG really meets.
+#[test]
+fn solver_settings_are_bounded_and_the_smallest_tolerance_is_reachable() {
+    let refused = |config: FluidConfig, field: &str| {
+        let err = FluidSim::new(config).unwrap_err().to_string();
+        assert!(err.contains(field), "`{field}` missing from: {err}");
+    };
+    refused(FluidConfig { tolerance: MIN_TOLERANCE / 10.0, ..FluidConfig::default() }, "tolerance");
+    refused(FluidConfig { tolerance: 0.0, ..FluidConfig::default() }, "tolerance");
+    refused(FluidConfig { max_iterations: 0, ..FluidConfig::default() }, "max_iterations");
+    refused(FluidConfig { max_iterations: MAX_ITERATIONS + 1, ..FluidConfig::default() }, "max_iterations");
+    let edge =
+        FluidConfig { tolerance: MIN_TOLERANCE, max_iterations: MAX_ITERATIONS, ..FluidConfig::default() };
+    assert!(FluidSim::new(edge).is_ok());
+
+    // MGPCG reaches MIN_TOLERANCE on a rough right-hand side well within the default
+    // iteration limit, on a small grid and a large one.
+    for n in [64usize, 256] {
+        let problem = PoissonProblem::new(n, n, &[]);
+        let mut rng = Lcg(7 + n as u64);
+        let b: Vec<f64> = (0..problem.len()).map(|_| f64::from(rng.next())).collect();
+        let mut x = vec![0.0; problem.len()];
+        let stats =
+            Mgpcg::new().solve(&problem, &b, &mut x, MIN_TOLERANCE, FluidConfig::default().max_iterations);
+        assert!(stats.converged, "{n}^2: {stats:?}");
+        assert!(stats.relative_residual <= MIN_TOLERANCE, "{n}^2: {stats:?}");
     }
 }

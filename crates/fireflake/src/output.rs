@@ -42,6 +42,8 @@ pub struct OutDir {
     root: PathBuf,
     planned: BTreeSet<String>,
     written: Vec<String>,
+    /// `written[..synced]` are known to be on the disk (see [`OutDir::sync_written`]).
+    synced: usize,
     bytes: u64,
     replaced: usize,
     kept_foreign: usize,
@@ -131,6 +133,7 @@ impl OutDir {
             root: root.to_path_buf(),
             planned,
             written: Vec::new(),
+            synced: 0,
             bytes: 0,
             replaced,
             kept_foreign: scan.foreign.len(),
@@ -158,6 +161,35 @@ impl OutDir {
         self.put(rel, bytes, true)
     }
 
+    /// Flushes every file written since the last call (and the folders that name them) to
+    /// the disk. A run calls it before each checkpoint, so that a checkpoint that survives
+    /// a power cut never counts a frame that did not.
+    pub fn sync_written(&mut self) -> CliResult<()> {
+        let fresh = &self.written[self.synced..];
+        let mut folders = BTreeSet::new();
+        for rel in fresh {
+            let path = self.root.join(rel);
+            fs::File::open(&path)
+                .and_then(|f| f.sync_all())
+                .map_err(|e| CliError::io_at("cannot flush to disk", &path, &e))?;
+            folders.insert(path.parent().map(Path::to_path_buf).unwrap_or_else(|| self.root.clone()));
+        }
+        for folder in folders {
+            // As in `write_file`: not every platform can open a folder for this.
+            if let Ok(d) = fs::File::open(&folder) {
+                let _ = d.sync_all();
+            }
+        }
+        self.synced = self.written.len();
+        Ok(())
+    }
+
+    /// How many of the files written so far [`OutDir::sync_written`] has flushed.
+    #[must_use]
+    pub fn synced(&self) -> usize {
+        self.synced
+    }
+
     fn put(&mut self, rel: &str, bytes: &[u8], durable: bool) -> CliResult<()> {
         if !self.planned.contains(rel) {
             return Err(CliError::io(format!(
@@ -167,6 +199,9 @@ impl OutDir {
         }
         write_file(&self.root.join(rel), bytes, durable)?;
         self.written.push(rel.to_owned());
+        if durable && self.synced + 1 == self.written.len() {
+            self.synced += 1;
+        }
         self.bytes += bytes.len() as u64;
         Ok(())
     }
@@ -310,6 +345,30 @@ mod tests {
 
     fn plan(files: &[&str]) -> Vec<String> {
         files.iter().map(|f| (*f).to_owned()).collect()
+    }
+
+    #[test]
+    fn sync_flushes_what_was_written_since_the_last_sync() {
+        let root = temp("sync");
+        let files = ["frames/1.png", "frames/2.png", "check.ffc", "frames/3.png"];
+        let mut out = OutDir::prepare(&root, plan(&files), Policy::EmptyOnly).unwrap();
+        out.write("frames/1.png", b"1").unwrap();
+        out.write("frames/2.png", b"2").unwrap();
+        assert_eq!(out.synced(), 0);
+        out.sync_written().unwrap();
+        assert_eq!(out.synced(), 2);
+        // A durable write right after a sync leaves nothing behind it unsynced.
+        out.write_durable("check.ffc", b"c").unwrap();
+        assert_eq!(out.synced(), 3);
+        out.write("frames/3.png", b"3").unwrap();
+        assert_eq!(out.synced(), 3);
+        // A file that vanished before it could be flushed is an error naming it, and the
+        // count stays where it was.
+        fs::remove_file(root.join("frames/3.png")).unwrap();
+        let err = out.sync_written().unwrap_err().to_string();
+        assert!(err.contains("3.png"), "{err}");
+        assert_eq!(out.synced(), 3);
+        fs::remove_dir_all(root).unwrap();
     }
 
     #[test]

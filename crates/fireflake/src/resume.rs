@@ -146,16 +146,21 @@ pub fn read(dir: &Path) -> CliResult<(RunState, Vec<u8>)> {
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+static QUIET: AtomicBool = AtomicBool::new(false);
 
 /// Installs the Ctrl-C (SIGINT) handler: the first press asks the run to stop after the
-/// current frame; a second press exits at once (exit 130; every file written so far is
-/// whole, since files are renamed into place only when complete).
-pub fn install_interrupt_handler() {
+/// current frame (and says so on stderr unless `quiet`); a second press exits at once
+/// (exit 130; every file written so far is whole, since files are renamed into place only
+/// when complete).
+pub fn install_interrupt_handler(quiet: bool) {
+    QUIET.store(quiet, Ordering::SeqCst);
     let _ = ctrlc::set_handler(|| {
         if INTERRUPTED.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
-        eprintln!("\nfireflake: stopping after this frame (Ctrl-C again to stop now)");
+        if !QUIET.load(Ordering::SeqCst) {
+            eprintln!("\nfireflake: stopping after this frame (Ctrl-C again to stop now)");
+        }
     });
 }
 

@@ -164,7 +164,7 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
     if let Some(p) = preview.as_mut() {
         reload_preview(p, &plan.out, start);
     }
-    resume::install_interrupt_handler();
+    resume::install_interrupt_handler(plan.quiet);
     let bar = session::progress((plan.frames - start) as u64, plan.quiet, "simulating");
     let mut diverged = None;
     let mut interrupted = false;
@@ -301,6 +301,8 @@ fn write_checkpoint(
         totals: *totals,
     };
     let bytes = resume::encode(&state, &sim.checkpoint())?;
+    // The frames first: a checkpoint on the disk implies every frame it counts is.
+    out.sync_written()?;
     out.write_durable(resume::CHECKPOINT_FILE, &bytes)?;
     Ok(())
 }

@@ -22,8 +22,9 @@ pub const MAX_RUN_CELLS: usize = 2048 * 2048;
 pub const MAX_RUN_AXIS: usize = 8192;
 /// Most live sparks a scene may allow (`emission.max_live`).
 pub const MAX_RUN_SPARKS: usize = 5_000_000;
-/// Most uniform draws per chaos sample (`chaos.zeta`).
-pub const MAX_ZETA: u32 = 1024;
+/// Most uniform draws per chaos sample (`chaos.zeta`): the solver's own bound, which the
+/// scene's validation applies.
+pub use ff_chaos::MAX_ZETA;
 /// Most frames a run writes (`frames`, or `--frames`). A run lists the files it will
 /// write before it starts and keeps every frame's statistics for `run.json`, some 2 KB
 /// a frame in all: a million frames is about 2 GB, and more is refused before anything
@@ -295,9 +296,6 @@ pub fn problems(doc: &SceneDoc, text: Option<&str>) -> Vec<Located> {
             "frames".into(),
             format!("must be at most {MAX_RUN_FRAMES} for a run, got {}", doc.frames),
         ));
-    }
-    if doc.chaos.zeta > MAX_ZETA {
-        out.push(("chaos.zeta".into(), format!("must be at most {MAX_ZETA}, got {}", doc.chaos.zeta)));
     }
     if let Some(w) = &doc.wind {
         out.extend(w.problems().into_iter().map(|(f, p)| (format!("wind.{f}"), p)));

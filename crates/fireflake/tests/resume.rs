@@ -121,6 +121,11 @@ fn ctrl_c_stops_after_a_whole_frame_and_resume_finishes_the_run() {
     let out = child.wait_with_output().expect("the run ends");
     assert_eq!(out.status.code(), Some(130), "stderr:\n{}", stderr(&out));
     assert!(stderr(&out).contains("--resume"), "the message says how to continue: {}", stderr(&out));
+    assert!(
+        !stderr(&out).contains("stopping after this frame"),
+        "--quiet silences the notice: {}",
+        stderr(&out)
+    );
 
     let dir = t.join("run");
     let j = run_json(&dir);
