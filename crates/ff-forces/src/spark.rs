@@ -249,14 +249,35 @@ impl SparkSet {
     pub fn retain_mask(&mut self, keep: &[bool]) -> usize {
         let n = self.len();
         assert_eq!(keep.len(), n, "retain_mask: mask length must equal the spark count");
-        compact(&mut self.id, keep);
-        compact(&mut self.position, keep);
-        compact(&mut self.velocity, keep);
-        compact(&mut self.radius, keep);
-        compact(&mut self.temperature, keep);
-        compact(&mut self.eta, keep);
-        compact(&mut self.age, keep);
-        compact(&mut self.kind, keep);
+        // Sparks before the first one removed stay where they are.
+        let Some(first) = keep.iter().position(|&k| !k) else {
+            return 0;
+        };
+        let keep = &keep[first..];
+        let Self { id, position, velocity, radius, temperature, eta, age, kind } = self;
+        if n - first < crate::par::PAR_THRESHOLD || rayon::current_num_threads() == 1 {
+            compact(id, first, keep);
+            compact(position, first, keep);
+            compact(velocity, first, keep);
+            compact(radius, first, keep);
+            compact(temperature, first, keep);
+            compact(eta, first, keep);
+            compact(age, first, keep);
+            compact(kind, first, keep);
+        } else {
+            // The columns are independent, and each is compacted in order by one task: the
+            // same result on any number of threads.
+            rayon::scope(|s| {
+                s.spawn(|_| compact(id, first, keep));
+                s.spawn(|_| compact(position, first, keep));
+                s.spawn(|_| compact(velocity, first, keep));
+                s.spawn(|_| compact(radius, first, keep));
+                s.spawn(|_| compact(temperature, first, keep));
+                s.spawn(|_| compact(eta, first, keep));
+                s.spawn(|_| compact(age, first, keep));
+                compact(kind, first, keep);
+            });
+        }
         n - self.len()
     }
 
@@ -312,11 +333,17 @@ impl ReorderScratch {
     }
 }
 
-/// Stable in-place compaction of one column (`Vec::retain` visits each element exactly
-/// once, in order).
-fn compact<T>(col: &mut Vec<T>, keep: &[bool]) {
-    let mut flags = keep.iter();
-    col.retain(|_| flags.next().copied().unwrap_or(false));
+/// Stable in-place compaction of one column, branch-free: every element is copied down to
+/// the next free slot, which advances only past kept ones.
+/// Keeps `col[first + k]` where `keep[k]` (everything before `first` stays), in order.
+fn compact<T: Copy>(col: &mut Vec<T>, first: usize, keep: &[bool]) {
+    let mut w = first;
+    for r in first..col.len() {
+        let v = col[r];
+        col[w] = v;
+        w += usize::from(keep[r - first]);
+    }
+    col.truncate(w);
 }
 
 /// `col[k] = old col[order[k]]`, through `buf`, copying back so `col` keeps its buffer.
@@ -402,6 +429,28 @@ mod tests {
         assert_eq!(removed, keep.iter().filter(|k| !**k).count());
         let expect: Vec<u64> = (0..50).filter(|&i| keep[i as usize]).collect();
         assert_eq!(s.ids(), &expect[..]);
+        assert_aligned(&s);
+    }
+
+    /// Large enough for the parallel path: the same columns as filtering each one, at one
+    /// and two threads.
+    #[test]
+    fn retain_mask_in_parallel_matches_filtering() {
+        let n = 3 * crate::par::CHUNK + 17;
+        let keep: Vec<bool> = (0..n).map(|i| (i * 7919) % 13 > 3 && i != 5).collect();
+        let expect: Vec<u64> = (0..n as u64).filter(|&i| keep[i as usize]).collect();
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut s = set(n as u64);
+            let removed = pool.install(|| s.retain_mask(&keep));
+            assert_eq!(removed, n - expect.len());
+            assert_eq!(s.ids(), &expect[..], "{threads} threads");
+            assert_aligned(&s);
+        }
+        // Nothing removed: nothing moves.
+        let mut s = set(100);
+        assert_eq!(s.retain_mask(&[true; 100]), 0);
+        assert_eq!(s.len(), 100);
         assert_aligned(&s);
     }
 
