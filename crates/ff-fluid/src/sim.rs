@@ -307,7 +307,14 @@ impl FluidSim {
 
     /// Advances one time step of `config.dt`, split into substeps when the CFL limit
     /// requires it.
+    ///
+    /// Runs on a worker of the current rayon pool ([`ff_grid::par::in_pool`]), so that its
+    /// many short parallel kernels hand work to the other threads cheaply.
     pub fn step(&mut self) -> StepStats {
+        ff_grid::par::in_pool(|| self.step_in_pool())
+    }
+
+    fn step_in_pool(&mut self) -> StepStats {
         let cfl = self.cfl();
         let wanted = if cfl.is_finite() {
             (cfl / self.config.max_cfl).ceil().max(1.0) as usize

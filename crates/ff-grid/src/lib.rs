@@ -46,6 +46,7 @@ mod field;
 mod mac;
 pub mod math;
 pub mod npy;
+pub mod par;
 
 pub use field::{Field, GridError, GridShape, Lattice, MAX_CELLS, MAX_CELLS_PER_AXIS};
 pub use mac::MacGrid;

@@ -407,7 +407,14 @@ impl Simulation {
     }
 
     /// Advances one step of `fluid.dt`: the flame, then the sparks.
+    ///
+    /// Runs on a worker of the current rayon pool ([`ff_grid::par::in_pool`]): a caller
+    /// outside the pool hands the step over once, not each of its parallel passes.
     pub fn step(&mut self) -> Result<StepReport, Diverged> {
+        ff_grid::par::in_pool(|| self.step_in_pool())
+    }
+
+    fn step_in_pool(&mut self) -> Result<StepReport, Diverged> {
         let step = self.step;
         let t0 = Instant::now();
         let fluid_stats = self.fluid.step();
@@ -422,7 +429,7 @@ impl Simulation {
             return Err(Diverged { step, field: "temperature" });
         }
         let fluid_time = secs(t0.elapsed());
-        let mut report = self.advance_sparks();
+        let mut report = self.advance_sparks_in_pool();
         report.fluid = fluid_stats;
         report.times.fluid = fluid_time;
         Ok(report)
@@ -431,7 +438,12 @@ impl Simulation {
     /// Runs the spark phases of a step (emission, forces, chaos, integration, culling)
     /// over the current flame without advancing it. [`Simulation::step`] is the flame's
     /// step followed by this; on its own it serves frozen-flame studies and benchmarks.
+    /// Runs on a worker of the current rayon pool, as [`Simulation::step`] does.
     pub fn advance_sparks(&mut self) -> StepReport {
+        ff_grid::par::in_pool(|| self.advance_sparks_in_pool())
+    }
+
+    fn advance_sparks_in_pool(&mut self) -> StepReport {
         let dt = self.scene.fluid.dt;
         let step = self.step;
         let mut times = PhaseTimes::default();
