@@ -47,7 +47,7 @@ Options:
 
 The 256^2 fluid step, the 1M paper spark update and the default scene also run on one
 thread (RAYON_NUM_THREADS=1, --threads 1), for the speed-up of all threads. Timings are wall clock on a machine that may be
-doing other work: rerun for steadier numbers. A full run takes about ten minutes on two
+doing other work: rerun for steadier numbers. A full run takes about six minutes on two
 cores, half of it Jacobi at 256^2.";
 
 /// Criterion benchmark ids (`group/function/parameter`).
