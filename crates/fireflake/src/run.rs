@@ -169,27 +169,62 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
     let mut diverged = None;
     let mut interrupted = false;
     let mut checkpoint_frame = plan.resume.as_ref().map(|r| r.state.frame);
+    // The picture of frame k is drawn while frame k + 1 is simulated (from a copy of what
+    // it shows), so both cores have work: `pending` is the frame simulated but not drawn.
+    let mut pending: Option<Pending> = None;
     for k in start + 1..=plan.frames {
-        let t0 = Instant::now();
-        let report = match sim.step() {
+        let (stepped, drawn) = rayon::join(
+            || {
+                let t0 = Instant::now();
+                let report = sim.step();
+                (report, secs(t0.elapsed()))
+            },
+            || match (renderer.as_mut(), pending.as_ref()) {
+                (Some(r), Some(p)) => Some(draw(r, p)),
+                _ => None,
+            },
+        );
+        if let (Some(p), Some(d)) = (pending.take(), drawn)
+            && let Err(e) = finish_frame(p, d, &mut out, preview.as_mut(), &mut totals, &mut frames, &bar)
+        {
+            bar.finish_and_clear();
+            let _ = out.finish();
+            return Err(e);
+        }
+        let (result, step_s) = stepped;
+        let report = match result {
             Ok(r) => r,
             Err(d) => {
                 diverged = Some(d);
                 break;
             }
         };
-        let mut stats = FrameStats::new(k, &report, secs(t0.elapsed()));
-        let written = write_frame(&sim, k, plan, &mut out, renderer.as_mut(), preview.as_mut(), &mut stats);
-        if let Err(e) = written {
+        let mut stats = FrameStats::new(k, &report, step_s);
+        if let Err(e) = write_exports(&sim, k, plan, &mut out, &mut stats) {
             bar.finish_and_clear();
             let _ = out.finish();
             return Err(e);
         }
-        totals.add(&stats.times);
-        frames.push(stats);
-        bar.inc(1);
+        if renderer.is_some() {
+            pending = Some(Pending::new(&sim, k, stats));
+        } else {
+            totals.add(&stats.times);
+            frames.push(stats);
+            bar.inc(1);
+        }
         interrupted = resume::interrupted() && k < plan.frames;
         let due = plan.checkpoint_every.is_some_and(|e| k % e == 0 || k == plan.frames);
+        // Frame k is drawn and written before anything counts it as done.
+        if (due || interrupted || k == plan.frames)
+            && let (Some(r), Some(p)) = (renderer.as_mut(), pending.take())
+        {
+            let d = draw(r, &p);
+            if let Err(e) = finish_frame(p, d, &mut out, preview.as_mut(), &mut totals, &mut frames, &bar) {
+                bar.finish_and_clear();
+                let _ = out.finish();
+                return Err(e);
+            }
+        }
         if due || interrupted {
             totals.wall = prior_wall + secs(started.elapsed());
             if let Err(e) = write_checkpoint(plan, &sim, &frames, &totals, &mut out) {
@@ -317,27 +352,89 @@ fn reload_preview(preview: &mut Preview, root: &std::path::Path, upto: usize) {
     }
 }
 
-fn write_frame(
+/// A frame simulated but not yet drawn: its statistics and a copy of what its picture
+/// shows, so that the simulation can go on while it is drawn.
+struct Pending {
+    k: usize,
+    stats: FrameStats,
+    temperature: ff_grid::Field,
+    sparks: ff_forces::SparkSet,
+    t_max: ff_grid::Real,
+    dt: ff_grid::Real,
+    max_age: ff_grid::Real,
+}
+
+impl Pending {
+    fn new(sim: &Simulation, k: usize, stats: FrameStats) -> Self {
+        let input = frame_input(sim);
+        Self {
+            k,
+            stats,
+            temperature: input.temperature.clone(),
+            sparks: input.sparks.clone(),
+            t_max: input.t_max,
+            dt: input.dt,
+            max_age: input.max_age,
+        }
+    }
+
+    fn input(&self) -> FrameInput<'_> {
+        FrameInput {
+            temperature: &self.temperature,
+            sparks: &self.sparks,
+            t_max: self.t_max,
+            dt: self.dt,
+            max_age: self.max_age,
+        }
+    }
+}
+
+/// A drawn frame: the picture, its PNG bytes, and the seconds both took.
+struct Drawn {
+    image: RgbImage,
+    png: Vec<u8>,
+    secs: f64,
+}
+
+fn draw(renderer: &mut Renderer, p: &Pending) -> Drawn {
+    let t0 = Instant::now();
+    let image = renderer.render(&p.input());
+    let png = encode_png(&image, false);
+    Drawn { image, png, secs: secs(t0.elapsed()) }
+}
+
+/// Writes a drawn frame's PNG, adds it to the preview, and records the frame as done.
+fn finish_frame(
+    p: Pending,
+    d: Drawn,
+    out: &mut OutDir,
+    preview: Option<&mut Preview>,
+    totals: &mut Totals,
+    frames: &mut Vec<FrameStats>,
+    bar: &indicatif::ProgressBar,
+) -> CliResult<()> {
+    let mut stats = p.stats;
+    stats.times.render = d.secs;
+    let t0 = Instant::now();
+    out.write(&frame_png(p.k), &d.png)?;
+    if let Some(preview) = preview {
+        preview.add(p.k, &d.image);
+    }
+    stats.times.write += secs(t0.elapsed());
+    totals.add(&stats.times);
+    frames.push(stats);
+    bar.inc(1);
+    Ok(())
+}
+
+/// Writes frame `k`'s particle and field exports, as the simulation holds them now.
+fn write_exports(
     sim: &Simulation,
     k: usize,
     plan: &RunPlan,
     out: &mut OutDir,
-    renderer: Option<&mut Renderer>,
-    preview: Option<&mut Preview>,
     stats: &mut FrameStats,
 ) -> CliResult<()> {
-    if let Some(r) = renderer {
-        let t0 = Instant::now();
-        let img = r.render(&frame_input(sim));
-        let png = encode_png(&img, false);
-        stats.times.render = secs(t0.elapsed());
-        let t0 = Instant::now();
-        out.write(&frame_png(k), &png)?;
-        if let Some(p) = preview {
-            p.add(k, &img);
-        }
-        stats.times.write += secs(t0.elapsed());
-    }
     let t0 = Instant::now();
     if plan.particles {
         let s = sim.sparks();
