@@ -228,7 +228,7 @@ pub fn timing_lines(t: &Totals, note: &str) -> String {
     let p = &t.phases;
     format!(
         "  time     {:.1} s: simulate {:.1} s (fluid {:.1}, emission {:.2}, sort {:.2}, gather {:.2}, neighbours {:.2}, \
-         forces {:.2}, chaos {:.2}, integrate {:.2}, cull {:.2}{note}), render {:.1} s, write {:.1} s",
+         forces {:.2}, chaos {:.2}, integrate {:.2}, cull {:.2}{note}), render {:.1} s, write {:.1} s{}",
         t.wall,
         t.simulate,
         p.fluid,
@@ -241,7 +241,9 @@ pub fn timing_lines(t: &Totals, note: &str) -> String {
         p.integrate,
         p.cull,
         t.render,
-        t.write
+        t.write,
+        // `run` draws a frame while it simulates the next: the parts then overlap.
+        if t.simulate + t.render + t.write > t.wall * 1.01 { " (drawing overlaps simulating)" } else { "" }
     )
 }
 
