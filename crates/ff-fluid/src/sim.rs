@@ -437,11 +437,26 @@ impl FluidSim {
             let (vr, ud, uu) =
                 (&vc[j * nx..(j + 1) * nx], &uc[jd * nx..(jd + 1) * nx], &uc[ju * nx..(ju + 1) * nx]);
             let dy = 2.0 / (ju - jd) as Real;
-            for (i, w) in row.iter_mut().enumerate() {
-                let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
+            let at = |i: usize, il: usize, ir: usize| {
                 let dvdx = (vr[ir] - vr[il]) * inv2h * 2.0 / (ir - il) as Real;
                 let dudy = (uu[i] - ud[i]) * inv2h * dy;
-                *w = dvdx - dudy;
+                dvdx - dudy
+            };
+            // The interior columns (central differences, `ir - il = 2`) in a loop without
+            // index arithmetic, which vectorises; the same operations, so the same bits.
+            if nx >= 3 {
+                let cols = vr.windows(3).zip(&ud[1..nx - 1]).zip(&uu[1..nx - 1]);
+                for (w, ((v3, d), u)) in row[1..nx - 1].iter_mut().zip(cols) {
+                    let dvdx = (v3[2] - v3[0]) * inv2h * 2.0 / 2.0;
+                    let dudy = (u - d) * inv2h * dy;
+                    *w = dvdx - dudy;
+                }
+                row[0] = at(0, 0, 1);
+                row[nx - 1] = at(nx - 1, nx - 2, nx - 1);
+            } else {
+                for (i, w) in row.iter_mut().enumerate() {
+                    *w = at(i, i.saturating_sub(1), (i + 1).min(nx - 1));
+                }
             }
         });
         let vort = self.vort.as_slice();
@@ -451,14 +466,33 @@ impl FluidSim {
             let (wr, wd, wu) =
                 (&vort[j * nx..(j + 1) * nx], &vort[jd * nx..(jd + 1) * nx], &vort[ju * nx..(ju + 1) * nx]);
             let hy = (ju - jd) as Real * h;
-            for (i, (a, b)) in fx.iter_mut().zip(fy.iter_mut()).enumerate() {
-                let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
-                let gx = (wr[ir].abs() - wr[il].abs()) / ((ir - il) as Real * h);
+            let force = |gx: Real, i: usize| {
                 let gy = (wu[i].abs() - wd[i].abs()) / hy;
                 let s = 1.0 / ((gx * gx + gy * gy).sqrt() + 1e-20);
                 let w = wr[i];
-                *a = scale * ((gy * s) * w);
-                *b = scale * (-(gx * s) * w);
+                (scale * ((gy * s) * w), scale * (-(gx * s) * w))
+            };
+            let edge = |i: usize, il: usize, ir: usize| {
+                force((wr[ir].abs() - wr[il].abs()) / ((ir - il) as Real * h), i)
+            };
+            // Interior columns as above: `ir - il = 2`, the same operations.
+            if nx >= 3 {
+                let h2 = 2.0 * h;
+                let cols = wr.windows(3).zip(&wd[1..nx - 1]).zip(&wu[1..nx - 1]);
+                let out = fx[1..nx - 1].iter_mut().zip(fy[1..nx - 1].iter_mut());
+                for ((a, b), ((w3, d), u)) in out.zip(cols) {
+                    let gx = (w3[2].abs() - w3[0].abs()) / h2;
+                    let gy = (u.abs() - d.abs()) / hy;
+                    let s = 1.0 / ((gx * gx + gy * gy).sqrt() + 1e-20);
+                    let w = w3[1];
+                    (*a, *b) = (scale * ((gy * s) * w), scale * (-(gx * s) * w));
+                }
+                (fx[0], fy[0]) = edge(0, 0, 1);
+                (fx[nx - 1], fy[nx - 1]) = edge(nx - 1, nx - 2, nx - 1);
+            } else {
+                for (i, (a, b)) in fx.iter_mut().zip(fy.iter_mut()).enumerate() {
+                    (*a, *b) = edge(i, i.saturating_sub(1), (i + 1).min(nx - 1));
+                }
             }
         });
         let (fx, fy) = (self.conf_x.as_slice(), self.conf_y.as_slice());
