@@ -921,7 +921,8 @@ fn scene_entries(plan: &Plan, m: &Measured, threads: usize, out: &mut Vec<Entry>
         let part =
             |k: &str| t[k].as_f64().map_or(String::new(), |v| format!(", {k} {:.0}%", 100.0 * v / wall));
         let parts: f64 = ["simulate", "render", "write"].iter().filter_map(|k| t[*k].as_f64()).sum();
-        let overlap = if parts > wall * 1.01 { " (a frame is drawn while the next is simulated)" } else { "" };
+        let overlap =
+            if parts > wall * 1.01 { " (a frame is drawn while the next is simulated)" } else { "" };
         format!(
             "{} frames, wall clock of `fireflake run{}`; run.json: wall {wall:.2} s{}{}{}{overlap}",
             r.frames,
