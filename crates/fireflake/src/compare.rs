@@ -12,6 +12,7 @@ use crate::error::{CliError, CliResult};
 use crate::font;
 use crate::output::{OutDir, Policy};
 use crate::render::{RenderSettings, Renderer, encode_png};
+use crate::resume;
 use crate::run::{DivergedJson, frame_input, frame_png};
 use crate::scene_file::{LoadedScene, SceneDoc};
 use crate::session::{self, FrameStats, Totals, VERSION, secs};
@@ -97,6 +98,7 @@ struct CompareJson<'a> {
     version: &'static str,
     command: &'static str,
     completed: bool,
+    interrupted: bool,
     diverged: Option<(String, DivergedJson)>,
     scene_source: String,
     seed: u64,
@@ -157,6 +159,8 @@ pub fn compare(plan: &ComparePlan) -> CliResult<()> {
     let mut stats: [Vec<FrameStats>; 2] = [Vec::new(), Vec::new()];
     let mut totals = Totals::default();
     let mut diverged = None;
+    let mut interrupted = false;
+    resume::install_interrupt_handler(plan.quiet);
     'frames: for k in 1..=plan.frames {
         let t0 = Instant::now();
         let (a, b) = sims.split_at_mut(1);
@@ -192,6 +196,11 @@ pub fn compare(plan: &ComparePlan) -> CliResult<()> {
             totals.write += secs(t0.elapsed());
         }
         bar.inc(1);
+        // Ctrl-C: stop after this whole frame, and write the results so far.
+        if resume::interrupted() && k < plan.frames {
+            interrupted = true;
+            break;
+        }
     }
     bar.finish_and_clear();
     totals.wall = secs(started.elapsed());
@@ -202,7 +211,8 @@ pub fn compare(plan: &ComparePlan) -> CliResult<()> {
         tool: "fireflake",
         version: VERSION,
         command: "compare",
-        completed: diverged.is_none(),
+        completed: diverged.is_none() && !interrupted,
+        interrupted,
         diverged: diverged.as_ref().map(|(m, d)| (m.to_string(), DivergedJson::from(d))),
         scene_source: plan.scene.source.to_string(),
         seed: doc.seed,
@@ -221,6 +231,13 @@ pub fn compare(plan: &ComparePlan) -> CliResult<()> {
     out.finish()?;
     if let Some((m, d)) = diverged {
         return Err(session::diverged_error(&d, &format!("{} ({m})", doc.name)));
+    }
+    if interrupted {
+        return Err(CliError::interrupted(format!(
+            "{}: comparison interrupted after frame {done} of {}; every frame written is whole, and \
+             compare.json and metrics.md cover the frames done (compare has no --resume: run it again)",
+            doc.name, plan.frames
+        )));
     }
     if !plan.quiet {
         println!("{table}");

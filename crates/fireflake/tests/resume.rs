@@ -159,6 +159,51 @@ fn ctrl_c_stops_after_a_whole_frame_and_resume_finishes_the_run() {
     assert_eq!(run_json(&dir)["completed"], true);
 }
 
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_compare_after_a_whole_frame_with_its_results_so_far() {
+    let t = TempDir::new("sigint-compare");
+    let args = ["compare", "campfire", "--size", "48", "--frames", "1000000", "--out", "cmp", "--quiet"];
+    let child = Command::new(env!("CARGO_BIN_EXE_fireflake"))
+        .args(args)
+        .current_dir(t.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !t.join("cmp/frames/frame_00006.png").exists() {
+        assert!(Instant::now() < deadline, "the comparison did not reach frame 6 in 120 s");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill runs");
+    assert!(kill.success());
+    let out = child.wait_with_output().expect("the comparison ends");
+    assert_eq!(out.status.code(), Some(130), "stderr:\n{}", stderr(&out));
+    assert!(stderr(&out).contains("interrupted after frame"), "{}", stderr(&out));
+    assert!(
+        !stderr(&out).contains("stopping after this frame"),
+        "--quiet silences the notice: {}",
+        stderr(&out)
+    );
+
+    let dir = t.join("cmp");
+    let j: serde_json::Value =
+        serde_json::from_slice(&fs::read(dir.join("compare.json")).expect("compare.json exists")).unwrap();
+    assert_eq!(j["completed"], false);
+    assert_eq!(j["interrupted"], true);
+    let done = j["frames_done"].as_u64().unwrap() as usize;
+    assert!((6..1_000_000).contains(&done), "{done}");
+    assert_eq!(j["frames"]["paper"].as_array().unwrap().len(), done);
+    assert_eq!(j["frames"]["kim2017"].as_array().unwrap().len(), done);
+    assert_eq!(frame_count(&dir), done, "one whole PNG per frame done");
+    for k in [1, done] {
+        image::open(dir.join(format!("frames/frame_{k:05}.png")))
+            .unwrap_or_else(|e| panic!("frame {k}: {e}"));
+    }
+    assert!(fs::read_to_string(dir.join("metrics.md")).unwrap().contains(&format!("{done} frames")));
+}
+
 #[test]
 fn bad_resumes_are_refused_with_the_reason() {
     let t = TempDir::new("bad");
