@@ -16,96 +16,33 @@
 //! restored for the others, so a filter (`cargo bench -p ff-fluid -- mgpcg/256`) skips
 //! the others' setup.
 
-use std::sync::{Mutex, OnceLock};
+use std::sync::Mutex;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use ff_fluid::{FluidConfig, FluidSim, Jacobi, SolverKind};
-use ff_grid::{Field, MacGrid};
+use ff_fluid::{FluidSim, Jacobi, SolverKind};
+use ff_grid::MacGrid;
 
-/// Steps of flame before measuring.
-const WARM_STEPS: usize = 40;
-/// Largest grid simulated from rest; larger ones start from it resampled.
-const BASE: usize = 256;
-/// Steps at its own size after resampling.
-const SETTLE_STEPS: usize = 5;
+#[path = "fixtures/flame.rs"]
+mod fixture;
+use fixture::{BASE, Warm};
 
-fn config(n: usize) -> FluidConfig {
-    FluidConfig { nx: n, ny: n, max_iterations: 2_000_000, ..FluidConfig::default() }
-}
-
-fn simulate(n: usize) -> FluidSim {
-    let mut sim = FluidSim::new(config(n)).expect("valid config");
-    for _ in 0..WARM_STEPS {
-        sim.step();
-    }
-    sim
-}
-
-/// The 256^2 flame's velocity and temperature, simulated once.
-fn base() -> &'static (MacGrid, Field) {
-    static BASE_FLAME: OnceLock<(MacGrid, Field)> = OnceLock::new();
-    BASE_FLAME.get_or_init(|| {
-        let sim = simulate(BASE);
-        (sim.velocity().clone(), sim.temperature().clone())
-    })
-}
-
-fn resample(from: &Field, to: &mut Field) {
-    for j in 0..to.height() {
-        for i in 0..to.width() {
-            to.set(i, j, from.sample(to.position(i, j)));
-        }
-    }
-}
-
-/// A warm flame's state, to rebuild the same flame for every benchmark that needs it.
-#[derive(Clone)]
-struct Warm {
-    velocity: MacGrid,
-    temperature: Field,
-    pressure: Vec<f64>,
-    time: f64,
-    steps: u64,
-}
-
-fn warm_state(n: usize) -> Warm {
-    let sim = if n <= BASE {
-        simulate(n)
-    } else {
-        let (vel, temp) = base();
-        let mut sim = FluidSim::new(config(n)).expect("valid config");
-        resample(&vel.u, &mut sim.velocity_mut().u);
-        resample(&vel.v, &mut sim.velocity_mut().v);
-        resample(temp, sim.temperature_mut());
-        sim.project();
-        for _ in 0..SETTLE_STEPS {
-            sim.step();
-        }
-        sim
-    };
-    Warm {
-        velocity: sim.velocity().clone(),
-        temperature: sim.temperature().clone(),
-        pressure: sim.pressure().to_vec(),
-        time: sim.time(),
-        steps: sim.steps(),
-    }
+/// Each size's warm flame, simulated once, and the 256^2 flame larger ones start from.
+struct Flames {
+    warm: Vec<(usize, Warm)>,
+    base: Option<Warm>,
 }
 
 /// The warm flame at `n x n` for `solver` (each size simulated once, then restored).
 fn flame(n: usize, solver: SolverKind) -> FluidSim {
-    static WARM: Mutex<Vec<(usize, Warm)>> = Mutex::new(Vec::new());
-    let mut cache = WARM.lock().expect("no benchmark panicked");
-    let warm = match cache.iter().find(|(k, _)| *k == n) {
-        Some((_, w)) => w.clone(),
-        None => {
-            let w = warm_state(n);
-            cache.push((n, w.clone()));
-            w
-        }
-    };
-    let mut sim = FluidSim::new(config(n)).expect("valid config");
-    sim.restore(warm.velocity, warm.temperature, warm.pressure, warm.time, warm.steps).expect("same grid");
+    static FLAMES: Mutex<Flames> = Mutex::new(Flames { warm: Vec::new(), base: None });
+    let mut flames = FLAMES.lock().expect("no benchmark panicked");
+    let Flames { warm, base } = &mut *flames;
+    if !warm.iter().any(|(k, _)| *k == n) {
+        let w = Warm::at(n, base);
+        warm.push((n, w));
+    }
+    let w = warm.iter().find(|(k, _)| *k == n).map(|(_, w)| w).expect("cached above");
+    let mut sim = w.build();
     if solver == SolverKind::Jacobi {
         sim.set_solver(Box::new(Jacobi::new()));
     }
@@ -143,15 +80,7 @@ fn bench_step(c: &mut Criterion) {
 /// The flame and a divergent input: its velocity plus one step's buoyancy impulse.
 fn projection_input(n: usize, solver: SolverKind) -> (FluidSim, MacGrid) {
     let sim = flame(n, solver);
-    let dt = sim.config().dt * sim.config().buoyancy;
-    let mut input = sim.velocity().clone();
-    for j in 1..sim.shape().ny() {
-        for i in 0..sim.shape().nx() {
-            let t = 0.5 * (sim.temperature().get(i, j - 1) + sim.temperature().get(i, j));
-            let v = input.v.get(i, j);
-            input.v.set(i, j, v + dt * t);
-        }
-    }
+    let input = fixture::projection_input(&sim);
     (sim, input)
 }
 

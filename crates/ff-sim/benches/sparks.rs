@@ -10,36 +10,12 @@
 //! filter (`cargo bench -p ff-sim -- paper/1000000`) skips the others' setup.
 
 use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use ff_forces::{NewSpark, SparkSet};
-use ff_grid::Vector;
-use ff_sim::{Method, Scene, Simulation};
+use ff_forces::SparkSet;
+use ff_sim::Method;
 
-/// `n` sparks spread over the lower two thirds of the domain (where the flame is),
-/// with small random velocities: a deterministic LCG, independent of the crates' RNGs.
-fn sparks(n: usize) -> SparkSet {
-    let mut s = SparkSet::with_capacity(n);
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = || {
-        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-        (state >> 40) as f32 / (1u64 << 24) as f32
-    };
-    for id in 0..n as u64 {
-        let position = Vector::new(0.05 + 0.9 * next(), 0.02 + 0.65 * next());
-        let velocity = Vector::new(next() - 0.5, next()) * 0.3;
-        s.push(NewSpark { id, position, velocity, radius: 0.002 + 0.004 * next(), eta: 1.0 });
-    }
-    s
-}
-
-/// The simulation of `method` over a 30-step-old flame, emission off.
-fn held_flame(method: Method) -> Simulation {
-    let scene = Scene { method, ..Scene::default() };
-    let mut sim = Simulation::builder(scene).emission(false).build().expect("valid scene");
-    for _ in 0..30 {
-        sim.step().expect("flame stays finite");
-    }
-    sim
-}
+#[path = "fixtures/sparks.rs"]
+mod fixture;
+use fixture::{held_flame, sparks};
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("spark_update");

@@ -14,10 +14,10 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use ff_fluid::{FluidConfig, FluidSim, Jacobi, PressureSolver};
-use ff_forces::{NewSpark, SparkSet};
-use ff_grid::{Field, MacGrid, Vector};
-use ff_sim::{Method, PhaseTimes, Scene, Simulation};
+use ff_fluid::{FluidSim, Jacobi, PressureSolver};
+use ff_forces::SparkSet;
+use ff_grid::MacGrid;
+use ff_sim::{Method, PhaseTimes};
 use serde_json::{Value, json};
 
 fn main() -> Result<()> {
@@ -43,98 +43,14 @@ fn main() -> Result<()> {
 }
 
 // ---------------------------------------------------------------------------------------
-// Fluid: the same flames as crates/ff-fluid/benches/fluid.rs.
+// Fluid: the same flames as crates/ff-fluid/benches/fluid.rs, from the same file.
 
-const WARM_STEPS: usize = 40;
-const BASE: usize = 256;
-const SETTLE_STEPS: usize = 5;
+#[path = "../../../crates/ff-fluid/benches/fixtures/flame.rs"]
+mod flame;
+use flame::{Warm, projection_input};
+
 /// MGPCG steps whose pressure iterations are averaged.
 const COUNT_STEPS: usize = 3;
-
-fn config(n: usize) -> FluidConfig {
-    FluidConfig { nx: n, ny: n, max_iterations: 2_000_000, ..FluidConfig::default() }
-}
-
-fn resample(from: &Field, to: &mut Field) {
-    for j in 0..to.height() {
-        for i in 0..to.width() {
-            to.set(i, j, from.sample(to.position(i, j)));
-        }
-    }
-}
-
-/// A warm flame's state, to rebuild the same flame any number of times.
-struct Warm {
-    velocity: MacGrid,
-    temperature: Field,
-    pressure: Vec<f64>,
-    time: f64,
-    steps: u64,
-}
-
-impl Warm {
-    fn of(sim: &FluidSim) -> Self {
-        Self {
-            velocity: sim.velocity().clone(),
-            temperature: sim.temperature().clone(),
-            pressure: sim.pressure().to_vec(),
-            time: sim.time(),
-            steps: sim.steps(),
-        }
-    }
-
-    fn build(&self, n: usize) -> FluidSim {
-        let mut sim = FluidSim::new(config(n)).expect("valid config");
-        sim.restore(
-            self.velocity.clone(),
-            self.temperature.clone(),
-            self.pressure.clone(),
-            self.time,
-            self.steps,
-        )
-        .expect("same grid");
-        sim
-    }
-}
-
-fn warm_flame(n: usize, base: &mut Option<Warm>) -> Warm {
-    let simulate = |n: usize| {
-        let mut sim = FluidSim::new(config(n)).expect("valid config");
-        for _ in 0..WARM_STEPS {
-            sim.step();
-        }
-        sim
-    };
-    if n <= BASE {
-        let w = Warm::of(&simulate(n));
-        return w;
-    }
-    let b = base.get_or_insert_with(|| Warm::of(&simulate(BASE)));
-    let mut sim = FluidSim::new(config(n)).expect("valid config");
-    resample(&b.velocity.u, &mut sim.velocity_mut().u);
-    resample(&b.velocity.v, &mut sim.velocity_mut().v);
-    resample(&b.temperature, sim.temperature_mut());
-    sim.project();
-    for _ in 0..SETTLE_STEPS {
-        sim.step();
-    }
-    Warm::of(&sim)
-}
-
-/// The divergent input of the projection benchmark: the velocity plus one step's
-/// buoyancy impulse.
-fn projection_input(sim: &FluidSim) -> MacGrid {
-    let dt = sim.config().dt * sim.config().buoyancy;
-    let mut input = sim.velocity().clone();
-    for j in 1..sim.shape().ny() {
-        for i in 0..sim.shape().nx() {
-            let t = 0.5 * (sim.temperature().get(i, j - 1) + sim.temperature().get(i, j));
-            let v = input.v.get(i, j);
-            input.v.set(i, j, v + dt * t);
-        }
-    }
-    input
-}
 
 fn project_from_zero(sim: &mut FluidSim, input: &MacGrid) -> (usize, Duration) {
     sim.velocity_mut().u.copy_from(&input.u);
@@ -183,10 +99,10 @@ fn fluid(sizes: &[usize], jacobi_sizes: &[usize], repeats: usize) -> Value {
     let mut rows = Vec::new();
     for n in all {
         let t0 = Instant::now();
-        let warm = warm_flame(n, &mut base);
+        let warm = Warm::at(n, &mut base);
         let mut row = json!({ "n": n, "setup_s": t0.elapsed().as_secs_f64() });
         // MGPCG: iterations per warm step and per projection from zero.
-        let mut sim = warm.build(n);
+        let mut sim = warm.build();
         let input = projection_input(&sim);
         let mut iters = 0;
         let mut substeps = 0;
@@ -195,7 +111,7 @@ fn fluid(sizes: &[usize], jacobi_sizes: &[usize], repeats: usize) -> Value {
             iters += s.pressure_iterations;
             substeps += s.substeps;
         }
-        let mut sim = warm.build(n);
+        let mut sim = warm.build();
         let (p_iters, _) = project_from_zero(&mut sim, &input);
         row["mgpcg"] = json!({
             "step_iterations": iters as f64 / COUNT_STEPS as f64,
@@ -211,13 +127,13 @@ fn fluid(sizes: &[usize], jacobi_sizes: &[usize], repeats: usize) -> Value {
             let mut proj_s = Vec::new();
             let mut proj_iters = 0;
             for _ in 0..repeats.max(1) {
-                let mut sim = warm.build(n);
+                let mut sim = warm.build();
                 sim.set_solver(Box::new(Jacobi::new()));
                 let t0 = Instant::now();
                 let s = sim.step();
                 step_s.push(t0.elapsed().as_secs_f64());
                 step_iters = s.pressure_iterations;
-                let mut sim = warm.build(n);
+                let mut sim = warm.build();
                 sim.set_solver(Box::new(Jacobi::new()));
                 let (it, d) = project_from_zero(&mut sim, &input);
                 proj_s.push(d.as_secs_f64());
@@ -237,38 +153,19 @@ fn fluid(sizes: &[usize], jacobi_sizes: &[usize], repeats: usize) -> Value {
 }
 
 // ---------------------------------------------------------------------------------------
-// Sparks: the same fixed sets over the same held flame as crates/ff-sim/benches/sparks.rs.
+// Sparks: the same fixed sets over the same held flame as crates/ff-sim/benches/sparks.rs,
+// from the same file.
 
-fn spark_set(n: usize) -> SparkSet {
-    let mut s = SparkSet::with_capacity(n);
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = || {
-        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-        (state >> 40) as f32 / (1u64 << 24) as f32
-    };
-    for id in 0..n as u64 {
-        let position = Vector::new(0.05 + 0.9 * next(), 0.02 + 0.65 * next());
-        let velocity = Vector::new(next() - 0.5, next()) * 0.3;
-        s.push(NewSpark { id, position, velocity, radius: 0.002 + 0.004 * next(), eta: 1.0 });
-    }
-    s
-}
-
-fn held_flame(method: Method) -> Simulation {
-    let scene = Scene { method, ..Scene::default() };
-    let mut sim = Simulation::builder(scene).emission(false).build().expect("valid scene");
-    for _ in 0..30 {
-        sim.step().expect("flame stays finite");
-    }
-    sim
-}
+#[path = "../../../crates/ff-sim/benches/fixtures/sparks.rs"]
+mod spark_fixture;
+use spark_fixture::held_flame;
 
 fn sparks(sizes: &[usize], steps: usize) -> Value {
     let mut rows = Vec::new();
     for method in [Method::Paper, Method::Kim2017] {
         let mut sim = held_flame(method);
         for &n in sizes {
-            sim.replace_sparks(spark_set(n));
+            sim.replace_sparks(spark_fixture::sparks(n));
             sim.sort_sparks();
             let initial = sim.replace_sparks(SparkSet::new());
             let mut times = PhaseTimes::default();
@@ -330,13 +227,13 @@ fn rss_bytes() -> Option<u64> {
 fn memory(n: usize) -> Value {
     let mut sim = held_flame(Method::Paper);
     // A few steps with a handful of sparks, so that everything sized by the grid exists.
-    sim.replace_sparks(spark_set(1000));
+    sim.replace_sparks(spark_fixture::sparks(1000));
     for _ in 0..2 * ff_sim::SORT_EVERY {
         sim.advance_sparks();
     }
     sim.replace_sparks(SparkSet::new());
     let before = rss_bytes();
-    sim.replace_sparks(spark_set(n));
+    sim.replace_sparks(spark_fixture::sparks(n));
     // Past at least one periodic sort, so its scratch is counted too.
     let mut live = n;
     for _ in 0..=ff_sim::SORT_EVERY {
