@@ -123,9 +123,10 @@ pub(crate) fn blocks2<A: Send, B: Send, T: Copy + Default + Send>(
 
 /// `sum a_i b_i` over two equal-length slices in a fixed order that vectorises: four
 /// interleaved partial sums (lane `k` takes every element `i = k mod 4`), combined
-/// pairwise, then the tail in order. The order depends only on the length.
+/// pairwise, then the tail in order. The order depends only on the length. `a` may be
+/// `f64` or `f32` (widened exactly to `f64`).
 #[inline]
-pub(crate) fn dot_row(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot_row<A: Copy + Into<f64>>(a: &[A], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     let mut acc = [0.0f64; 4];
@@ -133,32 +134,12 @@ pub(crate) fn dot_row(a: &[f64], b: &[f64]) -> f64 {
     let (ta, tb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
         for k in 0..4 {
-            acc[k] += x[k] * y[k];
+            acc[k] += x[k].into() * y[k];
         }
     }
     let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
     for (x, y) in ta.iter().zip(tb) {
-        s += x * y;
-    }
-    s
-}
-
-/// [`dot_row`] of an `f32` and an `f64` slice (the `f32` values widened), same order.
-#[inline]
-pub(crate) fn dot_row_f32(a: &[f32], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ta, tb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..4 {
-            acc[k] += f64::from(x[k]) * y[k];
-        }
-    }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ta.iter().zip(tb) {
-        s += f64::from(*x) * y;
+        s += (*x).into() * y;
     }
     s
 }

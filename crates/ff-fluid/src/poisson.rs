@@ -14,7 +14,7 @@
 //! definite because every connected region of fluid reaches a Dirichlet cell: regions
 //! closed off from the top get one *pinned* cell (see [`PoissonProblem::new`]).
 
-use crate::par::{blocks, blocks2, dot_row, dot_row_f32, for_rows, max_abs_row, max_rows};
+use crate::par::{blocks, blocks2, dot_row, for_rows, max_abs_row, max_rows};
 
 /// What a cell is for the pressure solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -423,7 +423,7 @@ impl Level {
                     let sum = bb[i] + x0[i - 1] + x0[i + 1] + xm[i] + xp[i];
                     *o = (1.0 - w) * x0[i] + w * ii[i] * sum;
                 }
-                dot_row_f32(&row[1..=nx], &r[j * s + 1..j * s + 1 + nx])
+                dot_row(&row[1..=nx], &r[j * s + 1..j * s + 1 + nx])
             },
         );
         std::mem::swap(&mut self.x, &mut self.t);
@@ -574,7 +574,7 @@ impl Mgpcg {
             ny,
             &mut self.partials,
             |a, b| a + b,
-            |j, _| dot_row_f32(&x[j * s + 1..(j + 1) * s - 1], &r[j * s + 1..(j + 1) * s - 1]),
+            |j, _| dot_row(&x[j * s + 1..(j + 1) * s - 1], &r[j * s + 1..(j + 1) * s - 1]),
         )
     }
 }
