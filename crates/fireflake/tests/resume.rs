@@ -39,6 +39,26 @@ fn assert_same_frames(a: &Path, b: &Path, n: usize) {
 
 const SCENE: &[&str] = &["campfire", "--size", "48", "--export", "particles"];
 
+/// Starts `fireflake args` in `t`, sends it SIGINT once `file` exists, and waits for it.
+#[cfg(unix)]
+fn interrupt_once_written(t: &TempDir, args: &[&str], file: &str) -> std::process::Output {
+    let child = Command::new(env!("CARGO_BIN_EXE_fireflake"))
+        .args(args)
+        .current_dir(t.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !t.join(file).exists() {
+        assert!(Instant::now() < deadline, "`{file}` was not written within 120 s");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill runs");
+    assert!(kill.success());
+    child.wait_with_output().expect("the process ends")
+}
+
 #[test]
 fn k_frames_restart_then_the_rest_equals_a_straight_run() {
     let t = TempDir::new("split");
@@ -104,21 +124,7 @@ fn ctrl_c_stops_after_a_whole_frame_and_resume_finishes_the_run() {
     let mut args = vec!["run"];
     args.extend_from_slice(SCENE);
     args.extend_from_slice(&["--frames", "1000000", "--checkpoint-every", "50", "--out", "run", "--quiet"]);
-    let child = Command::new(env!("CARGO_BIN_EXE_fireflake"))
-        .args(&args)
-        .current_dir(t.path())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the binary starts");
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while !t.join("run/frames/frame_00012.png").exists() {
-        assert!(Instant::now() < deadline, "the run did not reach frame 12 in 120 s");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill runs");
-    assert!(kill.success());
-    let out = child.wait_with_output().expect("the run ends");
+    let out = interrupt_once_written(&t, &args, "run/frames/frame_00012.png");
     assert_eq!(out.status.code(), Some(130), "stderr:\n{}", stderr(&out));
     assert!(stderr(&out).contains("--resume"), "the message says how to continue: {}", stderr(&out));
     assert!(
@@ -164,21 +170,7 @@ fn ctrl_c_stops_after_a_whole_frame_and_resume_finishes_the_run() {
 fn ctrl_c_stops_compare_after_a_whole_frame_with_its_results_so_far() {
     let t = TempDir::new("sigint-compare");
     let args = ["compare", "campfire", "--size", "48", "--frames", "1000000", "--out", "cmp", "--quiet"];
-    let child = Command::new(env!("CARGO_BIN_EXE_fireflake"))
-        .args(args)
-        .current_dir(t.path())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the binary starts");
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while !t.join("cmp/frames/frame_00006.png").exists() {
-        assert!(Instant::now() < deadline, "the comparison did not reach frame 6 in 120 s");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().expect("kill runs");
-    assert!(kill.success());
-    let out = child.wait_with_output().expect("the comparison ends");
+    let out = interrupt_once_written(&t, &args, "cmp/frames/frame_00006.png");
     assert_eq!(out.status.code(), Some(130), "stderr:\n{}", stderr(&out));
     assert!(stderr(&out).contains("interrupted after frame"), "{}", stderr(&out));
     assert!(
