@@ -1,71 +1,28 @@
 //! Every built-in scene, built as the `fireflake` command builds it: the same bits across
 //! runs and at 1 and 2 threads, and against a committed golden hash.
 
-use ff_forces::SparkSet;
 use ff_sim::Simulation;
 use fireflake::Overrides;
 use fireflake::scene_file::{self, SceneDoc};
 use fireflake::scenes::BUILTINS;
 
+/// The workspace tests' hash and pool helpers, so that every golden hash of the project
+/// is the same function of the state.
+#[path = "../../../tests/support.rs"]
+mod support;
+use support::{hash_state, in_pool};
+
 /// Steps before the state is hashed.
 const STEPS: usize = 30;
 
-/// Committed hashes (see [`hash_state`]) after [`STEPS`] steps of each built-in scene as
+/// Committed hashes (see `support::hash_state`) after [`STEPS`] steps of each built-in scene as
 /// [`scene`] sets it up. They change only when the numerics change on purpose: rerun with
 /// `FF_UPDATE_GOLDEN=1` to see the new values, then commit them.
 const GOLDEN: [(&str, u64); 3] = [
-    ("rising-flame", 0x6db7_f32c_c8f9_bea0),
-    ("campfire", 0x9080_6ee8_0379_3def),
-    ("torch-in-crosswind", 0x54e9_d6fa_d8f6_e22a),
+    ("rising-flame", 0x8e7d_6a9b_74b6_076a),
+    ("campfire", 0x4bd9_aff8_7955_b3c0),
+    ("torch-in-crosswind", 0x544f_1d4b_39f6_6a57),
 ];
-
-/// FNV-1a over little-endian bytes: a stable hash (no dependency whose output could
-/// change with an upgrade).
-struct Fnv(u64);
-
-impl Fnv {
-    fn new() -> Self {
-        Self(0xcbf2_9ce4_8422_2325)
-    }
-
-    fn bytes(&mut self, data: &[u8]) {
-        for &b in data {
-            self.0 ^= u64::from(b);
-            self.0 = self.0.wrapping_mul(0x100_0000_01b3);
-        }
-    }
-
-    fn floats(&mut self, data: &[f32]) {
-        for x in data {
-            self.bytes(&x.to_bits().to_le_bytes());
-        }
-    }
-}
-
-fn hash_sparks(h: &mut Fnv, s: &SparkSet) {
-    for &id in s.ids() {
-        h.bytes(&id.to_le_bytes());
-    }
-    for v in s.positions().iter().chain(s.velocities()) {
-        h.floats(&[v.x, v.y]);
-    }
-    h.floats(s.radii());
-    h.floats(s.temperatures());
-    h.floats(s.etas());
-    h.floats(s.ages());
-    h.bytes(&s.kinds().iter().map(|&k| k as u8).collect::<Vec<_>>());
-}
-
-/// Every spark column (in store order) and the flame's `u`, `v` and `T`.
-fn hash_state(sim: &Simulation) -> u64 {
-    let mut h = Fnv::new();
-    let f = sim.fluid();
-    h.floats(f.velocity().u.as_slice());
-    h.floats(f.velocity().v.as_slice());
-    h.floats(f.temperature().as_slice());
-    hash_sparks(&mut h, sim.sparks());
-    h.0
-}
 
 /// Cells across for each scene: the scenes' own flames, sources, winds, methods and
 /// seeds at a reduced size that still has at least 32 Ki cells, so that the flame's
@@ -108,10 +65,6 @@ fn run(name: &str) -> (u64, usize) {
 /// `0x` and four groups of four hex digits, as the constant is written.
 fn hex(h: u64) -> String {
     format!("0x{:04x}_{:04x}_{:04x}_{:04x}", h >> 48, (h >> 32) & 0xffff, (h >> 16) & 0xffff, h & 0xffff)
-}
-
-fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(f)
 }
 
 /// The thread-count and run-to-run equalities are checked for every scene first and do
