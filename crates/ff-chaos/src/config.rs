@@ -1,7 +1,7 @@
 //! The parameters of the chaotic-advection term (eq. 13 of Kim 2023 and the `delta`
 //! rules that go with it).
 
-use ff_grid::Real;
+use ff_grid::{MAX_COEFFICIENT, Problem, Real};
 
 use crate::{IrwinHall, MAX_ZETA};
 
@@ -84,14 +84,17 @@ impl ChaosConfig {
     ///
     /// # Errors
     ///
-    /// The list of `(field name, reason)` pairs, in field order, if any field is bad.
-    pub fn validate(&self) -> Result<(), Vec<(&'static str, String)>> {
+    /// Every bad field, in field order, each a [`Problem`] naming it.
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut problems = Vec::new();
         let mut non_negative = |name: &'static str, value: Real| {
             if !value.is_finite() {
-                problems.push((name, format!("{value} is not finite")));
+                problems.push(Problem::new(name, format!("{value} is not finite")));
             } else if value < 0.0 {
-                problems.push((name, format!("{value} is negative")));
+                problems.push(Problem::new(name, format!("{value} is negative")));
+            } else if value > MAX_COEFFICIENT {
+                problems
+                    .push(Problem::new(name, format!("must be at most {MAX_COEFFICIENT:e}, got {value}")));
             }
         };
         non_negative("phi", self.phi);
@@ -100,12 +103,15 @@ impl ChaosConfig {
         non_negative("delta_slow", self.delta_slow);
         non_negative("accel_threshold", self.accel_threshold);
         if self.zeta == 0 || self.zeta > MAX_ZETA {
-            problems.push(("zeta", format!("must be in 1..={MAX_ZETA}, got {}", self.zeta)));
+            problems.push(Problem::new("zeta", format!("must be in 1..={MAX_ZETA}, got {}", self.zeta)));
         }
         if IrwinHall::new(self.zeta.clamp(1, MAX_ZETA), self.nu).is_err() {
-            problems.push(("nu", format!("{} is not a finite, positive (and not tiny) number", self.nu)));
+            problems.push(Problem::new(
+                "nu",
+                format!("{} is not a finite, positive (and not tiny) number", self.nu),
+            ));
         }
-        if problems.is_empty() { Ok(()) } else { Err(problems) }
+        ff_grid::problem::into_result(problems)
     }
 }
 
@@ -148,7 +154,7 @@ mod tests {
             delta_slow: 5.0,
             accel_threshold: -0.2,
         };
-        let names: Vec<_> = c.validate().unwrap_err().into_iter().map(|p| p.0).collect();
+        let names: Vec<_> = c.validate().unwrap_err().into_iter().map(|p| p.path).collect();
         assert_eq!(names, ["phi", "delta_fast", "speed_threshold", "accel_threshold", "zeta", "nu"]);
     }
 
@@ -159,8 +165,8 @@ mod tests {
         for zeta in [MAX_ZETA + 1, u32::MAX] {
             let problems = with(zeta).unwrap_err();
             assert_eq!(problems.len(), 1, "{problems:?}");
-            assert_eq!(problems[0].0, "zeta");
-            assert!(problems[0].1.contains(&zeta.to_string()), "{problems:?}");
+            assert_eq!(problems[0].path, "zeta");
+            assert!(problems[0].message.contains(&zeta.to_string()), "{problems:?}");
         }
     }
 

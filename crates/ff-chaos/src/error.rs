@@ -18,10 +18,6 @@ pub enum ChaosError {
     InvalidNu(Real),
     /// One or more fields of a [`ChaosConfig`](crate::ChaosConfig) are out of range; each
     /// entry names the field and says what is wrong with it.
-    #[error("invalid chaos configuration: {}", describe(.0))]
-    InvalidConfig(Vec<(&'static str, String)>),
-}
-
-fn describe(problems: &[(&'static str, String)]) -> String {
-    problems.iter().map(|(field, why)| format!("{field}: {why}")).collect::<Vec<_>>().join("; ")
+    #[error("invalid chaos configuration: {}", ff_grid::problem::join(.0))]
+    InvalidConfig(Vec<ff_grid::Problem>),
 }

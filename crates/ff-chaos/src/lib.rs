@@ -42,10 +42,11 @@
 //! # Example
 //!
 //! ```
-//! use ff_chaos::{ChaosConfig, ChaosSparks, ChaoticAdvection};
-//! use ff_grid::Vector;
+//! use ff_chaos::{ChaosConfig, ChaosSparks, ChaoticAdvection, GridShape, StepContext, Vector};
 //!
-//! let chaos = ChaoticAdvection::new(ChaosConfig::default(), 42)?;
+//! let chaos = ChaoticAdvection::new(ChaosConfig::default())?;
+//! // Step 7 of a scene seeded 42 on a grid 128 cells wide (dt is not used here).
+//! let ctx = StepContext::new(GridShape::new(128, 128)?, 0.1, 42).at(7);
 //! let ids = [0_u64, 1, 2];
 //! let temperature = [1.0, 0.5, 0.0];
 //! let accel = [Vector::ZERO, Vector::new(0.0, 1.0), Vector::ZERO];
@@ -53,8 +54,7 @@
 //! let mut velocity = before;
 //! let mut dispersed = [false; 3];
 //! chaos.apply(
-//!     7, // step
-//!     128, // grid width in cells
+//!     &ctx,
 //!     ChaosSparks {
 //!         ids: &ids,
 //!         temperature: &temperature,
@@ -67,7 +67,7 @@
 //! assert_eq!(velocity[0], before[0]);
 //! // Every other spark got exactly the term `spark_term` reports for it.
 //! for i in 1..3 {
-//!     let s = chaos.spark_term(7, 128, ids[i], temperature[i], accel[i], before[i]);
+//!     let s = chaos.spark_term(&ctx, ids[i], temperature[i], accel[i], before[i]);
 //!     assert_eq!(velocity[i], before[i] + s);
 //!     assert_eq!(dispersed[i], s.length() > before[i].length());
 //! }
@@ -75,7 +75,7 @@
 //! let bound = chaos.distribution().bound() / 127.0 * 50.0;
 //! let kick = velocity[2] - before[2] * 1.25;
 //! assert!(kick.x.abs() <= bound && kick.y.abs() <= bound);
-//! # Ok::<(), ff_chaos::ChaosError>(())
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
 mod config;
@@ -86,6 +86,7 @@ mod stream;
 
 pub use config::ChaosConfig;
 pub use error::ChaosError;
+pub use ff_grid::{self, GridShape, Problem, Real, StepContext, Vector};
 pub use irwin_hall::{IrwinHall, MAX_ZETA};
-pub use solver::{CHUNK_SIZE, ChaosSparks, ChaoticAdvection, chaos_term};
+pub use solver::{ChaosSparks, ChaoticAdvection, chaos_term};
 pub use stream::spark_rng;

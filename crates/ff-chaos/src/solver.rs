@@ -1,13 +1,8 @@
 //! The chaotic-advection term of eq. 13 (Kim 2023), applied to a batch of sparks.
 
-use ff_grid::{Real, Vector};
-use rayon::prelude::*;
+use ff_grid::{Real, StepContext, Vector};
 
 use crate::{ChaosConfig, ChaosError, IrwinHall};
-
-/// Sparks per parallel work item of [`ChaoticAdvection::apply`]. Results do not depend
-/// on it: every spark's draws come from its own stream.
-pub const CHUNK_SIZE: usize = 4096;
 
 /// The chaotic-advection term of eq. 13 (Kim 2023),
 /// `s = phi (1 - T) v + delta g`, for one spark of normalised temperature `T`, velocity
@@ -42,27 +37,61 @@ pub struct ChaosSparks<'a> {
 /// The stochastic chaotic-advection solver of Kim 2023 (eqs. 13-16): for every spark,
 /// `v_i += phi (1 - T_i) v_i + delta g_i`, with `g_i` two bounded Gaussian draws per
 /// spark per step from the spark's own random stream.
+///
+/// The solver holds only the parameters; each call is told the step by a
+/// [`StepContext`]: its `seed` and `index` key every spark's stream, and the grid width
+/// `shape.nx()` scales the offset of eq. 14.
+///
+/// ```
+/// use ff_chaos::{ChaosConfig, ChaoticAdvection, GridShape, StepContext, Vector};
+///
+/// let chaos = ChaoticAdvection::new(ChaosConfig::default())?;
+/// let ctx = StepContext::new(GridShape::new(128, 128)?, 0.1, 42).at(7);
+/// // A cool, fast spark: it keeps phi = 25 % of its velocity again plus a bounded kick.
+/// let v = Vector::new(0.5, 0.0);
+/// let s = chaos.spark_term(&ctx, 3, 0.0, Vector::ZERO, v);
+/// let bound = chaos.distribution().bound() / 127.0 * 50.0;
+/// assert!((s - 0.25 * v).abs().max_element() <= bound);
+/// // The same spark at the same step always gets the same term.
+/// assert_eq!(s, chaos.spark_term(&ctx, 3, 0.0, Vector::ZERO, v));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChaoticAdvection {
     config: ChaosConfig,
     dist: IrwinHall,
-    seed: u64,
-    /// [`crate::stream::seed_key`] of `seed`, the part of every stream's key that is the
-    /// same for all sparks.
+}
+
+/// What every spark of one step shares: the seed's part of the stream keys, the step,
+/// and the scale of eq. 14. Computed once per batch.
+#[derive(Debug, Clone, Copy)]
+struct StepKey {
     seed_key: u64,
+    step: u64,
+    inv: Real,
+}
+
+impl StepKey {
+    fn of(ctx: &StepContext) -> Self {
+        Self {
+            seed_key: crate::stream::seed_key(ctx.seed),
+            step: ctx.index,
+            inv: inv_spacing(ctx.shape.nx()),
+        }
+    }
 }
 
 impl ChaoticAdvection {
-    /// A solver for `config` whose random streams are keyed by the scene `seed`.
+    /// A solver for `config`.
     ///
     /// # Errors
     ///
     /// [`ChaosError::InvalidConfig`] naming every bad field, if
     /// [`ChaosConfig::validate`] fails.
-    pub fn new(config: ChaosConfig, seed: u64) -> Result<Self, ChaosError> {
+    pub fn new(config: ChaosConfig) -> Result<Self, ChaosError> {
         config.validate().map_err(ChaosError::InvalidConfig)?;
         let dist = IrwinHall::new(config.zeta, config.nu)?;
-        Ok(Self { config, dist, seed, seed_key: crate::stream::seed_key(seed) })
+        Ok(Self { config, dist })
     }
 
     /// The parameters (eq. 13 of Kim 2023).
@@ -77,32 +106,23 @@ impl ChaoticAdvection {
         &self.dist
     }
 
-    /// The scene seed that keys every spark's stream.
-    #[must_use]
-    pub fn seed(&self) -> u64 {
-        self.seed
-    }
-
     /// The offset `g = (g_rand_x, g_rand_y) / (n_grid - 1)` of eq. 14 (Kim 2023) for spark
-    /// `spark_id` at `step`: two independent draws (x first, then y) of eq. 16 from
-    /// [`spark_rng`](crate::spark_rng)`(seed, spark_id, step)`. `n_grid` is the grid width in cells, so `g`
-    /// is in domain units (the domain is one unit wide) and each component is bounded by
+    /// `spark_id` at step `ctx.index`: two independent draws (x first, then y) of eq. 16
+    /// from [`spark_rng`](crate::spark_rng)`(ctx.seed, spark_id, ctx.index)`.
+    /// `n_grid = ctx.shape.nx()` is the grid width in cells, so `g` is in domain units
+    /// (the domain is one unit wide) and each component is bounded by
     /// `g_add / (n_grid - 1)`.
-    ///
-    /// # Panics
-    ///
-    /// If `n_grid < 2`.
     #[must_use]
-    pub fn offset(&self, spark_id: u64, step: u64, n_grid: usize) -> Vector {
-        self.offset_scaled(spark_id, step, inv_spacing(n_grid))
+    pub fn offset(&self, ctx: &StepContext, spark_id: u64) -> Vector {
+        self.offset_keyed(&StepKey::of(ctx), spark_id)
     }
 
     #[inline]
-    fn offset_scaled(&self, spark_id: u64, step: u64, inv: Real) -> Vector {
-        let mut rng = crate::stream::spark_rng_from_key(self.seed_key, spark_id, step);
+    fn offset_keyed(&self, key: &StepKey, spark_id: u64) -> Vector {
+        let mut rng = crate::stream::spark_rng_from_key(key.seed_key, spark_id, key.step);
         let x = self.dist.sample(&mut rng);
         let y = self.dist.sample(&mut rng);
-        Vector::new(x, y) * inv
+        Vector::new(x, y) * key.inv
     }
 
     /// The term `s_i` of eq. 13 (Kim 2023) for one spark, exactly as
@@ -111,51 +131,45 @@ impl ChaoticAdvection {
     /// When `delta` is 0 the draws are skipped (`g` is taken as zero): since `g` is
     /// bounded, `0 * g` is zero anyway, so this changes no value (at most the sign of a
     /// zero component).
-    ///
-    /// # Panics
-    ///
-    /// If `n_grid < 2`.
     #[must_use]
     pub fn spark_term(
         &self,
-        step: u64,
-        n_grid: usize,
+        ctx: &StepContext,
         spark_id: u64,
         temperature: Real,
         accel: Vector,
         velocity: Vector,
     ) -> Vector {
-        self.term_scaled(step, inv_spacing(n_grid), spark_id, temperature, accel, velocity)
+        self.term_keyed(&StepKey::of(ctx), spark_id, temperature, accel, velocity)
     }
 
     #[inline]
-    fn term_scaled(
+    fn term_keyed(
         &self,
-        step: u64,
-        inv: Real,
+        key: &StepKey,
         spark_id: u64,
         temperature: Real,
         accel: Vector,
         velocity: Vector,
     ) -> Vector {
         let delta = self.config.delta(velocity.length(), accel.length());
-        let g = if delta == 0.0 { Vector::ZERO } else { self.offset_scaled(spark_id, step, inv) };
+        let g = if delta == 0.0 { Vector::ZERO } else { self.offset_keyed(key, spark_id) };
         chaos_term(self.config.phi, temperature, velocity, delta, g)
     }
 
-    /// Applies eq. 13 (Kim 2023) to every spark for `step`, on a grid `n_grid` cells wide
-    /// (eq. 14): `dispersed[i] = |s_i| > |v_i|` (the dispersal rule of the paper's Fig. 4,
-    /// against the velocity before the term), then `velocity[i] = v_i + s_i`.
+    /// Applies eq. 13 (Kim 2023) to every spark for the step of `ctx`:
+    /// `dispersed[i] = |s_i| > |v_i|` (the dispersal rule of the paper's Fig. 4, against
+    /// the velocity before the term), then `velocity[i] = v_i + s_i`.
     ///
-    /// Runs in parallel on the current rayon pool over chunks of [`CHUNK_SIZE`] sparks and
-    /// allocates nothing itself. Each spark's result depends only on its own attributes and
-    /// on `(seed, ids[i], step)`, so it is bit-identical at any thread count and in any
+    /// Runs over fixed chunks of sparks ([`ff_grid::par::for_each_chunk`]) and allocates
+    /// nothing itself. Each spark's result depends only on its own attributes and on
+    /// `(seed, ids[i], step)`, so it is bit-identical at any thread count and in any
     /// spark order.
     ///
     /// # Panics
     ///
-    /// If the five slices of `sparks` differ in length, or if `n_grid < 2`.
-    pub fn apply(&self, step: u64, n_grid: usize, sparks: ChaosSparks<'_>) {
+    /// If the five slices of `sparks` differ in length.
+    pub fn apply(&self, ctx: &StepContext, sparks: ChaosSparks<'_>) {
         let ChaosSparks { ids, temperature, accel, velocity, dispersed } = sparks;
         let n = ids.len();
         assert!(
@@ -166,13 +180,13 @@ impl ChaoticAdvection {
             velocity.len(),
             dispersed.len()
         );
-        let inv = inv_spacing(n_grid);
-        velocity.par_chunks_mut(CHUNK_SIZE).zip(dispersed.par_chunks_mut(CHUNK_SIZE)).enumerate().for_each(
-            |(chunk, (vel, disp))| {
-                let range = chunk * CHUNK_SIZE..chunk * CHUNK_SIZE + vel.len();
-                let spark_in = ids[range.clone()].iter().zip(&temperature[range.clone()]).zip(&accel[range]);
-                for (((&id, &t), &a), (v, d)) in spark_in.zip(vel.iter_mut().zip(disp)) {
-                    let s = self.term_scaled(step, inv, id, t, a, *v);
+        let key = StepKey::of(ctx);
+        ff_grid::par::for_each_chunk(
+            (ids, temperature, accel, velocity, dispersed),
+            |_, (ids, temperature, accel, vel, disp)| {
+                let spark_in = ids.iter().zip(temperature).zip(accel);
+                for (((&id, &t), &a), (v, d)) in spark_in.zip(vel.iter_mut().zip(disp.iter_mut())) {
+                    let s = self.term_keyed(&key, id, t, a, *v);
                     *d = s.length() > v.length();
                     *v += s;
                 }
@@ -194,13 +208,18 @@ mod tests {
     use crate::spark_rng;
 
     fn solver() -> ChaoticAdvection {
-        ChaoticAdvection::new(ChaosConfig::default(), 42).unwrap()
+        ChaoticAdvection::new(ChaosConfig::default()).unwrap()
+    }
+
+    /// Step `step` of a scene seeded 42 on an `n x n` grid.
+    fn cx(step: u64, n: usize) -> StepContext {
+        StepContext::new(ff_grid::GridShape::new(n, 2).unwrap(), 0.1, 42).at(step)
     }
 
     #[test]
     fn new_rejects_a_bad_config() {
         let bad = ChaosConfig { phi: -1.0, zeta: 0, ..ChaosConfig::default() };
-        let err = ChaoticAdvection::new(bad, 0).unwrap_err();
+        let err = ChaoticAdvection::new(bad).unwrap_err();
         let ChaosError::InvalidConfig(problems) = &err else {
             panic!("unexpected error {err:?}");
         };
@@ -230,7 +249,7 @@ mod tests {
         let mut rng = spark_rng(42, 11, 5);
         let gx = c.distribution().sample(&mut rng);
         let gy = c.distribution().sample(&mut rng);
-        assert_eq!(c.offset(11, 5, 65), Vector::new(gx, gy) / 64.0);
+        assert_eq!(c.offset(&cx(5, 65), 11), Vector::new(gx, gy) / 64.0);
         assert_ne!(gx, gy);
     }
 
@@ -238,22 +257,22 @@ mod tests {
     fn spark_term_matches_its_parts() {
         let c = solver();
         let (v, a) = (Vector::new(0.3, 0.4), Vector::new(0.0, 1.0));
-        let s = c.spark_term(8, 128, 3, 0.2, a, v);
-        let expect = chaos_term(0.25, 0.2, v, 50.0, c.offset(3, 8, 128));
+        let s = c.spark_term(&cx(8, 128), 3, 0.2, a, v);
+        let expect = chaos_term(0.25, 0.2, v, 50.0, c.offset(&cx(8, 128), 3));
         assert_eq!(s, expect);
         // Slow spark, strong acceleration: delta_slow.
         let v = Vector::new(0.01, 0.0);
-        let s = c.spark_term(8, 128, 3, 0.2, a, v);
-        assert_eq!(s, chaos_term(0.25, 0.2, v, 5.0, c.offset(3, 8, 128)));
+        let s = c.spark_term(&cx(8, 128), 3, 0.2, a, v);
+        assert_eq!(s, chaos_term(0.25, 0.2, v, 5.0, c.offset(&cx(8, 128), 3)));
         // Slow and unaccelerated: no randomness at all.
-        let s = c.spark_term(8, 128, 3, 0.2, Vector::ZERO, v);
+        let s = c.spark_term(&cx(8, 128), 3, 0.2, Vector::ZERO, v);
         assert_eq!(s, 0.25 * 0.8 * v);
     }
 
     #[test]
     fn apply_matches_spark_term_and_sets_dispersed() {
         let c = solver();
-        let n = CHUNK_SIZE + 37; // more than one chunk, a ragged last one
+        let n = ff_grid::par::CHUNK + 37; // more than one chunk, a ragged last one
         let ids: Vec<u64> = (0..n as u64).map(|i| i * 3 + 1).collect();
         let temperature: Vec<Real> = (0..n).map(|i| (i % 11) as Real / 10.0).collect();
         let accel: Vec<Vector> = (0..n).map(|i| Vector::new(0.0, (i % 3) as Real * 0.15)).collect();
@@ -261,8 +280,7 @@ mod tests {
         let mut velocity = v0.clone();
         let mut dispersed = vec![false; n];
         c.apply(
-            9,
-            64,
+            &cx(9, 64),
             ChaosSparks {
                 ids: &ids,
                 temperature: &temperature,
@@ -273,7 +291,7 @@ mod tests {
         );
         let mut n_dispersed = 0;
         for i in 0..n {
-            let s = c.spark_term(9, 64, ids[i], temperature[i], accel[i], v0[i]);
+            let s = c.spark_term(&cx(9, 64), ids[i], temperature[i], accel[i], v0[i]);
             assert_eq!(velocity[i], v0[i] + s, "spark {i}");
             assert_eq!(dispersed[i], s.length() > v0[i].length(), "spark {i}");
             n_dispersed += usize::from(dispersed[i]);
@@ -285,8 +303,7 @@ mod tests {
     #[test]
     fn apply_on_nothing_is_fine() {
         solver().apply(
-            0,
-            2,
+            &cx(0, 2),
             ChaosSparks { ids: &[], temperature: &[], accel: &[], velocity: &mut [], dispersed: &mut [] },
         );
     }
@@ -297,8 +314,7 @@ mod tests {
         let mut v = [Vector::ZERO; 2];
         let mut d = [false; 2];
         solver().apply(
-            0,
-            64,
+            &cx(0, 64),
             ChaosSparks {
                 ids: &[1, 2],
                 temperature: &[0.0],
@@ -307,11 +323,5 @@ mod tests {
                 dispersed: &mut d,
             },
         );
-    }
-
-    #[test]
-    #[should_panic(expected = "at least 2 cells")]
-    fn offset_panics_on_a_one_cell_grid() {
-        let _ = solver().offset(0, 0, 1);
     }
 }

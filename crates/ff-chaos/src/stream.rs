@@ -3,18 +3,7 @@
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro128PlusPlus;
 
-/// The golden-ratio increment of SplitMix64.
-const GAMMA: u64 = 0x9e37_79b9_7f4a_7c15;
-
-/// The SplitMix64 finalizer (Steele, Lea & Flood 2014): a bijection on `u64` in which
-/// every input bit flips each output bit with probability close to 1/2.
-#[inline]
-#[must_use]
-pub(crate) const fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
+use ff_grid::seed::{GAMMA, mix64};
 
 /// The random stream of spark `spark_id` at step `step` of the scene seeded with `seed`:
 /// the source of the two Irwin-Hall draws of eq. 14 (Kim 2023) for that spark and step.
@@ -62,13 +51,6 @@ pub(crate) fn spark_rng_from_key(seed_key: u64, spark_id: u64, step: u64) -> Xos
 mod tests {
     use super::*;
     use rand::Rng;
-
-    /// Reference value of the SplitMix64 generator: its first output from state 0 is
-    /// `mix64(GAMMA)` (published test vector 0xe220a8397b1dcdaf).
-    #[test]
-    fn mix64_is_splitmix64() {
-        assert_eq!(mix64(GAMMA), 0xe220_a839_7b1d_cdaf);
-    }
 
     #[test]
     fn each_coordinate_changes_the_stream() {

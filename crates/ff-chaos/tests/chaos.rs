@@ -4,7 +4,32 @@
 use std::collections::HashSet;
 
 use ff_chaos::{ChaosConfig, ChaosSparks, ChaoticAdvection, IrwinHall, chaos_term, spark_rng};
-use ff_grid::{Real, Vector};
+use ff_grid::{GridShape, Real, StepContext, Vector};
+
+/// A solver and the seed of its scene: the calls below name the step and the grid width
+/// the way the tests read best, and build the [`StepContext`] the solver takes.
+struct Chaos {
+    solver: ChaoticAdvection,
+    seed: u64,
+}
+
+impl Chaos {
+    fn new(config: ChaosConfig, seed: u64) -> Result<Self, ff_chaos::ChaosError> {
+        Ok(Self { solver: ChaoticAdvection::new(config)?, seed })
+    }
+    fn ctx(&self, step: u64, n_grid: usize) -> StepContext {
+        StepContext::new(GridShape::new(n_grid, 2).unwrap(), 0.1, self.seed).at(step)
+    }
+    fn offset(&self, id: u64, step: u64, n_grid: usize) -> Vector {
+        self.solver.offset(&self.ctx(step, n_grid), id)
+    }
+    fn spark_term(&self, step: u64, n_grid: usize, id: u64, t: Real, a: Vector, v: Vector) -> Vector {
+        self.solver.spark_term(&self.ctx(step, n_grid), id, t, a, v)
+    }
+    fn apply(&self, step: u64, n_grid: usize, sparks: ChaosSparks<'_>) {
+        self.solver.apply(&self.ctx(step, n_grid), sparks);
+    }
+}
 use proptest::prelude::*;
 use rand::Rng;
 
@@ -176,7 +201,7 @@ fn distinct_triples_give_distinct_streams() {
 /// coefficient of 200,000 pairs is within 5 standard errors (5 / sqrt(n)) of 0.
 #[test]
 fn neighbouring_streams_are_uncorrelated() {
-    let chaos = ChaoticAdvection::new(ChaosConfig::default(), 99).unwrap();
+    let chaos = Chaos::new(ChaosConfig::default(), 99).unwrap();
     let n = 200_000_u64;
     let tol = 5.0 / (n as f64).sqrt();
     let var = f64::from(1.0 / 100.0_f32.powi(2)); // unit variance scaled by 1 / (n_grid - 1)
@@ -224,7 +249,7 @@ impl Batch {
         b
     }
 
-    fn apply(&mut self, chaos: &ChaoticAdvection, step: u64) {
+    fn apply(&mut self, chaos: &Chaos, step: u64) {
         chaos.apply(
             step,
             256,
@@ -253,7 +278,7 @@ fn bits(v: &[Vector]) -> Vec<[u32; 2]> {
 
 #[test]
 fn apply_is_bit_identical_at_any_thread_count() {
-    let chaos = ChaoticAdvection::new(ChaosConfig::default(), 42).unwrap();
+    let chaos = Chaos::new(ChaosConfig::default(), 42).unwrap();
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         let mut b = Batch::new(10_000);
@@ -277,7 +302,7 @@ fn apply_is_bit_identical_at_any_thread_count() {
 
 #[test]
 fn apply_is_independent_of_spark_order() {
-    let chaos = ChaoticAdvection::new(ChaosConfig::default(), 7).unwrap();
+    let chaos = Chaos::new(ChaosConfig::default(), 7).unwrap();
     let n = 10_000;
     let mut reference = Batch::new(n);
     reference.apply(&chaos, 11);
@@ -316,8 +341,8 @@ fn apply_is_independent_of_spark_order() {
 
 #[test]
 fn different_seeds_and_steps_give_different_results() {
-    let a = ChaoticAdvection::new(ChaosConfig::default(), 1).unwrap();
-    let b = ChaoticAdvection::new(ChaosConfig::default(), 2).unwrap();
+    let a = Chaos::new(ChaosConfig::default(), 1).unwrap();
+    let b = Chaos::new(ChaosConfig::default(), 2).unwrap();
     let mut x = Batch::new(1000);
     let mut y = Batch::new(1000);
     let mut z = Batch::new(1000);
@@ -344,12 +369,12 @@ proptest! {
         ax in -1.0_f32..1.0, ay in -1.0_f32..1.0,
     ) {
         let cfg = ChaosConfig::default();
-        let chaos = ChaoticAdvection::new(cfg, seed).unwrap();
+        let chaos = Chaos::new(cfg, seed).unwrap();
         let (v, a) = (Vector::new(vx, vy), Vector::new(ax, ay));
         let s = chaos.spark_term(step, n_grid, id, t, a, v);
         let delta = cfg.delta(v.length(), a.length());
         let random = s - cfg.phi * (1.0 - t) * v;
-        let bound = delta * chaos.distribution().bound() / (n_grid - 1) as Real
+        let bound = delta * chaos.solver.distribution().bound() / (n_grid - 1) as Real
             * std::f32::consts::SQRT_2;
         // Slack for the rounding of the deterministic part (|v| <= 15).
         prop_assert!(random.length() <= bound * (1.0 + 1e-5) + 1e-5,
@@ -383,7 +408,7 @@ proptest! {
         angle in 0.0_f32..std::f32::consts::TAU, speed in 0.0_f32..=0.1,
         accel in 0.0_f32..=0.2, t in 0.0_f32..=1.0,
     ) {
-        let chaos = ChaoticAdvection::new(ChaosConfig::default(), seed).unwrap();
+        let chaos = Chaos::new(ChaosConfig::default(), seed).unwrap();
         let v = Vector::from_angle(angle) * speed * 0.999;
         let a = Vector::from_angle(angle + 1.0) * accel * 0.999;
         prop_assert_eq!(chaos.spark_term(step, n_grid, id, 1.0, a, v), Vector::ZERO);
@@ -394,10 +419,10 @@ proptest! {
     /// Finite inputs of any magnitude (and temperatures outside [0, 1]) give a finite term.
     #[test]
     fn finite_in_finite_out(
-        seed: u64, id: u64, step: u64, n_grid in 2_usize..100_000,
+        seed: u64, id: u64, step: u64, n_grid in 2_usize..=ff_grid::MAX_CELLS_PER_AXIS,
         t in finite(), vx in finite(), vy in finite(), ax in finite(), ay in finite(),
     ) {
-        let chaos = ChaoticAdvection::new(ChaosConfig::default(), seed).unwrap();
+        let chaos = Chaos::new(ChaosConfig::default(), seed).unwrap();
         let s = chaos.spark_term(step, n_grid, id, t, Vector::new(ax, ay), Vector::new(vx, vy));
         prop_assert!(s.is_finite(), "{s:?}");
     }
@@ -411,7 +436,7 @@ proptest! {
             0..64,
         ),
     ) {
-        let chaos = ChaoticAdvection::new(ChaosConfig::default(), seed).unwrap();
+        let chaos = Chaos::new(ChaosConfig::default(), seed).unwrap();
         let ids: Vec<u64> = sparks.iter().map(|s| s.0).collect();
         let temperature: Vec<Real> = sparks.iter().map(|s| s.1).collect();
         let accel: Vec<Vector> = sparks.iter().map(|s| Vector::new(s.2, s.3)).collect();

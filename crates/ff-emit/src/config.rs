@@ -1,8 +1,6 @@
 //! Emitter parameters and their validation.
 
-use std::fmt;
-
-use ff_grid::Real;
+use ff_grid::{MAX_COEFFICIENT, Problem, Real};
 
 /// Parameters of spark emission: the energy criterion of eqs. 8-9 of Kim 2023, and the
 /// bounds this crate adds where the paper defers to Kim et al. 2017's generation
@@ -39,6 +37,7 @@ pub struct EmitterConfig {
     pub budget_per_step: usize,
     /// Hard cap on live sparks: a step spawns at most `max_live - n_live`. Not in the
     /// paper. Default 20 000, which bounds the spark store's memory whatever the scene.
+    /// At most [`MAX_LIVE`].
     pub max_live: usize,
     /// Spread of spawn positions about the cell centre, as a fraction of the cell side:
     /// `0` spawns at the centre, `1` anywhere in the cell. Default 1.0. In `[0, 1]`.
@@ -78,35 +77,27 @@ impl Default for EmitterConfig {
     }
 }
 
-/// One thing wrong with an [`EmitterConfig`]: the field and what is wrong with it.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ConfigProblem {
-    /// The name of the offending field, as spelled in [`EmitterConfig`].
-    pub field: &'static str,
-    /// What is wrong with its value.
-    pub problem: String,
-}
-
-impl fmt::Display for ConfigProblem {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.field, self.problem)
-    }
-}
+/// The largest accepted [`EmitterConfig::max_live`]: five million sparks, about 0.5 GB
+/// of spark columns and per-step scratch. A larger cap is refused before anything is
+/// allocated (spark indices are `u32` throughout the step, far above this).
+pub const MAX_LIVE: usize = 5_000_000;
 
 /// Pushes a problem unless `value` is finite and at least `min`.
-fn check_min(problems: &mut Vec<ConfigProblem>, field: &'static str, value: Real, min: Real) {
+fn check_min(problems: &mut Vec<Problem>, field: &'static str, value: Real, min: Real) {
     if !value.is_finite() {
-        problems.push(ConfigProblem { field, problem: format!("must be finite, got {value}") });
+        problems.push(Problem::new(field, format!("must be finite, got {value}")));
     } else if value < min {
         let bound = if min == 0.0 { "non-negative".to_owned() } else { format!(">= {min}") };
-        problems.push(ConfigProblem { field, problem: format!("must be {bound}, got {value}") });
+        problems.push(Problem::new(field, format!("must be {bound}, got {value}")));
+    } else if value > MAX_COEFFICIENT {
+        problems.push(Problem::new(field, format!("must be at most {MAX_COEFFICIENT:e}, got {value}")));
     }
 }
 
 /// Pushes a problem unless `value` lies in `[0, 1]`.
-fn check_unit(problems: &mut Vec<ConfigProblem>, field: &'static str, value: Real) {
+fn check_unit(problems: &mut Vec<Problem>, field: &'static str, value: Real) {
     if !(0.0..=1.0).contains(&value) {
-        problems.push(ConfigProblem { field, problem: format!("must be in [0, 1], got {value}") });
+        problems.push(Problem::new(field, format!("must be in [0, 1], got {value}")));
     }
 }
 
@@ -115,9 +106,10 @@ impl EmitterConfig {
     ///
     /// Rules: `c_t`, `rho`, `k_t`, `k_e`, `velocity_jitter`, `eta_init` finite and
     /// non-negative; `probability` and `position_jitter` in `[0, 1]`; `radius_min` finite
-    /// and positive; `radius_max` finite and `>= radius_min`. The integer fields accept
-    /// any value (`0` disables emission).
-    pub fn validate(&self) -> Result<(), Vec<ConfigProblem>> {
+    /// and positive; `radius_max` finite and `>= radius_min`; every real at most
+    /// [`MAX_COEFFICIENT`]; `max_live` at most [`MAX_LIVE`] (`0` disables emission, as
+    /// does a zero budget).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut p = Vec::new();
         check_min(&mut p, "c_t", self.c_t, 0.0);
         check_min(&mut p, "rho", self.rho, 0.0);
@@ -127,29 +119,23 @@ impl EmitterConfig {
         check_unit(&mut p, "position_jitter", self.position_jitter);
         check_min(&mut p, "velocity_jitter", self.velocity_jitter, 0.0);
         if !self.radius_min.is_finite() {
-            p.push(ConfigProblem {
-                field: "radius_min",
-                problem: format!("must be finite, got {}", self.radius_min),
-            });
+            p.push(Problem::new("radius_min", format!("must be finite, got {}", self.radius_min)));
         } else if self.radius_min <= 0.0 {
-            p.push(ConfigProblem {
-                field: "radius_min",
-                problem: format!("must be positive, got {}", self.radius_min),
-            });
+            p.push(Problem::new("radius_min", format!("must be positive, got {}", self.radius_min)));
         }
         if !self.radius_max.is_finite() {
-            p.push(ConfigProblem {
-                field: "radius_max",
-                problem: format!("must be finite, got {}", self.radius_max),
-            });
+            p.push(Problem::new("radius_max", format!("must be finite, got {}", self.radius_max)));
         } else if self.radius_min.is_finite() && self.radius_max < self.radius_min {
-            p.push(ConfigProblem {
-                field: "radius_max",
-                problem: format!("must be >= radius_min ({}), got {}", self.radius_min, self.radius_max),
-            });
+            p.push(Problem::new(
+                "radius_max",
+                format!("must be >= radius_min ({}), got {}", self.radius_min, self.radius_max),
+            ));
         }
         check_min(&mut p, "eta_init", self.eta_init, 0.0);
-        if p.is_empty() { Ok(()) } else { Err(p) }
+        if self.max_live > MAX_LIVE {
+            p.push(Problem::new("max_live", format!("must be at most {MAX_LIVE}, got {}", self.max_live)));
+        }
+        ff_grid::problem::into_result(p)
     }
 }
 
@@ -157,8 +143,8 @@ impl EmitterConfig {
 mod tests {
     use super::*;
 
-    fn fields(r: Result<(), Vec<ConfigProblem>>) -> Vec<&'static str> {
-        r.err().unwrap_or_default().into_iter().map(|p| p.field).collect()
+    fn fields(r: Result<(), Vec<Problem>>) -> Vec<String> {
+        r.err().unwrap_or_default().into_iter().map(|p| p.path).collect()
     }
 
     #[test]
@@ -170,10 +156,10 @@ mod tests {
     fn reports_every_problem_with_its_field() {
         let c = EmitterConfig { k_e: Real::NAN, probability: -0.1, ..EmitterConfig::default() };
         let problems = c.validate().unwrap_err();
-        let names: Vec<_> = problems.iter().map(|p| p.field).collect();
+        let names: Vec<_> = problems.iter().map(|p| p.path.as_str()).collect();
         assert_eq!(names, ["k_e", "probability"]);
-        assert!(problems[0].problem.contains("finite"), "{}", problems[0]);
-        assert!(problems[1].problem.contains("[0, 1]"), "{}", problems[1]);
+        assert!(problems[0].message.contains("finite"), "{}", problems[0]);
+        assert!(problems[1].message.contains("[0, 1]"), "{}", problems[1]);
     }
 
     #[test]

@@ -1,16 +1,16 @@
 //! The emitter: energy per cell, the candidate test of eq. 9, and the bounded spawn.
 
-use ff_grid::{Field, GridShape, Lattice, MacGrid, Real, Vector};
+use ff_grid::{Field, GridShape, Lattice, MacGrid, Problem, Real, StepContext, Vector};
 
-use crate::config::{ConfigProblem, EmitterConfig};
+use crate::config::EmitterConfig;
 use crate::rng;
 
 /// Errors raised when building or restoring an [`Emitter`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EmitError {
     /// The configuration failed [`EmitterConfig::validate`]; every problem is listed.
-    #[error("invalid emitter configuration: {}", join(.0))]
-    InvalidConfig(Vec<ConfigProblem>),
+    #[error("invalid emitter configuration: {}", ff_grid::problem::join(.0))]
+    InvalidConfig(Vec<Problem>),
     /// A restored energy field does not belong to the emitter's grid, or is not on the
     /// cell centres.
     #[error(
@@ -29,10 +29,6 @@ pub enum EmitError {
         /// The given field's lattice.
         got_lattice: Lattice,
     },
-}
-
-fn join(problems: &[ConfigProblem]) -> String {
-    problems.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
 }
 
 /// A spark to be born: what the emitter decides, for the spark store to take over.
@@ -211,6 +207,9 @@ impl Emitter {
     /// uniform on the disc of radius [`EmitterConfig::velocity_jitter`]; radius uniform
     /// on `[radius_min, radius_max]`; `eta = eta_init`; the next id.
     ///
+    /// `ctx` gives the time step `dt` of the difference, and the seed and step index
+    /// that key the step's random stream.
+    ///
     /// The first call (and the first after [`Emitter::reset_memory`]) has no previous
     /// field: it records `E` and emits nothing. So does a call with `dt <= 0` or a
     /// non-finite `dt`: it emits nothing and reports no candidates, but still records
@@ -225,20 +224,15 @@ impl Emitter {
     ///
     /// When `velocity` is not on this emitter's grid, or `temperature` is not a
     /// cell-centre field of it (a wiring error, not a run-time condition).
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "the step's inputs are independent; a bundle struct would only rename them"
-    )]
     pub fn emit(
         &mut self,
+        ctx: &StepContext,
         velocity: &MacGrid,
         temperature: &Field,
-        dt: Real,
-        step: u64,
-        seed: u64,
         n_live: usize,
         out: &mut Vec<Spawn>,
     ) -> EmitStats {
+        let (dt, step, seed) = (ctx.dt, ctx.index, ctx.seed);
         assert!(
             *velocity.shape() == self.shape,
             "emit: velocity grid {}x{} differs from the emitter's {}x{}",
@@ -383,6 +377,7 @@ fn centre_velocity(velocity: &MacGrid, i: usize, j: usize) -> Vector {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::MAX_LIVE;
 
     fn shape() -> GridShape {
         GridShape::new(8, 6).unwrap()
@@ -392,7 +387,7 @@ mod tests {
         EmitterConfig {
             probability: 1.0,
             budget_per_step: usize::MAX,
-            max_live: usize::MAX,
+            max_live: MAX_LIVE,
             ..EmitterConfig::default()
         }
     }
@@ -406,7 +401,7 @@ mod tests {
         let temp = Field::from_fn(s, Lattice::Centre, |p| 4.0 * p.x + p.y);
         let mut out = Vec::new();
         assert!(em.previous_energy().is_none());
-        em.emit(&vel, &temp, 0.1, 0, 0, 0, &mut out);
+        em.emit(&StepContext::new(*em.shape(), 0.1, 0).at(0), &vel, &temp, 0, &mut out);
         let e = em.previous_energy().expect("recorded after the first call");
         for j in 0..s.ny() {
             for i in 0..s.nx() {
@@ -433,10 +428,10 @@ mod tests {
         let mut em = Emitter::new(s, all_in()).unwrap();
         let vel = MacGrid::zeros(s);
         let mut out = Vec::new();
-        let st = em.emit(&vel, &heating(s, 5.0), 0.1, 0, 1, 0, &mut out);
+        let st = em.emit(&StepContext::new(*em.shape(), 0.1, 1).at(0), &vel, &heating(s, 5.0), 0, &mut out);
         assert_eq!(st, EmitStats::default());
         assert!(out.is_empty());
-        let st = em.emit(&vel, &heating(s, 6.0), 0.1, 1, 1, 0, &mut out);
+        let st = em.emit(&StepContext::new(*em.shape(), 0.1, 1).at(1), &vel, &heating(s, 6.0), 0, &mut out);
         assert_eq!(st.candidates, s.n_cells());
         assert_eq!(out.len(), s.n_cells());
     }
@@ -448,13 +443,15 @@ mod tests {
         for dt in [0.0, -0.1, Real::NAN, Real::INFINITY, Real::NEG_INFINITY] {
             let mut em = Emitter::new(s, all_in()).unwrap();
             let mut out = Vec::new();
-            em.emit(&vel, &heating(s, 5.0), 0.1, 0, 1, 0, &mut out);
-            let st = em.emit(&vel, &heating(s, 9.0), dt, 1, 1, 0, &mut out);
+            em.emit(&StepContext::new(*em.shape(), 0.1, 1).at(0), &vel, &heating(s, 5.0), 0, &mut out);
+            let st =
+                em.emit(&StepContext::new(*em.shape(), dt, 1).at(1), &vel, &heating(s, 9.0), 0, &mut out);
             assert_eq!(st, EmitStats::default(), "dt = {dt}");
             assert!(out.is_empty());
             // The memory moved on to T = 9: the same field again has dE/dt = 0.
             assert_eq!(em.previous_energy().unwrap().get(0, 0), 9.0);
-            let st = em.emit(&vel, &heating(s, 9.0), 0.1, 2, 1, 0, &mut out);
+            let st =
+                em.emit(&StepContext::new(*em.shape(), 0.1, 1).at(2), &vel, &heating(s, 9.0), 0, &mut out);
             assert_eq!(st.candidates, 0, "dt = {dt}");
         }
     }
@@ -470,11 +467,11 @@ mod tests {
         let mut t1 = heating(s, 8.0);
         t1.set(5, 3, Real::NAN);
         let t2 = heating(s, 20.0);
-        em.emit(&vel, &t0, 0.1, 0, 4, 0, &mut out);
-        let st = em.emit(&vel, &t1, 0.1, 1, 4, 0, &mut out);
+        em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &t0, 0, &mut out);
+        let st = em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(1), &vel, &t1, 0, &mut out);
         // (2, 2) was NaN before, (5, 3) is NaN now: neither is a candidate.
         assert_eq!(st.candidates, s.n_cells() - 2);
-        let st = em.emit(&vel, &t2, 0.1, 2, 4, 0, &mut out);
+        let st = em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(2), &vel, &t2, 0, &mut out);
         // (5, 3) was NaN at the previous call.
         assert_eq!(st.candidates, s.n_cells() - 1);
         for sp in &out {
@@ -488,11 +485,11 @@ mod tests {
         let mut vel = MacGrid::zeros(s);
         let mut em = Emitter::new(s, EmitterConfig { velocity_jitter: 0.0, ..all_in() }).unwrap();
         let mut out = Vec::new();
-        em.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut out);
+        em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
         // NaN on the top face of cell (3, 2) poisons cells (3, 2) and (3, 3), and the
         // bilinear samples of their neighbours.
         vel.v.set(3, 3, Real::NAN);
-        em.emit(&vel, &heating(s, 8.0), 0.1, 1, 4, 0, &mut out);
+        em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(1), &vel, &heating(s, 8.0), 0, &mut out);
         assert_eq!(out.len(), s.n_cells() - 2);
         assert!(out.iter().all(|sp| sp.velocity.is_finite()));
     }
@@ -503,12 +500,12 @@ mod tests {
         let vel = MacGrid::zeros(s);
         let mut em = Emitter::new(s, all_in()).unwrap();
         let mut out = Vec::new();
-        em.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut out);
+        em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
         let saved = em.previous_energy().cloned();
         let saved_id = em.next_id();
         em.reset_memory();
         assert!(em.previous_energy().is_none());
-        let st = em.emit(&vel, &heating(s, 8.0), 0.1, 1, 4, 0, &mut out);
+        let st = em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(1), &vel, &heating(s, 8.0), 0, &mut out);
         assert_eq!(st.emitted, 0);
 
         // Restoring the checkpoint replays step 1 exactly like an uninterrupted run.
@@ -516,10 +513,10 @@ mod tests {
         a.restore_state(saved, saved_id).unwrap();
         let mut b = Emitter::new(s, all_in()).unwrap();
         let mut ob = Vec::new();
-        b.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut ob);
+        b.emit(&StepContext::new(*b.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut ob);
         let mut oa = Vec::new();
-        a.emit(&vel, &heating(s, 8.0), 0.1, 1, 4, 0, &mut oa);
-        b.emit(&vel, &heating(s, 8.0), 0.1, 1, 4, 0, &mut ob);
+        a.emit(&StepContext::new(*a.shape(), 0.1, 4).at(1), &vel, &heating(s, 8.0), 0, &mut oa);
+        b.emit(&StepContext::new(*b.shape(), 0.1, 4).at(1), &vel, &heating(s, 8.0), 0, &mut ob);
         assert!(!oa.is_empty());
         assert_eq!(oa, ob);
 
@@ -562,13 +559,19 @@ mod tests {
         let vel = MacGrid::zeros(s);
         let mut em = Emitter::new(s, EmitterConfig { budget_per_step: 5, ..all_in() }).unwrap();
         let mut out = Vec::with_capacity(64);
-        em.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut out);
-        em.emit(&vel, &heating(s, 4.0), 0.1, 1, 4, 0, &mut out);
+        em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
+        em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(1), &vel, &heating(s, 4.0), 0, &mut out);
         let cap = em.accepted.capacity();
         let ptrs = (em.energy.as_slice().as_ptr(), em.prev.as_slice().as_ptr());
         for k in 2..20 {
             out.clear();
-            let st = em.emit(&vel, &heating(s, 3.0 + k as Real), 0.1, k, 4, 0, &mut out);
+            let st = em.emit(
+                &StepContext::new(*em.shape(), 0.1, 4).at(k),
+                &vel,
+                &heating(s, 3.0 + k as Real),
+                0,
+                &mut out,
+            );
             assert_eq!(st.emitted, 5);
             assert_eq!(em.accepted.capacity(), cap);
             let now = (em.energy.as_slice().as_ptr(), em.prev.as_slice().as_ptr());
@@ -583,10 +586,16 @@ mod tests {
         let cfg = EmitterConfig { probability: 0.5, budget_per_step: 10, max_live: 100, ..all_in() };
         let mut em = Emitter::new(s, cfg).unwrap();
         let mut out = Vec::new();
-        em.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut out);
+        em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
         for (k, n_live) in [(1, 0), (2, 95), (3, 100), (4, 1000)] {
             out.clear();
-            let st = em.emit(&vel, &heating(s, 3.0 + k as Real), 0.1, k, 4, n_live, &mut out);
+            let st = em.emit(
+                &StepContext::new(*em.shape(), 0.1, 4).at(k),
+                &vel,
+                &heating(s, 3.0 + k as Real),
+                n_live,
+                &mut out,
+            );
             assert_eq!(st.candidates, s.n_cells());
             assert!(st.accepted > 10 && st.accepted < s.n_cells(), "{st:?}");
             assert_eq!(st.accepted, st.emitted + st.dropped_budget + st.dropped_cap);
@@ -602,9 +611,9 @@ mod tests {
         let vel = MacGrid::zeros(s);
         let mut em = Emitter::new(s, all_in()).unwrap();
         let mut out = Vec::new();
-        em.emit(&vel, &heating(s, 3.0), 0.1, 0, 4, 0, &mut out);
+        em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
         em.restore_state(em.previous_energy().cloned(), u64::MAX - 3).unwrap();
-        let st = em.emit(&vel, &heating(s, 8.0), 0.1, 1, 4, 0, &mut out);
+        let st = em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(1), &vel, &heating(s, 8.0), 0, &mut out);
         assert_eq!(st.emitted, 3);
         assert_eq!(st.dropped_cap, s.n_cells() - 3);
         assert_eq!(em.next_id(), u64::MAX);

@@ -62,8 +62,7 @@
 //! # Example
 //!
 //! ```
-//! use ff_emit::{Emitter, EmitterConfig};
-//! use ff_grid::{Field, GridShape, Lattice, MacGrid, Vector};
+//! use ff_emit::{Emitter, EmitterConfig, Field, GridShape, Lattice, MacGrid, StepContext, Vector};
 //!
 //! let shape = GridShape::new(32, 32)?;
 //! let config = EmitterConfig { probability: 0.5, ..EmitterConfig::default() };
@@ -77,15 +76,15 @@
 //!     })
 //! };
 //! let velocity = MacGrid::from_fn(shape, |_| Vector::new(0.0, 0.5));
-//! let (dt, seed) = (0.1, 42);
+//! let ctx = StepContext::new(shape, 0.1, 42); // grid, dt, seed
 //! let mut spawns = Vec::new();
 //!
 //! // The first step only records the energy field.
-//! let first = emitter.emit(&velocity, &disc(0.15), dt, 0, seed, 0, &mut spawns);
+//! let first = emitter.emit(&ctx.at(0), &velocity, &disc(0.15), 0, &mut spawns);
 //! assert_eq!(first.emitted, 0);
 //!
 //! // The second emits from the ring the flame has just reached.
-//! let stats = emitter.emit(&velocity, &disc(0.2), dt, 1, seed, 0, &mut spawns);
+//! let stats = emitter.emit(&ctx.at(1), &velocity, &disc(0.2), 0, &mut spawns);
 //! assert!(stats.candidates > 0 && stats.emitted > 0);
 //! assert_eq!(stats.emitted, spawns.len());
 //! for s in &spawns {
@@ -96,7 +95,7 @@
 //!
 //! // The same step again finds a steady flame (dE/dt = 0): nothing new.
 //! spawns.clear();
-//! let steady = emitter.emit(&velocity, &disc(0.2), dt, 2, seed, spawns.len(), &mut spawns);
+//! let steady = emitter.emit(&ctx.at(2), &velocity, &disc(0.2), spawns.len(), &mut spawns);
 //! assert_eq!(steady.candidates, 0);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
@@ -105,5 +104,6 @@ mod config;
 mod emitter;
 mod rng;
 
-pub use config::{ConfigProblem, EmitterConfig};
+pub use config::{EmitterConfig, MAX_LIVE};
 pub use emitter::{EmitError, EmitStats, Emitter, Spawn};
+pub use ff_grid::{self, Field, GridShape, Lattice, MacGrid, Problem, Real, StepContext, Vector};

@@ -1,22 +1,12 @@
 //! The per-step random stream and the few draws emission needs.
 
+use ff_grid::seed::splitmix64;
 use ff_grid::{Real, Vector};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// The generator of one emission step.
 pub(crate) type StepRng = Xoshiro256PlusPlus;
-
-/// The SplitMix64 finaliser (Steele, Lea and Flood 2014): a bijection on `u64` whose
-/// every output bit depends on every input bit.
-#[inline]
-#[must_use]
-pub(crate) const fn splitmix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
 
 /// Domain separation, so that the emission stream of `(seed, step)` differs from any
 /// other crate's stream built by mixing the same two numbers.

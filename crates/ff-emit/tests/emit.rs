@@ -4,7 +4,7 @@
 use std::collections::{HashSet, VecDeque};
 
 use ff_emit::{EmitError, EmitStats, Emitter, EmitterConfig, Spawn};
-use ff_grid::{Field, GridShape, Lattice, MacGrid, Real, Vector};
+use ff_grid::{Field, GridShape, Lattice, MacGrid, Real, StepContext, Vector};
 use proptest::prelude::*;
 
 const DT: Real = 0.1;
@@ -14,7 +14,7 @@ fn open_config() -> EmitterConfig {
     EmitterConfig {
         probability: 1.0,
         budget_per_step: usize::MAX,
-        max_live: usize::MAX,
+        max_live: ff_emit::MAX_LIVE,
         velocity_jitter: 0.0,
         ..EmitterConfig::default()
     }
@@ -34,7 +34,7 @@ fn step(
     n_live: usize,
 ) -> (EmitStats, Vec<Spawn>) {
     let mut out = Vec::new();
-    let st = em.emit(vel, temp, DT, k, seed, n_live, &mut out);
+    let st = em.emit(&StepContext::new(*em.shape(), DT, seed).at(k), vel, temp, n_live, &mut out);
     assert_eq!(st.emitted, out.len());
     assert_eq!(st.accepted, st.emitted + st.dropped_budget + st.dropped_cap, "{st:?}");
     (st, out)
@@ -225,7 +225,7 @@ fn budget_and_cap_hold_over_a_long_run() {
         live.retain(|&(_, death)| death > k);
         let n_live = live.len();
         out.clear();
-        let st = em.emit(&vel, &flicker(k), DT, k, 77, n_live, &mut out);
+        let st = em.emit(&StepContext::new(*em.shape(), DT, 77).at(k), &vel, &flicker(k), n_live, &mut out);
         assert!(st.emitted <= cfg.budget_per_step, "step {k}: {st:?}");
         assert!(n_live + st.emitted <= cfg.max_live, "step {k}: {n_live} + {st:?}");
         hit_cap |= st.dropped_cap > 0;
@@ -277,8 +277,8 @@ fn run_front(seed: u64, k0: u64) -> Vec<Spawn> {
     let mut em = Emitter::new(s, cfg).unwrap();
     let c = Vector::new(0.5, 0.3);
     let mut out = Vec::new();
-    em.emit(&vel, &disc(s, c, 0.1), DT, k0, seed, 0, &mut out);
-    em.emit(&vel, &disc(s, c, 0.25), DT, k0 + 1, seed, 0, &mut out);
+    em.emit(&StepContext::new(*em.shape(), DT, seed).at(k0), &vel, &disc(s, c, 0.1), 0, &mut out);
+    em.emit(&StepContext::new(*em.shape(), DT, seed).at(k0 + 1), &vel, &disc(s, c, 0.25), 0, &mut out);
     out
 }
 
@@ -341,7 +341,7 @@ fn validation_reports_every_problem_by_field() {
         ..EmitterConfig::default()
     };
     let problems = cfg.validate().unwrap_err();
-    let names: Vec<_> = problems.iter().map(|p| p.field).collect();
+    let names: Vec<_> = problems.iter().map(|p| p.path.as_str()).collect();
     assert_eq!(names, ["k_e", "probability", "radius_max"]);
     match Emitter::new(s, cfg) {
         Err(EmitError::InvalidConfig(p)) => assert_eq!(p, problems),
@@ -429,10 +429,10 @@ proptest! {
         let cfg = sc.cfg;
         let mut em = Emitter::new(s, cfg).unwrap();
         let mut out = Vec::new();
-        em.emit(&m0, &t0, sc.dt, 0, sc.seed, sc.n_live, &mut out);
+        em.emit(&StepContext::new(*em.shape(), sc.dt, sc.seed).at(0), &m0, &t0, sc.n_live, &mut out);
         prop_assert!(out.is_empty());
         let first_id = em.next_id();
-        let st = em.emit(&m1, &t1, sc.dt, 1, sc.seed, sc.n_live, &mut out);
+        let st = em.emit(&StepContext::new(*em.shape(), sc.dt, sc.seed).at(1), &m1, &t1, sc.n_live, &mut out);
 
         let expected = expected_candidates(&cfg, &m0, &t0, &m1, &t1, sc.dt);
         prop_assert_eq!(st.candidates, expected.len());

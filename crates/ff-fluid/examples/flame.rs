@@ -59,7 +59,7 @@ fn write_field(dir: &Path, name: &str, field: &Field) -> Result<(), String> {
 fn run() -> Result<(), String> {
     let args = parse()?;
     let config = FluidConfig { nx: args.size, ny: args.size, ..FluidConfig::default() };
-    let mut sim = FluidSim::new(config).map_err(|e| e.to_string())?;
+    let mut sim = FluidSim::new(config, 1).map_err(|e| e.to_string())?;
     fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
     let mut stats = None;
     for _ in 0..args.steps {

@@ -9,10 +9,12 @@
 //! [`ff_grid::Field::sample`] does (NaN reads as the left or bottom edge), so no index is
 //! ever out of range.
 
+use ff_grid::sample::{LANES, Lanes, Sampler};
 use ff_grid::{Field, Lattice, MacGrid, Real};
+#[cfg(feature = "parallel")]
 use rayon::prelude::*;
 
-use crate::par::parallel;
+use crate::par::{par_branch, parallel};
 
 /// Calls `f(j, row)` for every row of a field, in parallel for large fields.
 pub(crate) fn field_rows(field: &mut Field, f: impl Fn(usize, &mut [Real]) + Sync + Send) {
@@ -21,7 +23,7 @@ pub(crate) fn field_rows(field: &mut Field, f: impl Fn(usize, &mut [Real]) + Syn
     if !parallel(data.len()) {
         data.chunks_mut(w).enumerate().for_each(|(j, row)| f(j, row));
     } else {
-        data.par_chunks_mut(w).enumerate().with_min_len(4).for_each(|(j, row)| f(j, row));
+        par_branch!(data.par_chunks_mut(w).enumerate().with_min_len(4).for_each(|(j, row)| f(j, row)));
     }
 }
 
@@ -38,132 +40,28 @@ pub(crate) fn field_rows2(
     if !parallel(da.len()) {
         da.chunks_mut(w).zip(db.chunks_mut(w)).enumerate().for_each(|(j, (ra, rb))| f(j, ra, rb));
     } else {
-        da.par_chunks_mut(w)
-            .zip(db.par_chunks_mut(w))
-            .enumerate()
-            .with_min_len(4)
-            .for_each(|(j, (ra, rb))| f(j, ra, rb));
+        par_branch!(
+            da.par_chunks_mut(w)
+                .zip(db.par_chunks_mut(w))
+                .enumerate()
+                .with_min_len(4)
+                .for_each(|(j, (ra, rb))| f(j, ra, rb))
+        );
     }
-}
-
-/// One lattice of stored values, for bilinear sampling in cell units.
-#[derive(Clone, Copy)]
-struct Grid<'a> {
-    data: &'a [Real],
-    width: usize,
-    /// Offset of value `(0, 0)` in cell units.
-    ox: Real,
-    oy: Real,
-    /// Largest coordinate along each axis in lattice units (`width - 1`, `height - 1`).
-    max_x: Real,
-    max_y: Real,
-    /// Largest lower-left index along each axis (`width - 2`, `height - 2`).
-    last_i: i32,
-    last_j: i32,
-}
-
-impl<'a> Grid<'a> {
-    fn new(field: &'a Field) -> Self {
-        let (ox, oy) = field.lattice().offset();
-        let (w, h) = (field.width(), field.height());
-        Self {
-            data: field.as_slice(),
-            width: w,
-            ox,
-            oy,
-            max_x: (w - 1) as Real,
-            max_y: (h - 1) as Real,
-            last_i: i32::try_from(w - 2).expect("lattice narrower than 2^31"),
-            last_j: i32::try_from(h - 2).expect("lattice lower than 2^31"),
-        }
-    }
-
-    /// Bilinear sample at cell-unit position `(x, y)`, clamped to the lattice.
-    #[inline(always)]
-    fn sample(&self, x: Real, y: Real) -> Real {
-        // `max` returns the other operand for NaN: a NaN coordinate becomes 0.
-        let gx = (x - self.ox).max(0.0).min(self.max_x);
-        let gy = (y - self.oy).max(0.0).min(self.max_y);
-        // In range for `i32` (a lattice is far narrower than 2^31 values): 32-bit
-        // conversions are the cheap ones.
-        let i = (gx as i32).min(self.last_i);
-        let j = (gy as i32).min(self.last_j);
-        let (fx, fy) = (gx - i as Real, gy - j as Real);
-        let w = self.width;
-        let k = j as usize * w + i as usize;
-        let d = &self.data[k..k + w + 2];
-        let a = d[0] + (d[1] - d[0]) * fx;
-        let b = d[w] + (d[w + 1] - d[w]) * fx;
-        a + (b - a) * fy
-    }
-}
-
-/// Points handled together by the blocked kernels: the index and weight arithmetic of a
-/// block runs in SIMD registers; only the reads of the stencils are scalar.
-const LANES: usize = 16;
-
-/// A block of [`LANES`] values.
-type Lanes = [Real; LANES];
-
-impl Grid<'_> {
-    /// Whether [`Grid::sample_lanes`] applies: every clamped coordinate is below `2^22`.
-    fn lanes_apply(&self) -> bool {
-        self.max_x < FLOOR_SMALL_LIMIT && self.max_y < FLOOR_SMALL_LIMIT
-    }
-
-    /// [`Grid::sample`] at [`LANES`] points: the same arithmetic, so the same bits.
-    /// Only for grids where [`Grid::lanes_apply`].
-    #[inline(always)]
-    fn sample_lanes(&self, x: &Lanes, y: &Lanes) -> Lanes {
-        let w = self.width;
-        let mut idx = [0usize; LANES];
-        let (mut fx, mut fy) = ([0.0; LANES], [0.0; LANES]);
-        for k in 0..LANES {
-            let gx = (x[k] - self.ox).max(0.0).min(self.max_x);
-            let gy = (y[k] - self.oy).max(0.0).min(self.max_y);
-            let i = floor_small(gx).min(self.last_i);
-            let j = floor_small(gy).min(self.last_j);
-            fx[k] = gx - i as Real;
-            fy[k] = gy - j as Real;
-            idx[k] = j as usize * w + i as usize;
-        }
-        // The reads are scalar (no gathers in the baseline instruction set); the blend is
-        // done as each stencil arrives.
-        let mut out = [0.0; LANES];
-        for k in 0..LANES {
-            let d = &self.data[idx[k]..idx[k] + w + 2];
-            let a = d[0] + (d[1] - d[0]) * fx[k];
-            let b = d[w] + (d[w + 1] - d[w]) * fx[k];
-            out[k] = a + (b - a) * fy[k];
-        }
-        out
-    }
-}
-
-/// `x as i32` for `0 <= x < 2^22`, in operations that vectorise (the saturating `as`
-/// conversion does not): adding `2^23` rounds `x` to the nearest integer in the low
-/// mantissa bits, and one comparison turns the rounding into truncation.
-const FLOOR_SMALL_LIMIT: Real = 4_194_304.0; // 2^22
-
-#[inline(always)]
-fn floor_small(x: Real) -> i32 {
-    const MAGIC: Real = 8_388_608.0; // 2^23
-    let rounded = ((x + MAGIC).to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
-    rounded - i32::from(rounded as Real > x)
 }
 
 /// The advecting velocity: `u` on x faces, `v` on y faces.
 #[derive(Clone, Copy)]
 struct Velocity<'a> {
-    u: Grid<'a>,
-    v: Grid<'a>,
+    u: Sampler<'a>,
+    v: Sampler<'a>,
     nx: usize,
     ny: usize,
 }
 
 impl<'a> Velocity<'a> {
     fn new(vel: &'a MacGrid) -> Self {
-        Self { u: Grid::new(&vel.u), v: Grid::new(&vel.v), nx: vel.shape().nx(), ny: vel.shape().ny() }
+        Self { u: Sampler::new(&vel.u), v: Sampler::new(&vel.v), nx: vel.shape().nx(), ny: vel.shape().ny() }
     }
 
     /// Velocity at cell-unit position `(x, y)`.
@@ -206,7 +104,7 @@ impl<'a> Velocity<'a> {
     #[inline(always)]
     fn at_lanes<const L: u8>(&self, j: usize, i0: usize) -> (Lanes, Lanes) {
         let (nx, ny) = (self.nx, self.ny);
-        let (u, v) = (self.u.data, self.v.data);
+        let (u, v) = (self.u.data(), self.v.data());
         let wu = nx + 1;
         let (mut u1, mut v1) = ([0.0; LANES], [0.0; LANES]);
         match L {
@@ -258,7 +156,7 @@ impl<'a> Velocity<'a> {
         mut out: impl FnMut(usize, Real, Real),
     ) {
         let (nx, ny) = (self.nx, self.ny);
-        let (u, v) = (self.u.data, self.v.data);
+        let (u, v) = (self.u.data(), self.v.data());
         let wu = nx + 1;
         match L {
             LATTICE_CENTRE => {
@@ -356,7 +254,7 @@ fn sl_kernel<const L: u8>(
     post: &(impl Fn(Real) -> Real + Sync + Send),
 ) {
     let velocity = Velocity::new(vel);
-    let grid = Grid::new(src);
+    let grid = Sampler::new(src);
     // Cells moved per unit of velocity.
     let c = dt * src.shape().inv_h();
     let nx = velocity.nx;
@@ -419,18 +317,14 @@ fn maccormack_kernel<const L: u8>(
     dt: Real,
 ) {
     let velocity = Velocity::new(vel);
-    let grid = Grid::new(src);
+    let grid = Sampler::new(src);
     let c = dt * src.shape().inv_h();
     let w = src.width();
     let (s, f, b) = (src.as_slice(), fwd.as_slice(), back.as_slice());
     field_rows(out, |j, row| {
         velocity.trace_row::<L>(j, c, 0..0, |i, qx, qy| {
             // The same clamped cell the bilinear sample used.
-            let gx = (qx - grid.ox).max(0.0).min(grid.max_x);
-            let gy = (qy - grid.oy).max(0.0).min(grid.max_y);
-            let i0 = (gx as i32).min(grid.last_i) as usize;
-            let j0 = (gy as i32).min(grid.last_j) as usize;
-            let c0 = j0 * w + i0;
+            let c0 = grid.stencil(qx, qy).idx;
             let (a, bb, cc, d) = (s[c0], s[c0 + 1], s[c0 + w], s[c0 + w + 1]);
             let lo = a.min(bb).min(cc.min(d));
             let hi = a.max(bb).max(cc.max(d));

@@ -1,11 +1,15 @@
 //! Configuration of a flame: grid, time step, coefficients, sources, solver.
 
-use ff_grid::{GridShape, Real, Vector};
-use serde::{Deserialize, Serialize};
+use ff_grid::problem::{Problem, check_coefficient, check_non_negative, check_positive, check_range};
+use ff_grid::{GridShape, MAX_COEFFICIENT, Real, Vector};
 
 /// Where an inlet injects heat and upward velocity.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)
+)]
 pub enum SourceShape {
     /// An axis-aligned rectangle, `centre` and full `size`, in domain units.
     Rect {
@@ -54,20 +58,20 @@ impl SourceShape {
 }
 
 /// A flame inlet: sets the temperature and injects velocity inside its shape every step.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
 pub struct Source {
     /// Region of the inlet.
     pub region: SourceShape,
     /// Temperature held inside the inlet (scene units; ambient is 0).
-    #[serde(default = "default_source_temperature")]
+    #[cfg_attr(feature = "serde", serde(default = "default_source_temperature"))]
     pub temperature: Real,
     /// Injected velocity `[x, y]`, domain units per second.
-    #[serde(default = "default_source_velocity")]
+    #[cfg_attr(feature = "serde", serde(default = "default_source_velocity"))]
     pub velocity: [Real; 2],
     /// Relative strength of the seeded flicker (0 = steady inlet): the injected velocity
     /// varies in space and time by about this fraction, and sideways by half of it.
-    #[serde(default = "default_turbulence")]
+    #[cfg_attr(feature = "serde", serde(default = "default_turbulence"))]
     pub turbulence: Real,
 }
 
@@ -94,9 +98,46 @@ impl Source {
     }
 }
 
+/// What a face of the domain's box is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
+pub enum Face {
+    /// No flow through it: the normal velocity is zero (Neumann pressure).
+    Wall,
+    /// Gas flows freely through it: the pressure is zero on the face (Dirichlet), and the
+    /// normal velocity is whatever the projection leaves.
+    Open,
+}
+
+/// Which faces of the domain's box are walls and which are open. The default is the
+/// paper's: walls left, right and bottom, open top. A crosswind needs open sides to blow
+/// through the box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
+pub struct Boundary {
+    /// The face at `x = 0`.
+    pub left: Face,
+    /// The face at `x = 1`.
+    pub right: Face,
+    /// The face at `y = 0`.
+    pub bottom: Face,
+    /// The face at the top of the domain.
+    pub top: Face,
+}
+
+impl Default for Boundary {
+    fn default() -> Self {
+        Self { left: Face::Wall, right: Face::Wall, bottom: Face::Wall, top: Face::Open }
+    }
+}
+
 /// How `u`, `v` and `T` are carried by the flow.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum Advection {
     /// Semi-Lagrangian with an RK2 (midpoint) back-trace and bilinear sampling:
     /// unconditionally stable, creates no new extrema, somewhat diffusive.
@@ -108,8 +149,8 @@ pub enum Advection {
 }
 
 /// Which [`crate::PressureSolver`] projects the velocity.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum SolverKind {
     /// Multigrid-preconditioned conjugate gradient ([`crate::Mgpcg`]).
     #[default]
@@ -120,8 +161,12 @@ pub enum SolverKind {
 
 /// Every setting of a flame simulation. `Default` is the paper's rising-flame scene:
 /// 256 x 256 cells, `dt = 0.1`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
 pub struct FluidConfig {
     /// Cells along x (the domain is one unit wide).
     pub nx: usize,
@@ -154,12 +199,10 @@ pub struct FluidConfig {
     pub max_cfl: Real,
     /// Upper bound on substeps per step (a runaway velocity cannot stall the run).
     pub max_substeps: usize,
-    /// Seed of the inlet flicker. Not read from or written to scene files: a scene's own
-    /// seed drives it, so that one seed fixes a whole run.
-    #[serde(skip)]
-    pub seed: u64,
     /// Inlets.
     pub sources: Vec<Source>,
+    /// Which faces of the box are walls and which are open.
+    pub boundary: Boundary,
 }
 
 impl Default for FluidConfig {
@@ -179,51 +222,9 @@ impl Default for FluidConfig {
             max_iterations: 200,
             max_cfl: 8.0,
             max_substeps: 16,
-            seed: 1,
             sources: vec![Source::rising_flame()],
+            boundary: Boundary::default(),
         }
-    }
-}
-
-/// One problem found by [`FluidConfig::problems`]: the field's name and what is wrong.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ConfigProblem {
-    /// Dotted path of the offending field, e.g. `sources[1].radius`.
-    pub field: String,
-    /// What is wrong with it.
-    pub problem: String,
-}
-
-impl std::fmt::Display for ConfigProblem {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.field, self.problem)
-    }
-}
-
-/// Records a problem for `field` unless `x` is finite and within `[lo, hi]`. Shared by
-/// every configuration that reports [`ConfigProblem`]s.
-pub fn check_range(out: &mut Vec<ConfigProblem>, field: impl Into<String>, x: Real, lo: Real, hi: Real) {
-    let problem = if !x.is_finite() {
-        Some(format!("must be a finite number, got {x}"))
-    } else if x < lo || x > hi {
-        Some(format!("must be in [{lo}, {hi}], got {x}"))
-    } else {
-        None
-    };
-    if let Some(problem) = problem {
-        out.push(ConfigProblem { field: field.into(), problem });
-    }
-}
-
-/// Records a problem for `field` unless `x` is finite, `> 0` and at most `hi`.
-pub fn check_positive(out: &mut Vec<ConfigProblem>, field: impl Into<String>, x: Real, hi: Real) {
-    if x.is_finite() && x > 0.0 {
-        check_range(out, field, x, 0.0, hi);
-    } else {
-        out.push(ConfigProblem {
-            field: field.into(),
-            problem: format!("must be a finite number > 0, got {x}"),
-        });
     }
 }
 
@@ -232,69 +233,91 @@ pub fn check_positive(out: &mut Vec<ConfigProblem>, field: impl Into<String>, x:
 /// tolerance could never be met, and every solve would run to its iteration limit.
 pub const MIN_TOLERANCE: f64 = 1e-12;
 
+/// Largest accepted [`FluidConfig::dt`], seconds.
+pub const MAX_DT: Real = 100.0;
+
+/// Largest accepted [`FluidConfig::max_substeps`]: a runaway velocity can make a step
+/// at most this many substeps long.
+pub const MAX_SUBSTEPS: usize = 1024;
+
+/// Largest accepted [`Source::turbulence`]: ten times the inlet velocity.
+pub const MAX_TURBULENCE: Real = 10.0;
+
 /// Largest accepted [`FluidConfig::max_iterations`]. Enough for Jacobi to converge on a
 /// 1024^2 grid (about `10^7` sweeps to `1e-6`); MGPCG needs tens. The bound keeps a typo
 /// from turning a step into hours.
 pub const MAX_ITERATIONS: usize = 20_000_000;
 
 impl FluidConfig {
-    /// Every problem of this configuration, each naming its field. Empty when valid.
-    #[must_use]
-    pub fn problems(&self) -> Vec<ConfigProblem> {
+    /// Checks every field and returns every problem found, each naming its field by its
+    /// dotted path (`dt`, `sources[1].region.radius`).
+    ///
+    /// Coefficients must be finite and at most [`MAX_COEFFICIENT`] in magnitude (rates
+    /// and viscosity non-negative); `dt` in `(0, `[`MAX_DT`]`]`; the solver bounds are
+    /// [`MIN_TOLERANCE`], [`MAX_ITERATIONS`] and [`MAX_SUBSTEPS`]; source turbulence in
+    /// `[0, `[`MAX_TURBULENCE`]`]`.
+    ///
+    /// ```
+    /// let mut config = ff_fluid::FluidConfig { dt: -1.0, ..Default::default() };
+    /// config.sources[0].turbulence = f32::NAN;
+    /// let problems = config.validate().unwrap_err();
+    /// let paths: Vec<&str> = problems.iter().map(|p| p.path.as_str()).collect();
+    /// assert_eq!(paths, ["dt", "sources[0].turbulence"]);
+    /// ```
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut out = Vec::new();
         if let Err(e) = GridShape::new(self.nx, self.ny) {
-            out.push(ConfigProblem { field: "nx, ny".into(), problem: e.to_string() });
+            out.push(Problem::new("nx, ny", e.to_string()));
         }
-        let big = 1e6;
-        check_positive(&mut out, "dt", self.dt, 100.0);
-        check_range(&mut out, "buoyancy", self.buoyancy, -big, big);
-        check_range(&mut out, "ambient_temperature", self.ambient_temperature, -big, big);
-        check_range(&mut out, "vorticity", self.vorticity, 0.0, big);
-        check_range(&mut out, "cooling", self.cooling, 0.0, big);
-        check_range(&mut out, "viscosity", self.viscosity, 0.0, big);
+        check_positive(&mut out, "dt", self.dt, MAX_DT);
+        check_coefficient(&mut out, "buoyancy", self.buoyancy);
+        check_coefficient(&mut out, "ambient_temperature", self.ambient_temperature);
+        check_non_negative(&mut out, "vorticity", self.vorticity);
+        check_non_negative(&mut out, "cooling", self.cooling);
+        check_non_negative(&mut out, "viscosity", self.viscosity);
         if !(self.tolerance.is_finite() && self.tolerance >= MIN_TOLERANCE && self.tolerance < 1.0) {
-            out.push(ConfigProblem {
-                field: "tolerance".into(),
-                problem: format!(
+            out.push(Problem::new(
+                "tolerance",
+                format!(
                     "must be in [{MIN_TOLERANCE:e}, 1) (below that, rounding keeps the solve from ever \
                      converging), got {}",
                     self.tolerance
                 ),
-            });
+            ));
         }
         if !(1..=MAX_ITERATIONS).contains(&self.max_iterations) {
-            out.push(ConfigProblem {
-                field: "max_iterations".into(),
-                problem: format!("must be in 1..={MAX_ITERATIONS}, got {}", self.max_iterations),
-            });
+            out.push(Problem::new(
+                "max_iterations",
+                format!("must be in 1..={MAX_ITERATIONS}, got {}", self.max_iterations),
+            ));
         }
-        check_positive(&mut out, "max_cfl", self.max_cfl, big);
-        if self.max_substeps == 0 || self.max_substeps > 1024 {
-            out.push(ConfigProblem {
-                field: "max_substeps".into(),
-                problem: format!("must be in 1..=1024, got {}", self.max_substeps),
-            });
+        check_positive(&mut out, "max_cfl", self.max_cfl, MAX_COEFFICIENT);
+        if !(1..=MAX_SUBSTEPS).contains(&self.max_substeps) {
+            out.push(Problem::new(
+                "max_substeps",
+                format!("must be in 1..={MAX_SUBSTEPS}, got {}", self.max_substeps),
+            ));
         }
         for (k, s) in self.sources.iter().enumerate() {
             let f = |name: &str| format!("sources[{k}].{name}");
-            check_range(&mut out, f("temperature"), s.temperature, -big, big);
-            check_range(&mut out, f("velocity[0]"), s.velocity[0], -big, big);
-            check_range(&mut out, f("velocity[1]"), s.velocity[1], -big, big);
-            check_range(&mut out, f("turbulence"), s.turbulence, 0.0, 10.0);
+            check_coefficient(&mut out, f("temperature"), s.temperature);
+            check_coefficient(&mut out, f("velocity[0]"), s.velocity[0]);
+            check_coefficient(&mut out, f("velocity[1]"), s.velocity[1]);
+            check_range(&mut out, f("turbulence"), s.turbulence, 0.0, MAX_TURBULENCE);
             match s.region {
                 SourceShape::Rect { centre, size } => {
-                    check_range(&mut out, f("region.centre[0]"), centre[0], -big, big);
-                    check_range(&mut out, f("region.centre[1]"), centre[1], -big, big);
-                    check_range(&mut out, f("region.size[0]"), size[0], 0.0, big);
-                    check_range(&mut out, f("region.size[1]"), size[1], 0.0, big);
+                    check_coefficient(&mut out, f("region.centre[0]"), centre[0]);
+                    check_coefficient(&mut out, f("region.centre[1]"), centre[1]);
+                    check_non_negative(&mut out, f("region.size[0]"), size[0]);
+                    check_non_negative(&mut out, f("region.size[1]"), size[1]);
                 }
                 SourceShape::Circle { centre, radius } => {
-                    check_range(&mut out, f("region.centre[0]"), centre[0], -big, big);
-                    check_range(&mut out, f("region.centre[1]"), centre[1], -big, big);
-                    check_range(&mut out, f("region.radius"), radius, 0.0, big);
+                    check_coefficient(&mut out, f("region.centre[0]"), centre[0]);
+                    check_coefficient(&mut out, f("region.centre[1]"), centre[1]);
+                    check_non_negative(&mut out, f("region.radius"), radius);
                 }
             }
         }
-        out
+        ff_grid::problem::into_result(out)
     }
 }

@@ -40,7 +40,7 @@
 //! use ff_fluid::{FluidConfig, FluidSim};
 //!
 //! let config = FluidConfig { nx: 48, ny: 64, ..FluidConfig::default() };
-//! let mut flame = FluidSim::new(config)?;
+//! let mut flame = FluidSim::new(config, 1)?;
 //! let mut stats = flame.step();
 //! for _ in 0..20 {
 //!     stats = flame.step();
@@ -60,8 +60,9 @@ mod poisson;
 mod sim;
 
 pub use config::{
-    Advection, ConfigProblem, FluidConfig, MAX_ITERATIONS, MIN_TOLERANCE, SolverKind, Source, SourceShape,
-    check_positive, check_range,
+    Advection, Boundary, Face, FluidConfig, MAX_DT, MAX_ITERATIONS, MAX_SUBSTEPS, MAX_TURBULENCE,
+    MIN_TOLERANCE, SolverKind, Source, SourceShape,
 };
+pub use ff_grid::{self, Field, GridShape, Lattice, MacGrid, Problem, Real, Vector};
 pub use poisson::{CellKind, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolveStats};
 pub use sim::{FluidError, FluidSim, StepStats};

@@ -5,10 +5,12 @@
 //! Reductions are the one place order matters: they sum fixed blocks of rows (the block
 //! size never depends on the thread count) and then add the block sums in order.
 
+#[cfg(feature = "parallel")]
 use rayon::prelude::*;
 
 /// Grids with fewer cells than this run their kernels on the calling thread; the work is
 /// too small to pay for task hand-off.
+#[cfg(feature = "parallel")]
 pub(crate) const PAR_MIN_CELLS: usize = 32 * 1024;
 
 /// Whether a kernel over `cells` values should fan out to the thread pool. Sequential
@@ -16,8 +18,32 @@ pub(crate) const PAR_MIN_CELLS: usize = 32 * 1024;
 /// compute exactly the same values.
 #[inline]
 pub(crate) fn parallel(cells: usize) -> bool {
-    cells >= PAR_MIN_CELLS && rayon::current_num_threads() > 1
+    #[cfg(feature = "parallel")]
+    {
+        cells >= PAR_MIN_CELLS && rayon::current_num_threads() > 1
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        let _ = cells;
+        false
+    }
 }
+
+/// The parallel branch of a kernel: compiled with the `parallel` feature; without it
+/// [`parallel`] is always false and the branch is never taken.
+macro_rules! par_branch {
+    ($($body:tt)*) => {{
+        #[cfg(feature = "parallel")]
+        {
+            $($body)*
+        }
+        #[cfg(not(feature = "parallel"))]
+        {
+            unreachable!("`parallel` is false without the `parallel` feature")
+        }
+    }};
+}
+pub(crate) use par_branch;
 
 /// Rows per reduction block. Fixed, so the order of floating-point additions is too.
 pub(crate) const ROWS_PER_BLOCK: usize = 8;
@@ -34,7 +60,9 @@ pub(crate) fn for_rows<T: Send>(
     if !parallel(stride * ny) {
         interior.chunks_mut(stride).enumerate().for_each(|(k, row)| f(k + 1, row));
     } else {
-        interior.par_chunks_mut(stride).enumerate().with_min_len(4).for_each(|(k, row)| f(k + 1, row));
+        par_branch!(
+            interior.par_chunks_mut(stride).enumerate().with_min_len(4).for_each(|(k, row)| f(k + 1, row))
+        );
     }
 }
 
@@ -43,7 +71,7 @@ pub(crate) fn max_rows(ny: usize, stride: usize, f: impl Fn(usize) -> f64 + Sync
     if !parallel(stride * ny) {
         (1..=ny).map(f).fold(0.0, f64::max)
     } else {
-        (1..=ny).into_par_iter().map(f).reduce(|| 0.0, f64::max)
+        par_branch!((1..=ny).into_par_iter().map(f).reduce(|| 0.0, f64::max))
     }
 }
 
@@ -76,7 +104,7 @@ pub(crate) fn blocks<A: Send, T: Copy + Default + Send>(
     if !parallel(stride * ny) {
         interior.chunks_mut(chunks).zip(partials.iter_mut()).enumerate().for_each(block);
     } else {
-        interior.par_chunks_mut(chunks).zip(partials.par_iter_mut()).enumerate().for_each(block);
+        par_branch!(interior.par_chunks_mut(chunks).zip(partials.par_iter_mut()).enumerate().for_each(block));
     }
     partials.iter().copied().reduce(&combine).unwrap_or_default()
 }
@@ -112,11 +140,13 @@ pub(crate) fn blocks2<A: Send, B: Send, T: Copy + Default + Send>(
             .enumerate()
             .for_each(|(k, ((ca, cb), out))| block(k, ca, cb, out));
     } else {
-        ia.par_chunks_mut(chunks)
-            .zip(ib.par_chunks_mut(chunks))
-            .zip(partials.par_iter_mut())
-            .enumerate()
-            .for_each(|(k, ((ca, cb), out))| block(k, ca, cb, out));
+        par_branch!(
+            ia.par_chunks_mut(chunks)
+                .zip(ib.par_chunks_mut(chunks))
+                .zip(partials.par_iter_mut())
+                .enumerate()
+                .for_each(|(k, ((ca, cb), out))| block(k, ca, cb, out))
+        );
     }
     partials.iter().copied().reduce(&combine).unwrap_or_default()
 }

@@ -14,6 +14,7 @@
 //! definite because every connected region of fluid reaches a Dirichlet cell: regions
 //! closed off from the top get one *pinned* cell (see [`PoissonProblem::new`]).
 
+use crate::config::{Boundary, Face};
 use crate::par::{blocks, blocks2, dot_row, for_rows, max_abs_row, max_rows};
 
 /// What a cell is for the pressure solve.
@@ -40,10 +41,17 @@ pub(crate) struct Operator {
     /// `1 / d_c` at unknowns, 0.0 elsewhere.
     pub(crate) inv_diag: Vec<f64>,
     pub(crate) kinds: Vec<CellKind>,
+    /// Which faces of the box are open (Dirichlet `p = 0` on the face).
+    pub(crate) boundary: Boundary,
 }
 
 impl Operator {
-    fn new(nx: usize, ny: usize, kinds: Vec<CellKind>) -> Self {
+    fn new(nx: usize, ny: usize, kinds: Vec<CellKind>, boundary: Boundary) -> Self {
+        // An open face is Dirichlet zero on the face itself: a ghost value of `-x_c`, which
+        // puts the boundary exactly on the face (second order) and adds 2 to `d_c`.
+        let face = |f: Face| if f == Face::Open { 2.0 } else { 0.0 };
+        let (left, right, bottom, top) =
+            (face(boundary.left), face(boundary.right), face(boundary.bottom), face(boundary.top));
         let stride = nx + 2;
         let len = stride * (ny + 2);
         let mut mask = vec![0.0; len];
@@ -57,18 +65,10 @@ impl Operator {
                 }
                 let open = |k: CellKind| (k != CellKind::Solid) as u8 as f64;
                 let mut d = 0.0;
-                if i > 0 {
-                    d += open(kind(i - 1, j));
-                }
-                if i + 1 < nx {
-                    d += open(kind(i + 1, j));
-                }
-                if j > 0 {
-                    d += open(kind(i, j - 1));
-                }
-                // Above the top row: Dirichlet zero on the top *face*, i.e. a ghost value of
-                // `-x_c`, which puts the open boundary exactly at `y = ny h` (second order).
-                d += if j + 1 < ny { open(kind(i, j + 1)) } else { 2.0 };
+                d += if i > 0 { open(kind(i - 1, j)) } else { left };
+                d += if i + 1 < nx { open(kind(i + 1, j)) } else { right };
+                d += if j > 0 { open(kind(i, j - 1)) } else { bottom };
+                d += if j + 1 < ny { open(kind(i, j + 1)) } else { top };
                 let c = (j + 1) * stride + i + 1;
                 if d > 0.0 {
                     mask[c] = 1.0;
@@ -77,7 +77,7 @@ impl Operator {
                 }
             }
         }
-        Self { nx, ny, stride, mask, diag, inv_diag, kinds }
+        Self { nx, ny, stride, mask, diag, inv_diag, kinds, boundary }
     }
 
     pub(crate) fn len(&self) -> usize {
@@ -132,25 +132,42 @@ pub struct PoissonProblem {
 
 impl PoissonProblem {
     /// The problem for an `nx x ny` grid whose cells are solid where `solid[j * nx + i]`
-    /// (an empty slice: no solids). Walls left, right and bottom, open top.
+    /// (an empty slice: no solids), each face of the box open or a wall as `boundary` says
+    /// (by default walls left, right and bottom, open top).
     ///
-    /// Every connected region of fluid cells that does not reach the open top would make
+    /// Every connected region of fluid cells that does not reach an open face would make
     /// the system singular (its pressure is defined up to a constant); its first cell in
     /// row-major order is pinned to zero instead. Because no fluid can cross a wall, the
     /// divergence of such a region sums to zero, so the pinned cell's equation holds as
     /// soon as all the others do.
     #[must_use]
-    pub fn new(nx: usize, ny: usize, solid: &[bool]) -> Self {
+    pub fn new(nx: usize, ny: usize, solid: &[bool], boundary: Boundary) -> Self {
         static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         assert!(solid.is_empty() || solid.len() == nx * ny, "solid mask has the wrong length");
         let is_solid = |c: usize| !solid.is_empty() && solid[c];
         let mut kinds: Vec<CellKind> =
             (0..nx * ny).map(|c| if is_solid(c) { CellKind::Solid } else { CellKind::Fluid }).collect();
-        // Flood-fill from the open top; anything unreached belongs to an enclosed region.
+        // Flood-fill from the open faces; anything unreached belongs to an enclosed region.
         let mut reached = vec![false; nx * ny];
-        let mut stack: Vec<usize> = (0..nx).map(|i| (ny - 1) * nx + i).filter(|&c| !is_solid(c)).collect();
-        for &c in &stack {
-            reached[c] = true;
+        let mut stack: Vec<usize> = Vec::new();
+        let open = |f: Face| f == Face::Open;
+        let mut seed = |c: usize, stack: &mut Vec<usize>| {
+            if !is_solid(c) && !reached[c] {
+                reached[c] = true;
+                stack.push(c);
+            }
+        };
+        if open(boundary.top) {
+            (0..nx).for_each(|i| seed((ny - 1) * nx + i, &mut stack));
+        }
+        if open(boundary.bottom) {
+            (0..nx).for_each(|i| seed(i, &mut stack));
+        }
+        if open(boundary.left) {
+            (0..ny).for_each(|j| seed(j * nx, &mut stack));
+        }
+        if open(boundary.right) {
+            (0..ny).for_each(|j| seed(j * nx + nx - 1, &mut stack));
         }
         let flood = |stack: &mut Vec<usize>, reached: &mut Vec<bool>| {
             while let Some(c) = stack.pop() {
@@ -185,7 +202,7 @@ impl PoissonProblem {
             }
         }
         Self {
-            op: Operator::new(nx, ny, kinds),
+            op: Operator::new(nx, ny, kinds, boundary),
             generation: NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
         }
     }
@@ -194,6 +211,12 @@ impl PoissonProblem {
     #[must_use]
     pub fn nx(&self) -> usize {
         self.op.nx
+    }
+
+    /// Which faces of the box are open.
+    #[must_use]
+    pub fn boundary(&self) -> Boundary {
+        self.op.boundary
     }
 
     /// Cells along y.
@@ -265,7 +288,8 @@ pub(crate) fn max_abs(v: &[f64], stride: usize, ny: usize) -> f64 {
 }
 
 /// What one solve did.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SolveStats {
     /// Iterations taken.
     pub iterations: usize,
@@ -306,6 +330,7 @@ struct Level {
     ny: usize,
     stride: usize,
     kinds: Vec<CellKind>,
+    boundary: Boundary,
     /// 1 at unknowns, 0 elsewhere.
     mask: Vec<f32>,
     /// `d_c` at unknowns, 0 elsewhere.
@@ -326,6 +351,7 @@ impl Level {
             ny: op.ny,
             stride: op.stride,
             kinds: op.kinds.clone(),
+            boundary: op.boundary,
             mask: narrow(&op.mask),
             diag: narrow(&op.diag),
             inv_diag: narrow(&op.inv_diag),
@@ -360,7 +386,7 @@ impl Level {
                 kinds[jc * nx + ic] = k;
             }
         }
-        Operator::new(nx, ny, kinds)
+        Operator::new(nx, ny, kinds, self.boundary)
     }
 
     /// The first two damped-Jacobi sweeps from a zero guess, in one pass: the first sweep

@@ -1,18 +1,18 @@
 //! The flame simulation: one Stable Fluids step and its statistics.
 
 use ff_grid::{Field, GridShape, Lattice, MacGrid, Real, Vector};
-use serde::{Deserialize, Serialize};
 
 use crate::advect::{field_rows, field_rows2, maccormack, semi_lagrangian, semi_lagrangian_with};
-use crate::config::{Advection, ConfigProblem, FluidConfig, SolverKind};
+use crate::config::{Advection, Face, FluidConfig, SolverKind};
 use crate::poisson::{Jacobi, Mgpcg, PoissonProblem, PressureSolver};
+use ff_grid::Problem;
 
 /// Errors of building or configuring a [`FluidSim`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FluidError {
     /// The configuration has problems; every one is listed.
-    #[error("invalid fluid configuration: {}", list(.0))]
-    Invalid(Vec<ConfigProblem>),
+    #[error("invalid fluid configuration: {}", ff_grid::problem::join(.0))]
+    Invalid(Vec<Problem>),
     /// A solid mask or state of the wrong size.
     #[error("{what} has {got} values, the grid needs {expected}")]
     BadLength {
@@ -25,12 +25,9 @@ pub enum FluidError {
     },
 }
 
-fn list(p: &[ConfigProblem]) -> String {
-    p.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
-}
-
 /// What one [`FluidSim::step`] did.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct StepStats {
     /// Pressure-solver iterations, summed over substeps.
     pub pressure_iterations: usize,
@@ -55,14 +52,8 @@ struct Flicker {
 
 impl Flicker {
     fn new(seed: u64, salt: u64) -> Self {
-        let mut state = seed ^ salt.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        let mut next = || {
-            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 40) as Real / (1u64 << 24) as Real
-        };
+        let mut rng = ff_grid::seed::SplitMix64::new(seed ^ salt.wrapping_mul(ff_grid::seed::GAMMA));
+        let mut next = || rng.next_unit();
         let modes = (0..6)
             .map(|k| {
                 let wavenumber = std::f32::consts::TAU * (4.0 + 10.0 * k as Real + 8.0 * next());
@@ -114,6 +105,8 @@ pub struct FluidSim {
     correction: Vec<f64>,
     rhs: Vec<f64>,
     flicker: Vec<(Flicker, Flicker)>,
+    /// A steady wind the gas relaxes toward: its velocity and rate (per second).
+    wind: Option<(Vector, Real)>,
     time: f64,
     steps: u64,
 }
@@ -129,20 +122,31 @@ impl std::fmt::Debug for FluidSim {
 }
 
 impl FluidSim {
-    /// A flame at rest (zero velocity, ambient temperature) for a validated `config`.
-    pub fn new(config: FluidConfig) -> Result<Self, FluidError> {
-        let problems = config.problems();
-        if !problems.is_empty() {
-            return Err(FluidError::Invalid(problems));
-        }
-        let shape = GridShape::new(config.nx, config.ny).map_err(|e| {
-            FluidError::Invalid(vec![ConfigProblem { field: "nx, ny".into(), problem: e.to_string() }])
-        })?;
+    /// A flame at rest (zero velocity, ambient temperature) for `config`, its inlet
+    /// flicker keyed by `seed` (a scene's one seed).
+    ///
+    /// Fails with [`FluidError::Invalid`] listing every problem of `config`
+    /// ([`FluidConfig::validate`]).
+    ///
+    /// ```
+    /// use ff_fluid::{FluidConfig, FluidSim};
+    ///
+    /// let config = FluidConfig { nx: 48, ny: 48, ..FluidConfig::default() };
+    /// let mut flame = FluidSim::new(config, 7)?;
+    /// let stats = flame.step();
+    /// assert!(stats.converged);
+    /// assert!(flame.temperature().min_max().1 > 0.0, "the inlet heats the gas");
+    /// # Ok::<(), ff_fluid::FluidError>(())
+    /// ```
+    pub fn new(config: FluidConfig, seed: u64) -> Result<Self, FluidError> {
+        config.validate().map_err(FluidError::Invalid)?;
+        let shape = GridShape::new(config.nx, config.ny)
+            .map_err(|e| FluidError::Invalid(vec![Problem::new("nx, ny", e.to_string())]))?;
         let solver: Box<dyn PressureSolver> = match config.solver {
             SolverKind::Mgpcg => Box::new(Mgpcg::new()),
             SolverKind::Jacobi => Box::new(Jacobi::new()),
         };
-        let problem = PoissonProblem::new(shape.nx(), shape.ny(), &[]);
+        let problem = PoissonProblem::new(shape.nx(), shape.ny(), &[], config.boundary);
         let centre = |v: Real| Field::filled(shape, Lattice::Centre, v);
         let pair = |l: Lattice| (Field::zeros(shape, l), Field::zeros(shape, l));
         let aux = (config.advection == Advection::MacCormack).then(|| {
@@ -154,7 +158,7 @@ impl FluidSim {
         });
         let visc_rhs = (config.viscosity > 0.0).then(|| MacGrid::zeros(shape));
         let flicker = (0..config.sources.len() as u64)
-            .map(|k| (Flicker::new(config.seed, 2 * k), Flicker::new(config.seed, 2 * k + 1)))
+            .map(|k| (Flicker::new(seed, 2 * k), Flicker::new(seed, 2 * k + 1)))
             .collect();
         Ok(Self {
             shape,
@@ -174,10 +178,32 @@ impl FluidSim {
             problem,
             solver,
             flicker,
+            wind: None,
             time: 0.0,
             steps: 0,
             config,
         })
+    }
+
+    /// Sets a steady wind of velocity `wind` (domain units per second) that the gas
+    /// relaxes toward at `strength` per second along the wind's direction:
+    /// `du/dt = strength ((w - u) . w_hat) w_hat`, applied exactly over each substep
+    /// (the factor `1 - exp(-strength dt)`). Across the wind nothing changes, so buoyancy
+    /// still lifts the flame while the wind leans it. `None`, a zero wind or a strength
+    /// that is not positive and finite: still air. For the wind to blow through the box,
+    /// open the faces it enters and leaves by ([`FluidConfig::boundary`]); against walls
+    /// the projection turns it into a recirculation.
+    pub fn set_wind(&mut self, wind: Option<Vector>, strength: Real) {
+        self.wind = wind
+            .filter(|w| w.is_finite() && w.length() > 0.0)
+            .filter(|_| strength.is_finite() && strength > 0.0)
+            .map(|w| (w, strength));
+    }
+
+    /// The wind the gas relaxes toward and its rate, if any ([`FluidSim::set_wind`]).
+    #[must_use]
+    pub fn wind(&self) -> Option<(Vector, Real)> {
+        self.wind
     }
 
     /// Replaces the pressure solver (e.g. a user implementation of [`PressureSolver`]).
@@ -196,7 +222,8 @@ impl FluidSim {
             });
         }
         self.solid = solid.to_vec();
-        self.problem = PoissonProblem::new(self.shape.nx(), self.shape.ny(), &self.solid);
+        self.problem =
+            PoissonProblem::new(self.shape.nx(), self.shape.ny(), &self.solid, self.config.boundary);
         self.pressure.fill(0.0);
         self.enforce_boundaries();
         Ok(())
@@ -327,6 +354,7 @@ impl FluidSim {
         for _ in 0..substeps {
             self.apply_sources(dt);
             self.apply_buoyancy(dt);
+            self.apply_wind(dt);
             self.apply_vorticity_confinement(dt);
             self.enforce_boundaries();
             self.advect_and_cool(dt);
@@ -392,6 +420,39 @@ impl FluidSim {
     }
 
     /// Boussinesq buoyancy on the `v` faces, from the temperature averaged to the face.
+    /// Relaxes every face velocity toward the wind along its direction (see
+    /// [`FluidSim::set_wind`]); the cross component at a face is the bilinear sample of
+    /// the other lattice there, read from the velocity before this pass.
+    fn apply_wind(&mut self, dt: Real) {
+        let Some((w, strength)) = self.wind else { return };
+        let dir = w.normalize();
+        let along = w.dot(dir);
+        let f = 1.0 - (-strength * dt).exp();
+        let shape = self.shape;
+        let h = shape.h();
+        self.vel_next.u.copy_from(&self.vel.u);
+        self.vel_next.v.copy_from(&self.vel.v);
+        let (u0, v0) = (&self.vel_next.u, &self.vel_next.v);
+        field_rows(&mut self.vel.u, |j, row| {
+            let y = (j as Real + 0.5) * h;
+            for (i, u) in row.iter_mut().enumerate() {
+                let v = v0.sample(Vector::new(i as Real * h, y));
+                let gap = along - Vector::new(*u, v).dot(dir);
+                *u += f * gap * dir.x;
+            }
+        });
+        if dir.y != 0.0 {
+            field_rows(&mut self.vel.v, |j, row| {
+                let y = j as Real * h;
+                for (i, v) in row.iter_mut().enumerate() {
+                    let u = u0.sample(Vector::new((i as Real + 0.5) * h, y));
+                    let gap = along - Vector::new(u, *v).dot(dir);
+                    *v += f * gap * dir.y;
+                }
+            });
+        }
+    }
+
     fn apply_buoyancy(&mut self, dt: Real) {
         let (alpha, amb) = (self.config.buoyancy, self.config.ambient_temperature);
         if alpha == 0.0 {
@@ -517,12 +578,22 @@ impl FluidSim {
     /// Zero normal velocity at the left, right and bottom walls and on solid faces.
     fn enforce_boundaries(&mut self) {
         let (nx, ny) = (self.shape.nx(), self.shape.ny());
+        let b = self.config.boundary;
         for j in 0..ny {
-            self.vel.u.set(0, j, 0.0);
-            self.vel.u.set(nx, j, 0.0);
+            if b.left == Face::Wall {
+                self.vel.u.set(0, j, 0.0);
+            }
+            if b.right == Face::Wall {
+                self.vel.u.set(nx, j, 0.0);
+            }
         }
         for i in 0..nx {
-            self.vel.v.set(i, 0, 0.0);
+            if b.bottom == Face::Wall {
+                self.vel.v.set(i, 0, 0.0);
+            }
+            if b.top == Face::Wall {
+                self.vel.v.set(i, ny, 0.0);
+            }
         }
         if self.solid.is_empty() {
             return;
@@ -676,35 +747,49 @@ impl FluidSim {
 }
 
 /// `u -= grad p` on every face between two non-solid cells; faces touching a solid get 0.
+/// Subtracts the gradient of `p` from every face between two non-solid cells, and from
+/// the faces of the box that are open. Beyond an open face the ghost mirrors the cell
+/// inside (`-p`), so the pressure is zero exactly on that face (as in the operator); a
+/// wall face is left alone (its velocity is zero).
 fn subtract_gradient(vel: &mut MacGrid, p: &[f64], problem: &PoissonProblem, solid: &[bool]) {
     let (nx, ny) = (problem.nx(), problem.ny());
     let s = problem.stride();
+    let b = problem.boundary();
     let is_solid = |i: usize, j: usize| !solid.is_empty() && solid[j * nx + i];
     let inv_h = nx as f64;
+    let (open_l, open_r) = (b.left == Face::Open, b.right == Face::Open);
+    let (open_b, open_t) = (b.bottom == Face::Open, b.top == Face::Open);
     field_rows(&mut vel.u, |j, row| {
-        for i in 1..nx {
-            row[i] = if is_solid(i - 1, j) || is_solid(i, j) {
+        let at = |i: usize| p[(j + 1) * s + i + 1];
+        for (i, u) in row.iter_mut().enumerate().take(nx).skip(1) {
+            *u = if is_solid(i - 1, j) || is_solid(i, j) {
                 0.0
             } else {
-                let dp = p[(j + 1) * s + i + 1] - p[(j + 1) * s + i];
-                (f64::from(row[i]) - dp * inv_h) as Real
+                let dp = at(i) - at(i - 1);
+                (f64::from(*u) - dp * inv_h) as Real
             };
+        }
+        if open_l && !is_solid(0, j) {
+            row[0] = (f64::from(row[0]) - 2.0 * at(0) * inv_h) as Real;
+        }
+        if open_r && !is_solid(nx - 1, j) {
+            row[nx] = (f64::from(row[nx]) + 2.0 * at(nx - 1) * inv_h) as Real;
         }
     });
     field_rows(&mut vel.v, |j, row| {
-        if j == 0 {
+        if (j == 0 && !open_b) || (j == ny && !open_t) {
             return;
         }
         for (i, v) in row.iter_mut().enumerate() {
-            let below_solid = is_solid(i, j - 1);
+            let below_solid = j > 0 && is_solid(i, j - 1);
             let above_solid = j < ny && is_solid(i, j);
             *v = if below_solid || above_solid {
                 0.0
             } else {
-                // Above the top row: the ghost mirrors the top cell, so the pressure is
-                // zero exactly on the open top face (as in the operator).
+                // Beyond an open bottom or top face the ghost mirrors the cell inside.
                 let above = if j < ny { p[(j + 1) * s + i + 1] } else { -p[j * s + i + 1] };
-                let dp = above - p[j * s + i + 1];
+                let below = if j > 0 { p[j * s + i + 1] } else { -p[(j + 1) * s + i + 1] };
+                let dp = above - below;
                 (f64::from(*v) - dp * inv_h) as Real
             };
         }

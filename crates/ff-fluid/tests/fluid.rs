@@ -2,7 +2,7 @@
 //! determinism.
 
 use ff_fluid::{
-    Advection, FluidConfig, FluidSim, Jacobi, MAX_ITERATIONS, MIN_TOLERANCE, Mgpcg, PoissonProblem,
+    Advection, Boundary, FluidConfig, FluidSim, Jacobi, MAX_ITERATIONS, MIN_TOLERANCE, Mgpcg, PoissonProblem,
     PressureSolver, SolverKind,
 };
 use ff_grid::{Field, Lattice, MacGrid, Vector};
@@ -64,7 +64,7 @@ proptest! {
         seed in any::<u64>(),
         solid_fraction in prop_oneof![Just(0.0f32), 0.0f32..0.35],
     ) {
-        let mut sim = FluidSim::new(quiet(nx, ny)).unwrap();
+        let mut sim = FluidSim::new(quiet(nx, ny), 1).unwrap();
         let mut rng = Lcg(seed ^ 0xABCD);
         let mask: Vec<bool> = (0..nx * ny).map(|_| rng.next() * 0.5 + 0.5 < solid_fraction).collect();
         sim.set_solid_mask(&mask).unwrap();
@@ -98,7 +98,7 @@ fn poisson_manufactured_solution_converges_at_second_order() {
     let mut errors = Vec::new();
     for n in [16usize, 32, 64, 128] {
         let (nx, ny) = (n, n / 2 * 3);
-        let problem = PoissonProblem::new(nx, ny, &[]);
+        let problem = PoissonProblem::new(nx, ny, &[], Boundary::default());
         let h = 1.0 / nx as f64;
         let l = ny as f64 * h;
         let (kx, ky) = (std::f64::consts::PI, std::f64::consts::PI / (2.0 * l));
@@ -133,7 +133,7 @@ fn poisson_manufactured_solution_converges_at_second_order() {
 /// The two solvers agree on the same problem.
 #[test]
 fn jacobi_and_mgpcg_reach_the_same_solution() {
-    let problem = PoissonProblem::new(24, 20, &[]);
+    let problem = PoissonProblem::new(24, 20, &[], Boundary::default());
     let mut rng = Lcg(3);
     let mut b = vec![0.0; problem.len()];
     for j in 0..20 {
@@ -155,7 +155,7 @@ fn jacobi_and_mgpcg_reach_the_same_solution() {
 fn mgpcg_iterations_are_nearly_independent_of_grid_size() {
     let mut its = Vec::new();
     for n in [32usize, 64, 128, 256, 512] {
-        let problem = PoissonProblem::new(n, n, &[]);
+        let problem = PoissonProblem::new(n, n, &[], Boundary::default());
         let mut rng = Lcg(n as u64);
         let mut b = vec![0.0; problem.len()];
         for j in 0..n {
@@ -180,7 +180,7 @@ fn mgpcg_iterations_are_nearly_independent_of_grid_size() {
 #[test]
 fn advection_keeps_constant_fields_exact() {
     for advection in [Advection::SemiLagrangian, Advection::MacCormack] {
-        let mut sim = FluidSim::new(FluidConfig { advection, ..quiet(40, 30) }).unwrap();
+        let mut sim = FluidSim::new(FluidConfig { advection, ..quiet(40, 30) }, 1).unwrap();
         random_velocity(&mut sim, 9);
         sim.project();
         sim.temperature_mut().fill(2.5);
@@ -198,7 +198,7 @@ fn advection_keeps_constant_fields_exact() {
 #[test]
 fn advection_creates_no_new_extrema() {
     for advection in [Advection::SemiLagrangian, Advection::MacCormack] {
-        let mut sim = FluidSim::new(FluidConfig { advection, ..quiet(48, 40) }).unwrap();
+        let mut sim = FluidSim::new(FluidConfig { advection, ..quiet(48, 40) }, 1).unwrap();
         random_velocity(&mut sim, 5);
         sim.project();
         let mut rng = Lcg(77);
@@ -217,7 +217,7 @@ fn advection_creates_no_new_extrema() {
 /// With no forcing and no sources, kinetic energy never increases.
 #[test]
 fn kinetic_energy_never_increases_without_forcing() {
-    let mut sim = FluidSim::new(quiet(64, 48)).unwrap();
+    let mut sim = FluidSim::new(quiet(64, 48), 1).unwrap();
     random_velocity(&mut sim, 21);
     sim.project();
     let mut ke = sim.velocity().kinetic_energy();
@@ -233,7 +233,7 @@ fn kinetic_energy_never_increases_without_forcing() {
 /// A step that would move the flow more than `max_cfl` cells is split into substeps.
 #[test]
 fn large_steps_are_split_by_the_cfl_limit() {
-    let mut sim = FluidSim::new(FluidConfig { max_cfl: 2.0, dt: 1.0, ..quiet(32, 32) }).unwrap();
+    let mut sim = FluidSim::new(FluidConfig { max_cfl: 2.0, dt: 1.0, ..quiet(32, 32) }, 1).unwrap();
     let vel = sim.velocity_mut();
     *vel = MacGrid::from_fn(*vel.shape(), |p| Vector::new(-(p.y - 0.5), p.x - 0.5) * 0.4);
     sim.project();
@@ -256,7 +256,7 @@ fn fnv1a(hash: &mut u64, data: &[f32]) {
 fn flame_hash(solver: SolverKind) -> u64 {
     // Large enough (192 x 192) that every kernel takes its parallel path.
     let config = FluidConfig { nx: 192, ny: 192, solver, max_iterations: 50_000, ..FluidConfig::default() };
-    let mut sim = FluidSim::new(config).unwrap();
+    let mut sim = FluidSim::new(config, 1).unwrap();
     for _ in 0..12 {
         sim.step();
     }
@@ -291,7 +291,7 @@ fn flame_is_bit_identical_at_one_and_two_threads_and_matches_golden() {
 /// Fields are stored in the documented shapes and survive a .npy round trip.
 #[test]
 fn fields_keep_their_shapes_through_npy() {
-    let sim = FluidSim::new(FluidConfig { nx: 20, ny: 12, ..FluidConfig::default() }).unwrap();
+    let sim = FluidSim::new(FluidConfig { nx: 20, ny: 12, ..FluidConfig::default() }, 1).unwrap();
     let check = |f: &Field, lattice: Lattice, w: usize, h: usize| {
         let mut buf = Vec::new();
         ff_grid::npy::write_npy(&mut buf, f).unwrap();
@@ -308,7 +308,7 @@ fn fields_keep_their_shapes_through_npy() {
 #[test]
 fn invalid_configuration_names_every_problem() {
     let config = FluidConfig { nx: 0, dt: -1.0, cooling: f32::NAN, tolerance: 2.0, ..FluidConfig::default() };
-    let err = FluidSim::new(config).unwrap_err().to_string();
+    let err = FluidSim::new(config, 1).unwrap_err().to_string();
     for field in ["nx", "dt", "cooling", "tolerance"] {
         assert!(err.contains(field), "`{field}` missing from: {err}");
     }
@@ -320,7 +320,7 @@ fn invalid_configuration_names_every_problem() {
 #[test]
 fn solver_settings_are_bounded_and_the_smallest_tolerance_is_reachable() {
     let refused = |config: FluidConfig, field: &str| {
-        let err = FluidSim::new(config).unwrap_err().to_string();
+        let err = FluidSim::new(config, 1).unwrap_err().to_string();
         assert!(err.contains(field), "`{field}` missing from: {err}");
     };
     refused(FluidConfig { tolerance: MIN_TOLERANCE / 10.0, ..FluidConfig::default() }, "tolerance");
@@ -329,12 +329,12 @@ fn solver_settings_are_bounded_and_the_smallest_tolerance_is_reachable() {
     refused(FluidConfig { max_iterations: MAX_ITERATIONS + 1, ..FluidConfig::default() }, "max_iterations");
     let edge =
         FluidConfig { tolerance: MIN_TOLERANCE, max_iterations: MAX_ITERATIONS, ..FluidConfig::default() };
-    assert!(FluidSim::new(edge).is_ok());
+    assert!(FluidSim::new(edge, 1).is_ok());
 
     // MGPCG reaches MIN_TOLERANCE on a rough right-hand side well within the default
     // iteration limit, on a small grid and a large one.
     for n in [64usize, 256] {
-        let problem = PoissonProblem::new(n, n, &[]);
+        let problem = PoissonProblem::new(n, n, &[], Boundary::default());
         let mut rng = Lcg(7 + n as u64);
         let b: Vec<f64> = (0..problem.len()).map(|_| f64::from(rng.next())).collect();
         let mut x = vec![0.0; problem.len()];

@@ -8,7 +8,7 @@ use ff_forces::{
     Airflow, Buoyancy, Drag, FluidView, ForceContext, ForceSet, Lift, NeighbourGrid, NewSpark, SparkForce,
     SparkSet, SparkStateMut, SparkVorticity, VaryingBuoyancy, Vector,
 };
-use ff_grid::{Field, GridShape, Lattice, MacGrid};
+use ff_grid::{Field, GridShape, Lattice, MacGrid, StepContext};
 
 const N: usize = 100_000;
 
@@ -63,7 +63,11 @@ impl Flame {
 fn forces(c: &mut Criterion) {
     let (scene, mut sparks) = Flame::new();
     // Gathered inputs, as a ForceSet would hand them to each force.
-    let _ = ForceSet::new().compute(scene.fluid(), 0.1, 0, &mut sparks);
+    let _ = ForceSet::new().compute(
+        &StepContext::new(*scene.fluid().shape(), 0.1, 0).at(0),
+        scene.fluid(),
+        &mut sparks,
+    );
     let (air, curl): (Vec<Vector>, Vec<f32>) =
         sparks.positions().iter().map(|&p| scene.velocity.sample_with_curl(p)).unzip();
     let inv_mass = vec![1.0; N];
@@ -84,14 +88,17 @@ fn forces(c: &mut Criterion) {
     group.bench_function("gather", |b| {
         let mut set = ForceSet::new();
         b.iter(|| {
-            black_box(set.compute(scene.fluid(), 0.1, 0, &mut sparks));
+            black_box(set.compute(
+                &StepContext::new(*scene.fluid().shape(), 0.1, 0).at(0),
+                scene.fluid(),
+                &mut sparks,
+            ));
         });
     });
 
     let ctx = ForceContext {
         fluid: scene.fluid(),
-        dt: 0.1,
-        step: 0,
+        step: StepContext::new(*scene.fluid().shape(), 0.1, 0),
         sparks: &sparks,
         air_velocity: &air,
         curl: &curl,
@@ -126,7 +133,11 @@ fn forces(c: &mut Criterion) {
             .with(SparkVorticity::default());
         let mut sparks = sparks.clone();
         b.iter(|| {
-            black_box(set.compute(scene.fluid(), 0.1, 0, &mut sparks));
+            black_box(set.compute(
+                &StepContext::new(*scene.fluid().shape(), 0.1, 0).at(0),
+                scene.fluid(),
+                &mut sparks,
+            ));
         });
     });
     group.finish();

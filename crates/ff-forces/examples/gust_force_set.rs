@@ -7,7 +7,7 @@ use ff_forces::{
     Airflow, Drag, FluidView, ForceContext, ForceSet, Lift, NewSpark, SparkForce, SparkSet, SparkVorticity,
     VaryingBuoyancy, Vector,
 };
-use ff_grid::{Field, GridShape, Lattice, MacGrid};
+use ff_grid::{Field, GridShape, Lattice, MacGrid, StepContext};
 
 /// A sideways push that blows in gusts: `strength * max(0, sin(2 pi t / period))`,
 /// in domain units/s^2.
@@ -18,7 +18,7 @@ struct Gust {
 
 impl SparkForce for Gust {
     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
-        let t = ctx.step as f32 * ctx.dt;
+        let t = ctx.step.time() as f32;
         let push = self.strength * (std::f32::consts::TAU * t / self.period).sin().max(0.0);
         for (a, inv_m) in accel.iter_mut().zip(ctx.inv_mass) {
             a.x += push * inv_m;
@@ -57,7 +57,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let dt = 0.1;
     for step in 0..12 {
-        let accel = forces.compute(fluid, dt, step, &mut sparks).to_vec();
+        let accel =
+            forces.compute(&StepContext::new(*fluid.shape(), dt, 0).at(step), fluid, &mut sparks).to_vec();
         let c = sparks.columns_mut();
         for ((p, v), a) in c.position.iter_mut().zip(c.velocity.iter_mut()).zip(&accel) {
             *v += *a * dt;

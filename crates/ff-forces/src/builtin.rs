@@ -1,17 +1,23 @@
 //! The force laws of Kim 2023 (eqs. 4-7, 10-12), one type per law.
 //!
 //! Each type has a per-spark `acceleration` (the law for one spark, pure) and implements
-//! [`SparkForce`] by looping that law over all sparks with [`for_each_spark`]. Defaults
+//! [`SparkForce`] by looping that law over all sparks with [`for_each_item`]. Defaults
 //! are tuned for the paper's scene: a 256 x 256 grid one domain unit wide, `dt = 0.1 s`,
 //! flame speeds of 0.1-1 domain units per second and spark radii of 0.002-0.006, under
 //! the default unit mass.
 
 use ff_grid::math::{UP, cross, cross_curl};
-use ff_grid::{Curl, GridShape, Real, Vector};
+use ff_grid::problem::{check_coefficient, check_non_negative, check_range, into_result};
+use ff_grid::{Curl, GridShape, Problem, Real, Vector};
 
 use crate::force::{ForceContext, SparkForce, SparkStateMut, sphere_volume};
 use crate::neighbour::NO_NEIGHBOUR;
-use crate::par::for_each_spark;
+use ff_grid::par::for_each_item;
+
+/// The largest accepted [`SparkVorticity::radius_cells`]: the pair search reads the
+/// 3 x 3 block of neighbour cells around each spark, whose cells grow with the radius, so
+/// a radius of many grid cells would make the search quadratic in crowded regions.
+pub const MAX_PAIR_RADIUS_CELLS: Real = 64.0;
 
 /// Adds `a` unless it is not finite (a degenerate input then contributes nothing rather
 /// than poisoning the sum).
@@ -56,8 +62,14 @@ impl Airflow {
 }
 
 impl SparkForce for Airflow {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut p = Vec::new();
+        check_coefficient(&mut p, "k_air", self.k_air);
+        into_result(p)
+    }
+
     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
-        for_each_spark(accel, |i, a| {
+        for_each_item(accel, |i, a| {
             add_finite(a, self.acceleration(ctx.air_velocity[i], ctx.inv_mass[i]));
         });
     }
@@ -118,11 +130,17 @@ impl Drag {
 }
 
 impl SparkForce for Drag {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut p = Vec::new();
+        check_non_negative(&mut p, "k_drag", self.k_drag);
+        into_result(p)
+    }
+
     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
         let (v, r) = (ctx.sparks.velocities(), ctx.sparks.radii());
-        for_each_spark(accel, |i, a| {
+        for_each_item(accel, |i, a| {
             let d = v[i] - ctx.air_velocity[i];
-            add_finite(a, self.acceleration(d, r[i], ctx.inv_mass[i], ctx.dt));
+            add_finite(a, self.acceleration(d, r[i], ctx.inv_mass[i], ctx.step.dt));
         });
     }
 }
@@ -163,9 +181,15 @@ impl Lift {
 }
 
 impl SparkForce for Lift {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut p = Vec::new();
+        check_coefficient(&mut p, "k_lift", self.k_lift);
+        into_result(p)
+    }
+
     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
         let (v, r, t) = (ctx.sparks.velocities(), ctx.sparks.radii(), ctx.sparks.temperatures());
-        for_each_spark(accel, |i, a| {
+        for_each_item(accel, |i, a| {
             let d = v[i] - ctx.air_velocity[i];
             add_finite(a, self.acceleration(d, ctx.curl[i], r[i], t[i], ctx.inv_mass[i]));
         });
@@ -203,9 +227,15 @@ impl Buoyancy {
 }
 
 impl SparkForce for Buoyancy {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut p = Vec::new();
+        check_coefficient(&mut p, "k_buoy", self.k_buoy);
+        into_result(p)
+    }
+
     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
         let t = ctx.sparks.temperatures();
-        for_each_spark(accel, |i, a| add_finite(a, self.acceleration(t[i], ctx.inv_mass[i])));
+        for_each_item(accel, |i, a| add_finite(a, self.acceleration(t[i], ctx.inv_mass[i])));
     }
 }
 
@@ -274,14 +304,22 @@ impl VaryingBuoyancy {
 }
 
 impl SparkForce for VaryingBuoyancy {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut p = Vec::new();
+        check_coefficient(&mut p, "k_buoy", self.k_buoy);
+        check_non_negative(&mut p, "eps_life", self.eps_life);
+        check_non_negative(&mut p, "eta_max", self.eta_max);
+        into_result(p)
+    }
+
     fn update_state(&self, ctx: &ForceContext<'_>, state: &mut SparkStateMut<'_>) {
         let v = ctx.sparks.velocities();
-        for_each_spark(state.eta, |i, e| *e = self.updated_eta(*e, v[i].length(), ctx.dt));
+        for_each_item(state.eta, |i, e| *e = self.updated_eta(*e, v[i].length(), ctx.step.dt));
     }
 
     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
         let (t, eta) = (ctx.sparks.temperatures(), ctx.sparks.etas());
-        for_each_spark(accel, |i, a| {
+        for_each_item(accel, |i, a| {
             add_finite(a, self.acceleration(t[i], eta[i], ctx.inv_mass[i]));
         });
     }
@@ -370,6 +408,14 @@ impl SparkVorticity {
 }
 
 impl SparkForce for SparkVorticity {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut p = Vec::new();
+        check_coefficient(&mut p, "eps_vort", self.eps_vort);
+        check_range(&mut p, "radius_cells", self.radius_cells, 0.0, MAX_PAIR_RADIUS_CELLS);
+        check_non_negative(&mut p, "rho", self.rho);
+        into_result(p)
+    }
+
     fn neighbour_radius(&self, shape: &GridShape) -> Option<Real> {
         self.radius(shape)
     }
@@ -384,7 +430,7 @@ impl SparkForce for SparkVorticity {
         let r2 = radius * radius;
         let s = ctx.sparks;
         let (p, v, eta, t) = (s.positions(), s.velocities(), s.etas(), s.temperatures());
-        for_each_spark(accel, |i, a| {
+        for_each_item(accel, |i, a| {
             let j = ctx.nearest[i];
             if j == NO_NEIGHBOUR {
                 return;

@@ -1,6 +1,6 @@
 //! The extension point: what a force sees, what it may change, and the trait itself.
 
-use ff_grid::{Curl, Field, GridShape, MacGrid, Real, Vector};
+use ff_grid::{Curl, Field, GridShape, MacGrid, Problem, Real, StepContext, Vector};
 
 use crate::spark::SparkSet;
 
@@ -73,10 +73,8 @@ pub fn sphere_volume(r: Real) -> Real {
 pub struct ForceContext<'a> {
     /// The flame.
     pub fluid: FluidView<'a>,
-    /// Time step, seconds.
-    pub dt: Real,
-    /// Index of the step being computed (0 for the first).
-    pub step: u64,
+    /// The step: grid, time step `dt`, the scene's seed, the step's `index`.
+    pub step: StepContext,
     /// The sparks. Their temperature column already holds this step's `T_i`. During
     /// [`SparkForce::update_state`] the lifetime column is the one from the start of the
     /// step (the live values are in [`SparkStateMut::eta`]); during
@@ -134,7 +132,7 @@ pub struct SparkStateMut<'a> {
 ///   default [`MassModel::Unit`]).
 /// - **Deterministic per spark.** The value added for spark `i` must depend only on the
 ///   inputs, never on thread count or scheduling: no cross-thread float reductions,
-///   no shared mutable state. [`for_each_spark`](crate::for_each_spark) is a loop with
+///   no shared mutable state. [`for_each_item`](ff_grid::par::for_each_item) is a loop with
 ///   that property.
 /// - **Order.** In a step, [`SparkForce::update_state`] runs for every force (in order)
 ///   before any [`SparkForce::add_accelerations`]. Both run after the per-spark
@@ -153,6 +151,14 @@ pub trait SparkForce: Send + Sync {
     /// the largest radius asked for.
     fn neighbour_radius(&self, _shape: &GridShape) -> Option<Real> {
         None
+    }
+
+    /// Every problem of this force's parameters (the default: none). A
+    /// [`ForceSet`](crate::ForceSet) validates each force as it is added
+    /// ([`ForceSet::validate`](crate::ForceSet::validate)), and a scene nests the
+    /// problems under the force's key.
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        Ok(())
     }
 
     /// Updates per-spark state this force owns (the default does nothing).

@@ -27,7 +27,7 @@
 //! for and hands every force each spark's nearest neighbour.
 //!
 //! **Same bits on any thread count.** Every per-spark pass runs over fixed chunks with
-//! rayon ([`for_each_spark`]) and writes only its own spark's result: there is no float
+//! rayon ([`for_each_item`]) and writes only its own spark's result: there is no float
 //! reduction across sparks, so a step gives identical bits on 1 or 64 threads.
 //!
 //! What is deliberately absent: per-spark trait objects or callbacks (a virtual call per
@@ -47,7 +47,7 @@
 //! ```
 //! use ff_forces::{Airflow, Buoyancy, Drag, FluidView, ForceContext, ForceSet, NewSpark};
 //! use ff_forces::{SparkForce, SparkSet, Vector};
-//! use ff_grid::{Field, GridShape, Lattice, MacGrid};
+//! use ff_grid::{Field, GridShape, Lattice, MacGrid, StepContext};
 //!
 //! /// A sideways push that blows in gusts: `strength * max(0, sin(2 pi t / period))`.
 //! struct Gust {
@@ -57,7 +57,7 @@
 //!
 //! impl SparkForce for Gust {
 //!     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
-//!         let t = ctx.step as f32 * ctx.dt;
+//!         let t = ctx.step.time() as f32;
 //!         let push = self.strength * (std::f32::consts::TAU * t / self.period).sin().max(0.0);
 //!         for (a, inv_m) in accel.iter_mut().zip(ctx.inv_mass) {
 //!             a.x += push * inv_m; // add, never overwrite
@@ -82,7 +82,7 @@
 //!     .with(Drag::default())
 //!     .with(Buoyancy::default())
 //!     .with(Gust { strength: 0.3, period: 2.0 });
-//! let accel = forces.compute(fluid, 0.1, 2, &mut sparks);
+//! let accel = forces.compute(&StepContext::new(*fluid.shape(), 0.1, 0).at(2), fluid, &mut sparks);
 //!
 //! // Only the gust pushes sideways; airflow and buoyancy lift.
 //! assert!(accel.iter().all(|a| a.x > 0.0 && a.y > 0.0));
@@ -94,14 +94,17 @@
 mod builtin;
 mod force;
 mod neighbour;
-mod par;
 mod set;
 mod spark;
+mod wind;
 
-pub use builtin::{Airflow, Buoyancy, Drag, Lift, PairMember, SparkVorticity, VaryingBuoyancy};
-pub use ff_grid::{Curl, Real, Vector};
+pub use builtin::{
+    Airflow, Buoyancy, Drag, Lift, MAX_PAIR_RADIUS_CELLS, PairMember, SparkVorticity, VaryingBuoyancy,
+};
+pub use ff_grid::par::{self, for_each_item};
+pub use ff_grid::{self, Curl, Field, GridShape, Lattice, MacGrid, Problem, Real, StepContext, Vector};
 pub use force::{FluidView, ForceContext, MassModel, SparkForce, SparkStateMut, sphere_volume};
 pub use neighbour::{MAX_CELLS_PER_AXIS, NO_NEIGHBOUR, NeighbourGrid};
-pub use par::{CHUNK, PAR_THRESHOLD, for_each_spark};
 pub use set::{ForceSet, ForceTiming, ForceTimings};
 pub use spark::{NewSpark, ReorderScratch, SparkColumnsMut, SparkKind, SparkSet};
+pub use wind::{MAX_WIND_SPEED, MAX_WIND_STRENGTH, Wind};

@@ -5,9 +5,8 @@ use std::ops::Range;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
 use ff_grid::{GridShape, Real, Vector};
-use rayon::prelude::*;
 
-use crate::par::{CHUNK, PAR_THRESHOLD, for_each_spark};
+use ff_grid::par::{CHUNK, for_each_chunk, for_each_chunk_strided, for_each_item, runs_parallel};
 
 /// Marks "no neighbour" in the output of [`NeighbourGrid::find_nearest`].
 pub const NO_NEIGHBOUR: u32 = u32::MAX;
@@ -94,7 +93,7 @@ const ZERO_KEYS: u64 = 1 << 32;
 /// - Positions outside the domain clamp into the edge cells (the distance test is still
 ///   exact). Non-finite positions have no neighbour and are nobody's neighbour.
 /// - A radius that is not a positive finite number gives no neighbour to anyone.
-/// - The build and the query run in parallel over fixed pieces (as [`for_each_spark`]);
+/// - The build and the query run in parallel over fixed pieces (as [`for_each_item`]);
 ///   each result depends only on the positions, so it is the same on any number of
 ///   threads.
 ///
@@ -156,7 +155,7 @@ impl NeighbourGrid {
         self.binner = Binner::new(self.inv_cell, cx, cy);
         self.near = RowBounds::new(self.inv_cell, cy);
         self.block_key = block_key(self.inv_cell, cx, cy);
-        let par = n >= PAR_THRESHOLD;
+        let par = runs_parallel(n);
 
         // Bands: runs of 2^shift consecutive bins (the last bin holds the non-finite
         // positions), about BAND_SPARKS sparks each on average.
@@ -171,18 +170,17 @@ impl NeighbourGrid {
         self.band_counts.clear();
         self.band_counts.resize(chunks * bands, 0);
         let binner = self.binner;
-        let count = |(c, (rank, counts)): (usize, (&mut [AtomicU32], &mut [u32]))| {
+        let count = |c: usize, rank: &mut [AtomicU32], counts: &mut [u32]| {
             for (p, r) in positions[c * CHUNK..].iter().zip(rank) {
                 let bin = binner.bin(*p);
                 *r.get_mut() = bin;
                 counts[(bin >> shift) as usize] += 1;
             }
         };
-        if par {
-            let pieces = self.rank.0.par_chunks_mut(CHUNK).zip(self.band_counts.par_chunks_mut(bands));
-            pieces.enumerate().for_each(count);
+        if n == 0 {
+            // No chunk of sparks: the one (empty) row of band counts stays zero.
         } else {
-            self.rank.0.chunks_mut(CHUNK).zip(self.band_counts.chunks_mut(bands)).enumerate().for_each(count);
+            for_each_chunk_strided(&mut self.rank.0[..], &mut self.band_counts[..], bands, count);
         }
 
         // 2. Prefix sum, band-major: each chunk's first slot in each band.
@@ -200,17 +198,15 @@ impl NeighbourGrid {
         // 3. Stable partition of the spark indices by band (into `found`, for now).
         self.found.resize(n);
         let (rank, found) = (&self.rank.0, &self.found.0);
-        let partition = |(c, cursors): (usize, &mut [u32])| {
-            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                let cursor = &mut cursors[(rank[i].load(Relaxed) >> shift) as usize];
+        let partition = |c: usize, ranks: &[AtomicU32], cursors: &mut [u32]| {
+            for (i, r) in (c * CHUNK..).zip(ranks) {
+                let cursor = &mut cursors[(r.load(Relaxed) >> shift) as usize];
                 found[*cursor as usize].store(i as u32, Relaxed);
                 *cursor += 1;
             }
         };
-        if par {
-            self.band_counts.par_chunks_mut(bands).enumerate().for_each(partition);
-        } else {
-            self.band_counts.chunks_mut(bands).enumerate().for_each(partition);
+        if n > 0 {
+            for_each_chunk_strided(&rank[..], &mut self.band_counts[..], bands, partition);
         }
 
         // 4. Each band, counting-sorted into its bins on its own.
@@ -250,7 +246,7 @@ impl NeighbourGrid {
         let this = &*self;
         for_each_run(&mut found.0, |base, run| this.query_run(base, run, r2));
         let (rank, found_ref) = (&self.rank.0, &found.0);
-        for_each_spark(out, |i, o| *o = found_ref[rank[i].load(Relaxed) as usize].load(Relaxed));
+        for_each_item(out, |i, o| *o = found_ref[rank[i].load(Relaxed) as usize].load(Relaxed));
         self.found = found;
     }
 
@@ -453,7 +449,7 @@ impl BandSort<'_> {
         let mut lo = || self.bands(bands.start..mid, bins_lo, sorted_lo, pos_lo);
         let mut hi = || self.bands(mid..bands.end, bins_hi, sorted_hi, pos_hi);
         if self.par {
-            rayon::join(lo, hi);
+            ff_grid::par::join(lo, hi);
         } else {
             lo();
             hi();
@@ -522,15 +518,10 @@ impl<'a> Block<'a> {
     }
 }
 
-/// Calls `f(base, &mut out[base..base + CHUNK])` for fixed chunks of [`CHUNK`] elements,
-/// in parallel once `out` has at least [`PAR_THRESHOLD`] (as [`for_each_spark`], but a
-/// chunk at a time).
-fn for_each_run<T: Send>(out: &mut [T], f: impl Fn(usize, &mut [T]) + Sync) {
-    if out.len() < PAR_THRESHOLD {
-        f(0, out);
-    } else {
-        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, chunk)| f(c * CHUNK, chunk));
-    }
+/// Calls `f(base, &mut out[base..base + CHUNK])` for the fixed chunks of
+/// [`for_each_chunk`], a chunk at a time.
+fn for_each_run<T: Send>(out: &mut [T], f: impl Fn(usize, &mut [T]) + Sync + Send) {
+    for_each_chunk(out, |c, chunk: &mut [T]| f(c * CHUNK, chunk));
 }
 
 /// Lower bounds, in `f32`, on the squared distance from a query to the sparks of the rows

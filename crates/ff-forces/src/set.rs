@@ -4,12 +4,10 @@ use std::fmt;
 use std::mem::size_of;
 use std::time::{Duration, Instant};
 
-use ff_grid::{Curl, Real, Vector};
-use rayon::prelude::*;
+use ff_grid::{Curl, Problem, Real, StepContext, Vector};
 
 use crate::force::{FluidView, ForceContext, MassModel, SparkForce, SparkStateMut};
 use crate::neighbour::NeighbourGrid;
-use crate::par::{CHUNK, PAR_THRESHOLD};
 use crate::spark::SparkSet;
 
 /// Wall-clock time of one force in the last [`ForceSet::compute`].
@@ -54,8 +52,8 @@ pub struct ForceTimings {
 /// 4. **Accelerations**: zero the output, then [`SparkForce::add_accelerations`] of every
 ///    force, in order.
 ///
-/// Every per-spark pass is split into fixed chunks of [`CHUNK`](crate::CHUNK) sparks over
-/// rayon (sequential below [`PAR_THRESHOLD`](crate::PAR_THRESHOLD)) and each result
+/// Every per-spark pass is split into fixed chunks of [`CHUNK`](ff_grid::par::CHUNK) sparks over
+/// rayon (sequential below [`PAR_THRESHOLD`](ff_grid::par::PAR_THRESHOLD)) and each result
 /// depends only on its own spark's inputs, so the output is bit-identical on any number
 /// of threads. Once the buffers have grown to the spark count, a step allocates nothing.
 #[derive(Default)]
@@ -112,6 +110,18 @@ impl ForceSet {
         self.forces.push(force);
     }
 
+    /// Every problem of every force's parameters, each under the force's
+    /// [`SparkForce::name`] (`drag.k_drag`).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut out = Vec::new();
+        for f in &self.forces {
+            if let Err(problems) = f.validate() {
+                out.extend(problems.into_iter().map(|p| p.under(f.name())));
+            }
+        }
+        ff_grid::problem::into_result(out)
+    }
+
     /// The forces, in evaluation order.
     #[must_use]
     pub fn forces(&self) -> &[Box<dyn SparkForce>] {
@@ -145,9 +155,29 @@ impl ForceSet {
     /// (see the type's docs for the pipeline).
     ///
     /// Writes the sparks' normalised temperatures, and their lifetimes through the forces'
-    /// [`SparkForce::update_state`]; nothing else about them changes. `step` is passed to
-    /// the forces as [`ForceContext::step`].
-    pub fn compute(&mut self, fluid: FluidView<'_>, dt: Real, step: u64, sparks: &mut SparkSet) -> &[Vector] {
+    /// [`SparkForce::update_state`]; nothing else about them changes. `step` reaches the
+    /// forces as [`ForceContext::step`].
+    ///
+    /// ```
+    /// use ff_forces::{Airflow, FluidView, ForceSet, NewSpark, SparkSet, Vector};
+    /// use ff_forces::{Field, GridShape, Lattice, MacGrid, StepContext};
+    ///
+    /// let shape = GridShape::new(16, 16)?;
+    /// let velocity = MacGrid::from_fn(shape, |_| Vector::new(0.0, 1.0));
+    /// let temperature = Field::zeros(shape, Lattice::Centre);
+    /// let fluid = FluidView { velocity: &velocity, temperature: &temperature, t_max: 5.0 };
+    /// let mut sparks = SparkSet::new();
+    /// let spark = NewSpark { id: 0, position: Vector::splat(0.5), velocity: Vector::ZERO, radius: 0.004, eta: 1.0 };
+    /// sparks.push(spark);
+    ///
+    /// let mut forces = ForceSet::new().with(Airflow { k_air: 0.5 });
+    /// let step = StepContext::new(shape, 0.1, 1);
+    /// let accel = forces.compute(&step, fluid, &mut sparks);
+    /// assert!((accel[0] - Vector::new(0.0, 0.5)).length() < 1e-6); // k_air * u
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn compute(&mut self, step: &StepContext, fluid: FluidView<'_>, sparks: &mut SparkSet) -> &[Vector] {
+        let step = *step;
         let start = Instant::now();
         let n = sparks.len();
         self.timings.n_sparks = n;
@@ -178,7 +208,7 @@ impl ForceSet {
         eta_state.clear();
         eta_state.extend_from_slice(sparks.etas());
         {
-            let ctx = ForceContext { fluid, dt, step, sparks, air_velocity, curl, inv_mass, nearest };
+            let ctx = ForceContext { fluid, step, sparks, air_velocity, curl, inv_mass, nearest };
             let mut state = SparkStateMut { eta: eta_state };
             for (force, timing) in forces.iter().zip(timings.forces.iter_mut()) {
                 let t0 = Instant::now();
@@ -190,7 +220,7 @@ impl ForceSet {
 
         accel.clear();
         accel.resize(n, Vector::ZERO);
-        let ctx = ForceContext { fluid, dt, step, sparks, air_velocity, curl, inv_mass, nearest };
+        let ctx = ForceContext { fluid, step, sparks, air_velocity, curl, inv_mass, nearest };
         for (force, timing) in forces.iter().zip(timings.forces.iter_mut()) {
             let t0 = Instant::now();
             force.add_accelerations(&ctx, accel);
@@ -219,23 +249,12 @@ impl ForceSet {
         };
         let (t, u, w, m) =
             (&mut temperature[..], &mut self.air_velocity[..], &mut self.curl[..], &mut self.inv_mass[..]);
-        if n < PAR_THRESHOLD {
-            for i in 0..n {
-                one(i, &mut t[i], &mut u[i], &mut w[i], &mut m[i]);
+        ff_grid::par::for_each_chunk((t, u, w, m), |c, (t, u, w, m)| {
+            let base = c * ff_grid::par::CHUNK;
+            for k in 0..t.len() {
+                one(base + k, &mut t[k], &mut u[k], &mut w[k], &mut m[k]);
             }
-        } else {
-            t.par_chunks_mut(CHUNK)
-                .zip(u.par_chunks_mut(CHUNK))
-                .zip(w.par_chunks_mut(CHUNK))
-                .zip(m.par_chunks_mut(CHUNK))
-                .enumerate()
-                .for_each(|(c, (((t, u), w), m))| {
-                    let base = c * CHUNK;
-                    for k in 0..t.len() {
-                        one(base + k, &mut t[k], &mut u[k], &mut w[k], &mut m[k]);
-                    }
-                });
-        }
+        });
     }
 }
 
@@ -243,7 +262,7 @@ impl ForceSet {
 mod tests {
     use super::*;
     use crate::spark::NewSpark;
-    use ff_grid::{Field, GridShape, Lattice, MacGrid};
+    use ff_grid::{Field, GridShape, Lattice, MacGrid, StepContext};
 
     #[test]
     fn scratch_bytes_constant() {
@@ -267,7 +286,7 @@ mod tests {
             });
         }
         let mut set = ForceSet::new().with(());
-        let a = set.compute(fluid, 0.1, 0, &mut sparks);
+        let a = set.compute(&StepContext::new(*fluid.shape(), 0.1, 0).at(0), fluid, &mut sparks);
         assert_eq!(a, &[Vector::ZERO; 4]);
         let t = sparks.temperatures();
         assert_eq!(t[0], 0.0);
@@ -283,7 +302,7 @@ mod tests {
 
         // A bad t_max gives T_i = 0 everywhere.
         let fluid = FluidView { t_max: 0.0, ..fluid };
-        let _ = set.compute(fluid, 0.1, 1, &mut sparks);
+        let _ = set.compute(&StepContext::new(*fluid.shape(), 0.1, 0).at(1), fluid, &mut sparks);
         assert_eq!(sparks.temperatures(), &[0.0; 4]);
     }
 
@@ -305,7 +324,7 @@ mod tests {
         let mass = MassModel::Physical { density: 3.0 };
         set.set_mass_model(mass);
         assert_eq!(set.mass_model(), mass);
-        let _ = set.compute(fluid, 0.1, 0, &mut sparks);
+        let _ = set.compute(&StepContext::new(*fluid.shape(), 0.1, 0).at(0), fluid, &mut sparks);
         assert_eq!(set.inv_mass, vec![mass.inv_mass(0.1)]);
     }
 }

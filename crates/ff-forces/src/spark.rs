@@ -255,7 +255,7 @@ impl SparkSet {
         };
         let keep = &keep[first..];
         let Self { id, position, velocity, radius, temperature, eta, age, kind } = self;
-        if n - first < crate::par::PAR_THRESHOLD || rayon::current_num_threads() == 1 {
+        if !ff_grid::par::runs_parallel(n - first) {
             compact(id, first, keep);
             compact(position, first, keep);
             compact(velocity, first, keep);
@@ -267,6 +267,7 @@ impl SparkSet {
         } else {
             // The columns are independent, and each is compacted in order by one task: the
             // same result on any number of threads.
+            #[cfg(feature = "parallel")]
             rayon::scope(|s| {
                 s.spawn(|_| compact(id, first, keep));
                 s.spawn(|_| compact(position, first, keep));
@@ -436,7 +437,7 @@ mod tests {
     /// and two threads.
     #[test]
     fn retain_mask_in_parallel_matches_filtering() {
-        let n = 3 * crate::par::CHUNK + 17;
+        let n = 3 * ff_grid::par::CHUNK + 17;
         let keep: Vec<bool> = (0..n).map(|i| (i * 7919) % 13 > 3 && i != 5).collect();
         let expect: Vec<u64> = (0..n as u64).filter(|&i| keep[i as usize]).collect();
         for threads in [1, 2] {

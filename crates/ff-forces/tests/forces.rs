@@ -9,7 +9,7 @@ use ff_forces::{
     NewSpark, PairMember, ReorderScratch, SparkForce, SparkSet, SparkStateMut, SparkVorticity,
     VaryingBuoyancy, Vector, sphere_volume,
 };
-use ff_grid::{Field, GridShape, Lattice, MacGrid};
+use ff_grid::{Field, GridShape, Lattice, MacGrid, StepContext};
 use proptest::prelude::*;
 
 // ---------------------------------------------------------------------------------------
@@ -354,7 +354,7 @@ proptest! {
                 set.set_mass_model(MassModel::Physical { density: rng.range(0.0, 1e3) });
             }
             set.push(force);
-            let a = set.compute(flame.view(), dt, 0, &mut sparks);
+            let a = set.compute(&StepContext::new(*flame.view().shape(), dt, 0).at(0), flame.view(), &mut sparks);
             prop_assert!(a.iter().all(|a| a.is_finite()));
             prop_assert!(sparks.etas().iter().all(|e| e.is_finite()));
             prop_assert!(sparks.temperatures().iter().all(|t| (0.0..=1.0).contains(t)));
@@ -410,7 +410,9 @@ fn vorticity_needs_a_neighbour_within_its_radius() {
     push(1, 0.3, 0.2 + 1.5 * h, 0.4);
     push(2, 0.7, 0.2, 0.4);
     let mut set = ForceSet::new().with(SparkVorticity::default());
-    let a = set.compute(flame.view(), 0.1, 0, &mut sparks).to_vec();
+    let a = set
+        .compute(&StepContext::new(*flame.view().shape(), 0.1, 0).at(0), flame.view(), &mut sparks)
+        .to_vec();
     assert_eq!(set.timings().neighbour_radius, Some(2.0 * h));
     assert!(a[0].length() > 0.0 && a[1].length() > 0.0);
     assert!(a[0].dot(Vector::Y).abs() <= 1e-6 * a[0].length());
@@ -435,7 +437,7 @@ fn vorticity_needs_a_neighbour_within_its_radius() {
         });
     }
     let mut set = ForceSet::new().with(SparkVorticity::default()).with(Wide);
-    let a = set.compute(flame.view(), 0.1, 0, &mut sparks2);
+    let a = set.compute(&StepContext::new(*flame.view().shape(), 0.1, 0).at(0), flame.view(), &mut sparks2);
     assert_eq!(a, &[Vector::ZERO; 2]);
     assert_eq!(set.timings().neighbour_radius, Some(20.0 * h));
 }
@@ -453,8 +455,7 @@ fn with_context<R>(flame: &Flame, sparks: &SparkSet, f: impl FnOnce(&ForceContex
     NeighbourGrid::new().find_nearest(&shape, sparks.positions(), 2.0 * shape.h(), &mut nearest);
     let ctx = ForceContext {
         fluid: flame.view(),
-        dt: 0.1,
-        step: 3,
+        step: StepContext::new(shape, 0.1, 0).at(3),
         sparks,
         air_velocity: &air,
         curl: &curl,
@@ -471,7 +472,11 @@ fn forces_add_and_never_overwrite() {
     let mut rng = Rng(7);
     let mut sparks = random_sparks(&mut rng, 500, 0.0, 1.0, 1.0);
     // Give the sparks their T_i.
-    let _ = ForceSet::new().compute(flame.view(), 0.1, 0, &mut sparks);
+    let _ = ForceSet::new().compute(
+        &StepContext::new(*flame.view().shape(), 0.1, 0).at(0),
+        flame.view(),
+        &mut sparks,
+    );
     let preload: Vec<Vector> = (0..sparks.len()).map(|_| rng.vector(-1.0, 1.0)).collect();
     for force in each_force() {
         with_context(&flame, &sparks, |ctx| {
@@ -503,8 +508,20 @@ fn forces_add_and_never_overwrite() {
         ),
     ];
     for (mut one, mut two) in doubled {
-        let a1 = one.compute(flame.view(), 0.1, 0, &mut sparks.clone()).to_vec();
-        let a2 = two.compute(flame.view(), 0.1, 0, &mut sparks.clone()).to_vec();
+        let a1 = one
+            .compute(
+                &StepContext::new(*flame.view().shape(), 0.1, 0).at(0),
+                flame.view(),
+                &mut sparks.clone(),
+            )
+            .to_vec();
+        let a2 = two
+            .compute(
+                &StepContext::new(*flame.view().shape(), 0.1, 0).at(0),
+                flame.view(),
+                &mut sparks.clone(),
+            )
+            .to_vec();
         assert!(a1.iter().any(|a| *a != Vector::ZERO));
         for (x, y) in a1.iter().zip(&a2) {
             assert_eq!(*x * 2.0, *y);
@@ -536,7 +553,7 @@ fn update_state_runs_for_every_force_before_any_acceleration() {
     let flame = Flame::plume(shape);
     let mut sparks = random_sparks(&mut Rng(1), 10, 0.0, 1.0, 1.0);
     let mut set = ForceSet::new().with(ReadsEta).with(SetsEta);
-    let a = set.compute(flame.view(), 0.1, 0, &mut sparks);
+    let a = set.compute(&StepContext::new(*flame.view().shape(), 0.1, 0).at(0), flame.view(), &mut sparks);
     assert!(a.iter().all(|a| a.x == 7.0 && a.y == 0.0));
     assert_eq!(sparks.etas(), &[7.0; 10]);
     let names: Vec<&str> = set.timings().forces.iter().map(|t| t.name.as_str()).collect();
@@ -559,7 +576,9 @@ fn varying_buoyancy_updates_eta_as_a_rate() {
     }
     let vb = VaryingBuoyancy::default();
     let mut set = ForceSet::new().with(vb);
-    let a = set.compute(flame.view(), 0.1, 0, &mut sparks).to_vec();
+    let a = set
+        .compute(&StepContext::new(*flame.view().shape(), 0.1, 0).at(0), flame.view(), &mut sparks)
+        .to_vec();
     let eta = sparks.etas();
     assert!((eta[0] - (1.0 - 0.1 * 0.2)).abs() < 1e-6);
     assert!((eta[1] - (1.0 + 0.1 * 0.3)).abs() < 1e-6);
@@ -587,10 +606,18 @@ fn physical_mass_divides_every_force() {
         || ForceSet::new().with(SparkVorticity::default()),
     ];
     for make in linear {
-        let unit = make().compute(flame.view(), 0.1, 0, &mut sparks.clone()).to_vec();
+        let unit = make()
+            .compute(
+                &StepContext::new(*flame.view().shape(), 0.1, 0).at(0),
+                flame.view(),
+                &mut sparks.clone(),
+            )
+            .to_vec();
         let mut set = make();
         set.set_mass_model(mass);
-        let phys = set.compute(flame.view(), 0.1, 0, &mut sparks).to_vec();
+        let phys = set
+            .compute(&StepContext::new(*flame.view().shape(), 0.1, 0).at(0), flame.view(), &mut sparks)
+            .to_vec();
         for ((u, p), r) in unit.iter().zip(&phys).zip(sparks.radii()) {
             let expect = *u * mass.inv_mass(*r);
             assert!((*p - expect).length() <= 1e-5 * expect.length() + 1e-12);
@@ -613,7 +640,11 @@ fn compute_is_bit_identical_on_1_and_2_threads() {
             let mut set = all_forces();
             let mut out = Vec::new();
             for step in 0..3 {
-                let a = set.compute(flame.view(), 0.1, step, &mut sparks);
+                let a = set.compute(
+                    &StepContext::new(*flame.view().shape(), 0.1, 0).at(step),
+                    flame.view(),
+                    &mut sparks,
+                );
                 out.extend(bits(a));
                 // Move the sparks, so later steps see new neighbours and lifetimes.
                 let a = a.to_vec();
@@ -642,7 +673,8 @@ fn warm_compute_allocates_nothing() {
     let mut sparks = random_sparks(&mut Rng(9), 2000, 0.0, 1.0, 1.0);
     let mut set = all_forces();
     for step in 0..2 {
-        let _ = set.compute(flame.view(), 0.1, step, &mut sparks);
+        let _ =
+            set.compute(&StepContext::new(*flame.view().shape(), 0.1, 0).at(step), flame.view(), &mut sparks);
     }
     let mut keep: Vec<bool> = (0..sparks.len()).map(|i| i % 7 != 0).collect();
     let mut scratch = ReorderScratch::new();
@@ -659,12 +691,12 @@ fn warm_compute_allocates_nothing() {
     drop(boxed);
 
     let before = allocations_on_this_thread();
-    let _ = set.compute(flame.view(), 0.1, 2, &mut sparks);
+    let _ = set.compute(&StepContext::new(*flame.view().shape(), 0.1, 0).at(2), flame.view(), &mut sparks);
     grid.find_nearest(&shape, sparks.positions(), 0.01, &mut nearest);
     sparks.reorder(&order, &mut scratch);
     keep.truncate(sparks.len());
     let removed = sparks.retain_mask(&keep);
-    let _ = set.compute(flame.view(), 0.1, 3, &mut sparks);
+    let _ = set.compute(&StepContext::new(*flame.view().shape(), 0.1, 0).at(3), flame.view(), &mut sparks);
     let after = allocations_on_this_thread();
     assert!(removed > 0);
     assert_eq!(after - before, 0, "a warm step allocated");

@@ -1,6 +1,7 @@
 //! Grid shape, lattices and fields stored on them, with bilinear sampling.
 
 use crate::math::{Real, Vector};
+use crate::sample::Sampler;
 
 /// The largest number of cells along one axis that a [`GridShape`] accepts.
 ///
@@ -8,8 +9,11 @@ use crate::math::{Real, Vector};
 /// per field); it exists so that a typo in a scene file is an error, not an OOM kill.
 pub const MAX_CELLS_PER_AXIS: usize = 1 << 16;
 
-/// The largest total cell count a [`GridShape`] accepts (`2^26`, 256 MiB per `f32` field).
-pub const MAX_CELLS: usize = 1 << 26;
+/// The largest total cell count a [`GridShape`] accepts: `2^24` (a 4096 x 4096 grid,
+/// 64 MiB per `f32` field; a flame holds about twenty such fields). Larger grids are
+/// refused before anything is allocated, so a typo in a scene file is an error, not an
+/// out-of-memory kill.
+pub const MAX_CELLS: usize = 1 << 24;
 
 /// Errors raised when building grids or fields.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -168,14 +172,6 @@ impl Lattice {
     }
 }
 
-/// Bilinear stencil for one sample: the lower-left index and the fractional weights.
-#[derive(Debug, Clone, Copy)]
-struct Stencil {
-    idx: usize,
-    fx: Real,
-    fy: Real,
-}
-
 /// Values on one [`Lattice`] of a grid: `f32`, row-major, row 0 at the bottom (`y` up),
 /// index `j * width + i`.
 #[derive(Debug, Clone, PartialEq)]
@@ -321,26 +317,11 @@ impl Field {
         self.data.iter().fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)))
     }
 
+    /// The [`Sampler`] of this field (bilinear reads in lattice units).
     #[inline]
-    fn stencil(&self, p: Vector) -> Stencil {
-        let (ox, oy) = self.lattice.offset();
-        let inv_h = self.shape.inv_h();
-        let max_x = (self.width - 1) as Real;
-        let max_y = (self.height - 1) as Real;
-        // `max` returns the other operand for NaN, so a NaN coordinate becomes 0; infinities
-        // clamp to the edges. Every index below is then in range.
-        let gx = (p.x * inv_h - ox).max(0.0).min(max_x);
-        let gy = (p.y * inv_h - oy).max(0.0).min(max_y);
-        let i = (gx as usize).min(self.width - 2);
-        let j = (gy as usize).min(self.height - 2);
-        Stencil { idx: j * self.width + i, fx: gx - i as Real, fy: gy - j as Real }
-    }
-
-    #[inline]
-    fn corners(&self, s: &Stencil) -> [Real; 4] {
-        let w = self.width;
-        let d = &self.data[s.idx..s.idx + w + 2];
-        [d[0], d[1], d[w], d[w + 1]]
+    #[must_use]
+    pub fn sampler(&self) -> Sampler<'_> {
+        Sampler::new(self)
     }
 
     /// Bilinear sample at world position `p`.
@@ -352,11 +333,8 @@ impl Field {
     #[inline]
     #[must_use]
     pub fn sample(&self, p: Vector) -> Real {
-        let s = self.stencil(p);
-        let [f00, f10, f01, f11] = self.corners(&s);
-        let a = f00 + (f10 - f00) * s.fx;
-        let b = f01 + (f11 - f01) * s.fx;
-        a + (b - a) * s.fy
+        let inv_h = self.shape.inv_h();
+        self.sampler().sample(p.x * inv_h, p.y * inv_h)
     }
 
     /// Bilinear sample and the gradient of the bilinear interpolant at `p`, in world
@@ -365,9 +343,10 @@ impl Field {
     #[inline]
     #[must_use]
     pub fn sample_with_gradient(&self, p: Vector) -> (Real, Vector) {
-        let s = self.stencil(p);
-        let [f00, f10, f01, f11] = self.corners(&s);
         let inv_h = self.shape.inv_h();
+        let sampler = self.sampler();
+        let s = sampler.stencil(p.x * inv_h, p.y * inv_h);
+        let [f00, f10, f01, f11] = sampler.corners(&s);
         let a = f00 + (f10 - f00) * s.fx;
         let b = f01 + (f11 - f01) * s.fx;
         let dx0 = f10 - f00;

@@ -42,12 +42,18 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod context;
 mod field;
 mod mac;
 pub mod math;
 pub mod npy;
 pub mod par;
+pub mod problem;
+pub mod sample;
+pub mod seed;
 
+pub use context::StepContext;
 pub use field::{Field, GridError, GridShape, Lattice, MAX_CELLS, MAX_CELLS_PER_AXIS};
 pub use mac::MacGrid;
 pub use math::{Curl, Real, Vector};
+pub use problem::{MAX_COEFFICIENT, Problem};

@@ -21,7 +21,7 @@ impl SparkForce for Gust {
     }
 
     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
-        let t = ctx.step as f32 * ctx.dt;
+        let t = ctx.step.time() as f32;
         let push = self.strength * (std::f32::consts::TAU * t / self.period).sin().max(0.0);
         for a in accel.iter_mut() {
             a.x += push;

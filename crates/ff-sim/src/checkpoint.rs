@@ -23,7 +23,7 @@ use crate::sim::{Removed, Simulation};
 
 const MAGIC: &[u8; 8] = b"FFSIMCK\0";
 /// The checkpoint format this build writes and reads.
-pub const CHECKPOINT_FORMAT: u32 = 1;
+pub const CHECKPOINT_FORMAT: u32 = 2;
 
 /// Why a checkpoint could not be restored. The simulation is unchanged after any of these.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -153,11 +153,10 @@ fn damaged(what: impl std::fmt::Display) -> CheckpointError {
 }
 
 impl Simulation {
-    /// A fingerprint of the scene this simulation runs (every setting, floats by their
-    /// exact value): two simulations with equal fingerprints run the same scene.
+    /// The fingerprint of the scene this simulation runs ([`Scene::fingerprint`]).
     #[must_use]
     pub fn scene_fingerprint(&self) -> u64 {
-        fnv1a(format!("{:?}", self.scene()).as_bytes())
+        self.scene().fingerprint()
     }
 
     /// The whole state of the simulation as bytes (see the [module docs](crate::checkpoint)

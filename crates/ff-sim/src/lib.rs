@@ -44,7 +44,7 @@
 //! impl SparkForce for Gust {
 //!     fn name(&self) -> &str { "gust" }
 //!     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
-//!         let t = ctx.step as f32 * ctx.dt;
+//!         let t = ctx.step.time() as f32;
 //!         let push = self.strength * (std::f32::consts::TAU * t / self.period).sin().max(0.0);
 //!         for a in accel.iter_mut() {
 //!             a.x += push;
@@ -64,14 +64,18 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+#[cfg(feature = "serde")]
 pub mod checkpoint;
 mod metrics;
 mod scene;
 mod sim;
 
+#[cfg(feature = "serde")]
 pub use checkpoint::{CHECKPOINT_FORMAT, CheckpointError};
+pub use ff_forces::{SparkForce, SparkSet, Wind};
+pub use ff_grid::{self, Field, GridShape, MacGrid, Problem, Real, StepContext, Vector};
 pub use metrics::{MIN_NEIGHBOURS, NEIGHBOURHOOD_CELLS, REVERSAL_DEADBAND, RunMetrics, StepMetrics};
-pub use scene::{ForceParams, Method, SCENE_VERSION, Scene, SceneProblem, SparkParams};
+pub use scene::{ForceParams, Method, SCENE_VERSION, Scene, SparkParams};
 pub use sim::{
     Diverged, PhaseTimes, Removed, SORT_EVERY, SimError, Simulation, SimulationBuilder, StepReport,
     preset_forces,

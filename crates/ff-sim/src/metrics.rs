@@ -1,7 +1,6 @@
 //! The paper-claim metrics (MODEL.md, "What the figures claim, as numbers").
 
 use ff_grid::{GridShape, Real, Vector};
-use serde::{Deserialize, Serialize};
 
 /// Neighbourhoods for the speed spread: the domain is cut into cells of this many grid
 /// cells per side (16 at 256^2: a 16 x 16 tiling).
@@ -15,7 +14,8 @@ pub const MIN_NEIGHBOURS: u32 = 4;
 pub const REVERSAL_DEADBAND: Real = 1e-3;
 
 /// The metrics of one step.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct StepMetrics {
     /// Fraction of live sparks whose normalised temperature is below
     /// `sparks.cool_threshold` (Fig. 3: `paper` keeps more sparks in cool air).
@@ -39,7 +39,8 @@ pub struct StepMetrics {
 }
 
 /// Run-level accumulation of [`StepMetrics`].
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RunMetrics {
     /// Steps accumulated.
     pub steps: u64,
@@ -56,7 +57,7 @@ pub struct RunMetrics {
     /// Mean coverage over steps with live sparks.
     pub coverage: f64,
     /// Sums behind the means.
-    #[serde(skip)]
+    #[cfg_attr(feature = "serde", serde(skip))]
     sums: Sums,
 }
 
@@ -75,6 +76,7 @@ struct Sums {
 
 impl RunMetrics {
     /// The metrics and their sums as 64-bit words (floats by their bits), for checkpoints.
+    #[cfg(feature = "serde")]
     pub(crate) fn to_words(self) -> Vec<u64> {
         let s = &self.sums;
         vec![
@@ -98,6 +100,7 @@ impl RunMetrics {
     }
 
     /// The inverse of [`RunMetrics::to_words`]; `None` for the wrong number of words.
+    #[cfg(feature = "serde")]
     pub(crate) fn from_words(w: &[u64]) -> Option<Self> {
         let &[
             steps,

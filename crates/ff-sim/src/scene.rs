@@ -2,17 +2,17 @@
 
 use ff_chaos::ChaosConfig;
 use ff_emit::EmitterConfig;
-use ff_fluid::{FluidConfig, check_positive, check_range as check};
-use ff_forces::{Airflow, Buoyancy, Drag, Lift, SparkVorticity, VaryingBuoyancy};
-use ff_grid::Real;
-use serde::{Deserialize, Serialize};
+use ff_fluid::FluidConfig;
+use ff_forces::{Airflow, Buoyancy, Drag, Lift, SparkForce, SparkVorticity, VaryingBuoyancy, Wind};
+use ff_grid::problem::{Problem, check_non_negative, check_positive, check_range, into_result};
+use ff_grid::{MAX_COEFFICIENT, Real};
 
 /// The scene format version this build reads and writes.
 pub const SCENE_VERSION: u32 = 1;
 
 /// Which method drives the sparks (MODEL.md, "Two methods, one engine").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum Method {
     /// Kim 2023: airflow, drag, lift, varying buoyancy (eqs. 10-11), spark vorticity
     /// (eq. 12) and chaotic advection (eqs. 13-16).
@@ -52,8 +52,12 @@ impl std::str::FromStr for Method {
 }
 
 /// Spark life and integration settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
 pub struct SparkParams {
     /// Grid temperature that maps to a normalised spark temperature of 1
     /// (`T_i = clamp(T / t_max, 0, 1)`); the source temperature by default.
@@ -86,8 +90,12 @@ impl Default for SparkParams {
 }
 
 /// The coefficients of every built-in force (each type documents its equation).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
 pub struct ForceParams {
     /// Eq. 4.
     pub airflow: Airflow,
@@ -105,8 +113,31 @@ pub struct ForceParams {
 
 /// Every setting of a run. `Default` is the paper's rising flame: 256 x 256, `dt = 0.1`,
 /// the `paper` method.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+///
+/// With the `serde` feature a scene (de)serialises as the scene file format: unknown keys
+/// are rejected, a missing key takes the paper's value. [`Scene::validate`] names every
+/// problem by its dotted path.
+///
+/// ```
+/// use ff_sim::{Method, Scene};
+///
+/// let mut scene = Scene { method: Method::Kim2017, seed: 7, ..Scene::default() };
+/// scene.fluid.nx = 64;
+/// scene.fluid.ny = 48;
+/// assert!(scene.validate().is_ok());
+///
+/// scene.fluid.dt = -1.0;
+/// scene.forces.drag.k_drag = f32::NAN;
+/// let problems = scene.validate().unwrap_err();
+/// let paths: Vec<&str> = problems.iter().map(|p| p.path.as_str()).collect();
+/// assert_eq!(paths, ["fluid.dt", "forces.drag.k_drag"]);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
 pub struct Scene {
     /// Format version; must be [`SCENE_VERSION`].
     pub version: u32,
@@ -114,8 +145,7 @@ pub struct Scene {
     pub name: String,
     /// Spark method.
     pub method: Method,
-    /// Seed of every random choice: emission, chaos and the inlet flicker (the flame's
-    /// `fluid.seed` is set from it).
+    /// Seed of every random choice: emission, chaos and the inlet flicker.
     pub seed: u64,
     /// Frames a run writes by default (one frame is one step of `fluid.dt`).
     pub frames: usize,
@@ -129,6 +159,9 @@ pub struct Scene {
     pub forces: ForceParams,
     /// Chaotic advection (eqs. 13-16); used by the `paper` method.
     pub chaos: ChaosConfig,
+    /// A steady wind on the sparks and the gas (absent: still air).
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
+    pub wind: Option<Wind>,
 }
 
 impl Default for Scene {
@@ -144,81 +177,91 @@ impl Default for Scene {
             emission: EmitterConfig::default(),
             forces: ForceParams::default(),
             chaos: ChaosConfig::default(),
+            wind: None,
         }
     }
 }
 
-/// One problem of a scene: the dotted path of the field (e.g. `fluid.dt`,
-/// `forces.drag.k_drag`, `fluid.sources[0].region.radius`) and what is wrong with it.
-pub type SceneProblem = ff_fluid::ConfigProblem;
+/// Nests the problems of a part of a scene under its key.
+fn nest(out: &mut Vec<Problem>, key: &str, r: Result<(), Vec<Problem>>) {
+    if let Err(problems) = r {
+        out.extend(problems.into_iter().map(|p| p.under(key)));
+    }
+}
+
+impl SparkParams {
+    /// Every problem of the spark settings, each naming its field.
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut out = Vec::new();
+        check_positive(&mut out, "t_max", self.t_max, MAX_COEFFICIENT);
+        check_non_negative(&mut out, "max_age", self.max_age);
+        check_range(&mut out, "glow_threshold", self.glow_threshold, 0.0, 1.0);
+        check_positive(&mut out, "speed_limit", self.speed_limit, MAX_COEFFICIENT);
+        check_non_negative(&mut out, "mass_density", self.mass_density);
+        check_range(&mut out, "cool_threshold", self.cool_threshold, 0.0, 1.0);
+        into_result(out)
+    }
+}
+
+impl ForceParams {
+    /// Every problem of the force coefficients, each under its force's key
+    /// (`drag.k_drag`); each force validates its own parameters.
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut out = Vec::new();
+        nest(&mut out, "airflow", self.airflow.validate());
+        nest(&mut out, "drag", self.drag.validate());
+        nest(&mut out, "lift", self.lift.validate());
+        nest(&mut out, "buoyancy", self.buoyancy.validate());
+        nest(&mut out, "varying_buoyancy", self.varying_buoyancy.validate());
+        nest(&mut out, "vorticity", self.vorticity.validate());
+        into_result(out)
+    }
+}
 
 impl Scene {
-    /// The largest `emission.max_live` a simulation accepts, `u32::MAX - 1`: the step
-    /// indexes sparks with `u32` (the sort by cell, the neighbour search) and keeps
-    /// `u32::MAX` for "none", so a larger cap could never be held; refusing it up front
-    /// keeps a typo an error instead of a panic far into a run.
-    pub const MAX_LIVE: usize = u32::MAX as usize - 1;
+    /// The most frames a scene may ask for: a run keeps every frame's statistics (some
+    /// 2 KB a frame), so a million frames is about 2 GB; more is refused before anything
+    /// is allocated.
+    pub const MAX_FRAMES: usize = 1_000_000;
 
-    /// Every problem of the scene, each naming its field. Empty when the scene is valid.
+    /// A fingerprint of every setting: FNV-1a of the scene serialised as JSON (every
+    /// float written in its shortest exact form), so two scenes with equal fingerprints
+    /// run the same simulation. Stable across builds as long as the scene format is:
+    /// unlike `Debug` text, the serialised form is the format scene files are read in.
+    #[cfg(feature = "serde")]
     #[must_use]
-    pub fn problems(&self) -> Vec<SceneProblem> {
-        let mut out = Vec::new();
-        if self.version != SCENE_VERSION {
-            out.push(SceneProblem {
-                field: "version".into(),
-                problem: format!("this build reads version {SCENE_VERSION}, got {}", self.version),
-            });
-        }
-        if self.frames > 10_000_000 {
-            out.push(SceneProblem {
-                field: "frames".into(),
-                problem: format!("must be at most 10000000, got {}", self.frames),
-            });
-        }
-        for p in self.fluid.problems() {
-            out.push(SceneProblem { field: format!("fluid.{}", p.field), problem: p.problem });
-        }
-        if let Err(problems) = self.emission.validate() {
-            for p in problems {
-                out.push(SceneProblem { field: format!("emission.{}", p.field), problem: p.problem });
-            }
-        }
-        if self.emission.max_live > Self::MAX_LIVE {
-            out.push(SceneProblem {
-                field: "emission.max_live".into(),
-                problem: format!("must be at most {}, got {}", Self::MAX_LIVE, self.emission.max_live),
-            });
-        }
-        if let Err(problems) = self.chaos.validate() {
-            for (field, problem) in problems {
-                out.push(SceneProblem { field: format!("chaos.{field}"), problem });
-            }
-        }
-        let big = 1e12;
-        let s = &self.sparks;
-        check_positive(&mut out, "sparks.t_max", s.t_max, big);
-        check(&mut out, "sparks.max_age", s.max_age, 0.0, big);
-        check(&mut out, "sparks.glow_threshold", s.glow_threshold, 0.0, 1.0);
-        check_positive(&mut out, "sparks.speed_limit", s.speed_limit, big);
-        check(&mut out, "sparks.mass_density", s.mass_density, 0.0, big);
-        check(&mut out, "sparks.cool_threshold", s.cool_threshold, 0.0, 1.0);
-        let f = &self.forces;
-        check(&mut out, "forces.airflow.k_air", f.airflow.k_air, -big, big);
-        check(&mut out, "forces.drag.k_drag", f.drag.k_drag, 0.0, big);
-        check(&mut out, "forces.lift.k_lift", f.lift.k_lift, -big, big);
-        check(&mut out, "forces.buoyancy.k_buoy", f.buoyancy.k_buoy, -big, big);
-        check(&mut out, "forces.varying_buoyancy.k_buoy", f.varying_buoyancy.k_buoy, -big, big);
-        check(&mut out, "forces.varying_buoyancy.eps_life", f.varying_buoyancy.eps_life, 0.0, big);
-        check(&mut out, "forces.varying_buoyancy.eta_max", f.varying_buoyancy.eta_max, 0.0, big);
-        check(&mut out, "forces.vorticity.eps_vort", f.vorticity.eps_vort, -big, big);
-        check(&mut out, "forces.vorticity.radius_cells", f.vorticity.radius_cells, 0.0, 64.0);
-        check(&mut out, "forces.vorticity.rho", f.vorticity.rho, 0.0, big);
-        out
+    pub fn fingerprint(&self) -> u64 {
+        // Serialising plain data to a vector cannot fail; an error would mean a broken
+        // `Serialize` impl, and the empty text still gives a (wrong but stable) hash.
+        let bytes = serde_json::to_vec(self).unwrap_or_default();
+        crate::checkpoint::fnv1a(&bytes)
     }
 
-    /// `Ok` when the scene has no problems, else every problem.
-    pub fn validate(&self) -> Result<(), Vec<SceneProblem>> {
-        let p = self.problems();
-        if p.is_empty() { Ok(()) } else { Err(p) }
+    /// Every problem of the scene, each naming its field by its dotted path
+    /// (`fluid.dt`, `forces.drag.k_drag`, `fluid.sources[0].region.radius`): the
+    /// version, the frame count, then each part's own validation nested under its key.
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut out = Vec::new();
+        if self.version != SCENE_VERSION {
+            out.push(Problem::new(
+                "version",
+                format!("this build reads version {SCENE_VERSION}, got {}", self.version),
+            ));
+        }
+        if self.frames > Self::MAX_FRAMES {
+            out.push(Problem::new(
+                "frames",
+                format!("must be at most {}, got {}", Self::MAX_FRAMES, self.frames),
+            ));
+        }
+        nest(&mut out, "fluid", self.fluid.validate());
+        nest(&mut out, "emission", self.emission.validate());
+        nest(&mut out, "chaos", self.chaos.validate());
+        nest(&mut out, "sparks", self.sparks.validate());
+        nest(&mut out, "forces", self.forces.validate());
+        if let Some(w) = &self.wind {
+            nest(&mut out, "wind", w.validate());
+        }
+        into_result(out)
     }
 }

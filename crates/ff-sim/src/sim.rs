@@ -4,22 +4,16 @@ use std::time::{Duration, Instant};
 
 use ff_chaos::{ChaosError, ChaosSparks, ChaoticAdvection};
 use ff_emit::{EmitError, EmitStats, Emitter, Spawn};
-use ff_fluid::{FluidConfig, FluidError, FluidSim, StepStats};
+use ff_fluid::{FluidError, FluidSim, StepStats};
 use ff_forces::{
     Airflow, Buoyancy, Drag, FluidView, ForceSet, Lift, MassModel, NewSpark, ReorderScratch, SparkForce,
-    SparkKind, SparkSet, SparkVorticity, VaryingBuoyancy,
+    SparkKind, SparkSet, SparkVorticity, VaryingBuoyancy, Wind,
 };
-use ff_grid::{Real, Vector};
-use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
+use ff_grid::par::{CHUNK, for_each_chunk, map_chunks};
+use ff_grid::{Problem, Real, StepContext, Vector};
 
 use crate::metrics::{REVERSAL_DEADBAND, RunMetrics, SpreadBins, StepMetrics};
-use crate::scene::{Method, Scene, SceneProblem};
-
-/// One chunk of the integration pass: its index, its partial sums (reversals, rise) and
-/// its slices of position, velocity and age.
-type IntegrateChunk<'a> =
-    (usize, ((&'a mut (u64, f64), &'a mut [Vector]), (&'a mut [Vector], &'a mut [Real])));
+use crate::scene::{Method, Scene};
 
 /// Sparks are re-sorted by grid cell every this many steps, so that sparks near each other
 /// in space are near each other in memory (the gather, the forces and the neighbour search
@@ -27,16 +21,12 @@ type IntegrateChunk<'a> =
 /// appended at the end between sorts.
 pub const SORT_EVERY: u64 = 8;
 
-/// Sparks per parallel task in the integration pass (fixed, so per-chunk partial sums are
-/// added in the same order at any thread count).
-const CHUNK: usize = 4096;
-
 /// Errors of building a [`Simulation`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// The scene has problems; every one is listed.
-    #[error("invalid scene: {}", list(.0))]
-    InvalidScene(Vec<SceneProblem>),
+    #[error("invalid scene: {}", ff_grid::problem::join(.0))]
+    InvalidScene(Vec<Problem>),
     /// The flame could not be built.
     #[error(transparent)]
     Fluid(#[from] FluidError),
@@ -46,10 +36,6 @@ pub enum SimError {
     /// The chaos solver could not be built.
     #[error(transparent)]
     Chaos(#[from] ChaosError),
-}
-
-fn list(p: &[SceneProblem]) -> String {
-    p.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
 }
 
 /// The simulation blew up: a field stopped being finite.
@@ -63,7 +49,8 @@ pub struct Diverged {
 }
 
 /// Sparks removed in one step, by reason.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Removed {
     /// Position outside the domain.
     pub left_domain: u64,
@@ -91,7 +78,8 @@ impl Removed {
 }
 
 /// Wall-clock seconds per phase of one step (not part of any deterministic output).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PhaseTimes {
     /// The flame step.
     pub fluid: f64,
@@ -114,11 +102,12 @@ pub struct PhaseTimes {
 }
 
 impl PhaseTimes {
-    /// Sum of the phases.
+    /// Sum of the phases (every field, as [`PhaseTimes::accumulate`] adds them).
     #[must_use]
     pub fn total(&self) -> f64 {
         self.fluid
             + self.emission
+            + self.sort
             + self.gather
             + self.neighbours
             + self.forces
@@ -142,7 +131,8 @@ impl PhaseTimes {
 }
 
 /// What one [`Simulation::step`] did.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct StepReport {
     /// The step index (0-based).
     pub step: u64,
@@ -196,20 +186,25 @@ impl SimulationBuilder {
     pub fn build(self) -> Result<Simulation, SimError> {
         let scene = self.scene;
         scene.validate().map_err(SimError::InvalidScene)?;
-        let fluid = FluidSim::new(FluidConfig { seed: scene.seed, ..scene.fluid.clone() })?;
+        let mut fluid = FluidSim::new(scene.fluid.clone(), scene.seed)?;
+        if let Some(w) = scene.wind.filter(Wind::is_active) {
+            fluid.set_wind(w.direction().map(|(dir, along)| dir * along), w.strength);
+        }
         let emitter = Emitter::new(*fluid.shape(), scene.emission)?;
         let mut forces = preset_forces(&scene);
         for f in self.extra {
             forces.push(f);
         }
+        forces.validate().map_err(SimError::InvalidScene)?;
         if scene.sparks.mass_density > 0.0 {
             forces.set_mass_model(MassModel::Physical { density: scene.sparks.mass_density });
         }
         let chaos = match scene.method {
-            Method::Paper => Some(ChaoticAdvection::new(scene.chaos, scene.seed)?),
+            Method::Paper => Some(ChaoticAdvection::new(scene.chaos)?),
             Method::Kim2017 => None,
         };
         Ok(Simulation {
+            ctx: StepContext::new(*fluid.shape(), scene.fluid.dt, scene.seed),
             fluid,
             emitter,
             forces,
@@ -240,11 +235,15 @@ impl SimulationBuilder {
 pub fn preset_forces(scene: &Scene) -> ForceSet {
     let f = &scene.forces;
     let set = ForceSet::new().with(Airflow { ..f.airflow }).with(Drag { ..f.drag }).with(Lift { ..f.lift });
-    match scene.method {
+    let set = match scene.method {
         Method::Paper => {
             set.with(VaryingBuoyancy { ..f.varying_buoyancy }).with(SparkVorticity { ..f.vorticity })
         }
         Method::Kim2017 => set.with(Buoyancy { ..f.buoyancy }),
+    };
+    match scene.wind.filter(Wind::is_active) {
+        Some(w) => set.with(w),
+        None => set,
     }
 }
 
@@ -262,6 +261,9 @@ pub fn preset_forces(scene: &Scene) -> ForceSet {
 ///    a non-finite value are removed and counted by reason.
 pub struct Simulation {
     scene: Scene,
+    /// Grid, `dt` and seed, fixed for the simulation's life; each step hands
+    /// `ctx.at(step)` to the emitter, the forces and the chaos solver.
+    ctx: StepContext,
     fluid: FluidSim,
     emitter: Emitter,
     forces: ForceSet,
@@ -361,7 +363,11 @@ impl Simulation {
     }
 
     /// Restores the flame and the emitter (for [`Simulation::restore_checkpoint`]).
-    #[allow(clippy::too_many_arguments)]
+    #[cfg(feature = "serde")]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "one argument per piece of restored state, in checkpoint order"
+    )]
     pub(crate) fn restore_parts(
         &mut self,
         velocity: ff_grid::MacGrid,
@@ -377,6 +383,7 @@ impl Simulation {
     }
 
     /// Restores the counters and the sparks (for [`Simulation::restore_checkpoint`]).
+    #[cfg(feature = "serde")]
     pub(crate) fn restore_counters(
         &mut self,
         step: u64,
@@ -446,6 +453,7 @@ impl Simulation {
     fn advance_sparks_in_pool(&mut self) -> StepReport {
         let dt = self.scene.fluid.dt;
         let step = self.step;
+        let ctx = self.ctx.at(step);
         let mut times = PhaseTimes::default();
         if step.is_multiple_of(SORT_EVERY) {
             let t0 = Instant::now();
@@ -458,7 +466,7 @@ impl Simulation {
         let t0 = Instant::now();
         self.spawns.clear();
         let emission = if self.emission {
-            self.emitter.emit(vel, temp, dt, step, self.scene.seed, self.sparks.len(), &mut self.spawns)
+            self.emitter.emit(&ctx, vel, temp, self.sparks.len(), &mut self.spawns)
         } else {
             EmitStats::default()
         };
@@ -475,7 +483,7 @@ impl Simulation {
         times.emission = secs(t0.elapsed());
 
         let fluid_view = FluidView { velocity: vel, temperature: temp, t_max: self.scene.sparks.t_max };
-        self.forces.compute(fluid_view, dt, step, &mut self.sparks);
+        self.forces.compute(&ctx, fluid_view, &mut self.sparks);
         let ft = self.forces.timings();
         times.gather = secs(ft.gather);
         times.neighbours = secs(ft.neighbours);
@@ -488,9 +496,8 @@ impl Simulation {
         let t0 = Instant::now();
         {
             let cols = self.sparks.columns_mut();
-            for_chunks(cols.velocity, |k, chunk| {
-                let a = &accel[k * CHUNK..k * CHUNK + chunk.len()];
-                for (v, a) in chunk.iter_mut().zip(a) {
+            for_each_chunk((cols.velocity, accel), |_, (vel, accel)| {
+                for (v, a) in vel.iter_mut().zip(accel) {
                     *v += dt * *a;
                 }
             });
@@ -503,8 +510,7 @@ impl Simulation {
             self.dispersed.resize(n, false);
             let cols = self.sparks.columns_mut();
             chaos.apply(
-                step,
-                self.fluid.shape().nx(),
+                &ctx,
                 ChaosSparks {
                     ids: cols.ids,
                     temperature: cols.temperature,
@@ -525,53 +531,38 @@ impl Simulation {
         let limit = self.scene.sparks.speed_limit;
         let cols = self.sparks.columns_mut();
         let v_old = &self.v_old;
-        let n_chunks = n.div_ceil(CHUNK);
-        self.partials.clear();
-        self.partials.resize(n_chunks, (0, 0.0));
-        let body = |(k, ((partial, pos), (vel, age))): IntegrateChunk<'_>| {
-            let old = &v_old[k * CHUNK..k * CHUNK + pos.len()];
-            let (mut rev, mut rise) = (0u64, 0.0f64);
-            for (((p, v), a), o) in pos.iter_mut().zip(vel.iter_mut()).zip(age.iter_mut()).zip(old) {
-                let s = v.length();
-                if s > limit {
-                    if s.is_finite() || !v.is_finite() {
-                        *v *= limit / s;
-                    } else {
-                        // |v|^2 overflowed f32: scale down first, keeping the direction.
-                        let d = *v / v.x.abs().max(v.y.abs());
-                        *v = d * (limit / d.length());
+        map_chunks(
+            (cols.position, cols.velocity, cols.age, &v_old[..]),
+            &mut self.partials,
+            |_, (pos, vel, age, old)| {
+                let (mut rev, mut rise) = (0u64, 0.0f64);
+                for (((p, v), a), o) in pos.iter_mut().zip(vel.iter_mut()).zip(age.iter_mut()).zip(old) {
+                    let s = v.length();
+                    if s > limit {
+                        if s.is_finite() || !v.is_finite() {
+                            *v *= limit / s;
+                        } else {
+                            // |v|^2 overflowed f32: scale down first, keeping the direction.
+                            let d = *v / v.x.abs().max(v.y.abs());
+                            *v = d * (limit / d.length());
+                        }
+                    }
+                    let dy = dt * v.y;
+                    *p += dt * *v;
+                    *a += dt;
+                    if o.x.abs() > REVERSAL_DEADBAND
+                        && v.x.abs() > REVERSAL_DEADBAND
+                        && (o.x > 0.0) != (v.x > 0.0)
+                    {
+                        rev += 1;
+                    }
+                    if dy > 0.0 {
+                        rise += f64::from(dy);
                     }
                 }
-                let dy = dt * v.y;
-                *p += dt * *v;
-                *a += dt;
-                if o.x.abs() > REVERSAL_DEADBAND
-                    && v.x.abs() > REVERSAL_DEADBAND
-                    && (o.x > 0.0) != (v.x > 0.0)
-                {
-                    rev += 1;
-                }
-                if dy > 0.0 {
-                    rise += f64::from(dy);
-                }
-            }
-            *partial = (rev, rise);
-        };
-        if n >= 2 * CHUNK && rayon::current_num_threads() > 1 {
-            self.partials
-                .par_iter_mut()
-                .zip(cols.position.par_chunks_mut(CHUNK))
-                .zip(cols.velocity.par_chunks_mut(CHUNK).zip(cols.age.par_chunks_mut(CHUNK)))
-                .enumerate()
-                .for_each(body);
-        } else {
-            self.partials
-                .iter_mut()
-                .zip(cols.position.chunks_mut(CHUNK))
-                .zip(cols.velocity.chunks_mut(CHUNK).zip(cols.age.chunks_mut(CHUNK)))
-                .enumerate()
-                .for_each(body);
-        }
+                (rev, rise)
+            },
+        );
         let (reversals, rise) = self.partials.iter().fold((0u64, 0.0f64), |(r, s), &(a, b)| (r + a, s + b));
         times.integrate = secs(integrate_a + t0.elapsed());
 
@@ -631,15 +622,14 @@ impl Simulation {
     /// (integer counts: the order of adding them does not matter); the compaction after
     /// it is one ordered pass.
     fn cull(&mut self) -> Removed {
-        let extent = self.fluid.shape().extent();
+        let shape = *self.fluid.shape();
         let (max_age, glow) = (self.scene.sparks.max_age, self.scene.sparks.glow_threshold);
         let s = &self.sparks;
         let n = s.len();
         self.keep.clear();
         self.keep.resize(n, false);
-        self.removed_parts.clear();
-        self.removed_parts.resize(n.div_ceil(CHUNK), Removed::default());
-        let body = |(k, (keep, removed)): (usize, (&mut [bool], &mut Removed))| {
+        map_chunks(&mut self.keep[..], &mut self.removed_parts, |k, keep| {
+            let mut removed = Removed::default();
             let base = k * CHUNK;
             for (i, keep) in (base..base + keep.len()).zip(keep.iter_mut()) {
                 let (p, v) = (s.positions()[i], s.velocities()[i]);
@@ -653,7 +643,7 @@ impl Simulation {
                 *keep = if !finite {
                     removed.non_finite += 1;
                     false
-                } else if p.x < 0.0 || p.y < 0.0 || p.x > extent.x || p.y > extent.y {
+                } else if !shape.contains(p) {
                     removed.left_domain += 1;
                     false
                 } else if age > max_age {
@@ -666,12 +656,8 @@ impl Simulation {
                     true
                 };
             }
-        };
-        if n >= 2 * CHUNK && rayon::current_num_threads() > 1 {
-            self.keep.par_chunks_mut(CHUNK).zip(self.removed_parts.par_iter_mut()).enumerate().for_each(body);
-        } else {
-            self.keep.chunks_mut(CHUNK).zip(self.removed_parts.iter_mut()).enumerate().for_each(body);
-        }
+            removed
+        });
         let mut removed = Removed::default();
         for r in &self.removed_parts {
             removed.add(r);
@@ -710,14 +696,4 @@ impl Simulation {
 
 fn secs(d: Duration) -> f64 {
     d.as_secs_f64()
-}
-
-/// Calls `f(chunk_index, chunk)` over fixed chunks of `CHUNK` values, in parallel when
-/// large enough.
-fn for_chunks<T: Send>(data: &mut [T], f: impl Fn(usize, &mut [T]) + Sync + Send) {
-    if data.len() >= 2 * CHUNK && rayon::current_num_threads() > 1 {
-        data.par_chunks_mut(CHUNK).enumerate().for_each(|(k, c)| f(k, c));
-    } else {
-        data.chunks_mut(CHUNK).enumerate().for_each(|(k, c)| f(k, c));
-    }
 }

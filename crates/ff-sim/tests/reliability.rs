@@ -32,7 +32,7 @@ fn the_flame_is_stable_at_100_times_the_default_dt() {
     for advection in [Advection::SemiLagrangian, Advection::MacCormack] {
         let default = FluidConfig::default();
         let config = FluidConfig { nx: 64, ny: 64, dt: 100.0 * default.dt, advection, ..default };
-        let mut sim = FluidSim::new(config.clone()).unwrap();
+        let mut sim = FluidSim::new(config.clone(), 1).unwrap();
         let mut capped = 0;
         for step in 0..100 {
             let cfl = sim.cfl();
@@ -139,8 +139,8 @@ fn nan_blow_up() -> Scene {
 
 #[test]
 fn the_blow_up_scenes_are_valid() {
-    assert_eq!(blow_up().problems(), []);
-    assert_eq!(nan_blow_up().problems(), []);
+    assert_eq!(blow_up().validate(), Ok(()));
+    assert_eq!(nan_blow_up().validate(), Ok(()));
 }
 
 /// Steps `scene` until it fails: the step that first leaves a non-finite value in the
@@ -179,21 +179,22 @@ fn a_blow_up_to_nan_is_reported_as_diverged_at_its_step() {
     assert_diverges(nan_blow_up(), 10);
 }
 
-/// The live cap fits the step's `u32` spark indices: `Scene::MAX_LIVE` is accepted, one
-/// more is a problem naming `emission.max_live` (and `Simulation::new` refuses it).
+/// The live cap is bounded (far below the step's `u32` spark indices): `MAX_LIVE` is
+/// accepted, one more is a problem naming `emission.max_live` (and `Simulation::new`
+/// refuses it).
 #[test]
-fn the_live_cap_is_bounded_by_u32_spark_indices() {
+fn the_live_cap_is_bounded() {
     let scene = |max_live| {
         let mut s = Scene::default();
         s.emission.max_live = max_live;
         s
     };
-    assert_eq!(scene(Scene::MAX_LIVE).problems(), []);
-    for max_live in [Scene::MAX_LIVE + 1, u32::MAX as usize, usize::MAX] {
-        let p = scene(max_live).problems();
+    assert_eq!(scene(ff_emit::MAX_LIVE).validate(), Ok(()));
+    for max_live in [ff_emit::MAX_LIVE + 1, u32::MAX as usize, usize::MAX] {
+        let p = scene(max_live).validate().unwrap_err();
         assert_eq!(p.len(), 1, "{max_live}: {p:?}");
-        assert_eq!(p[0].field, "emission.max_live");
-        assert!(p[0].problem.contains(&max_live.to_string()), "{}", p[0]);
+        assert_eq!(p[0].path, "emission.max_live");
+        assert!(p[0].message.contains(&max_live.to_string()), "{}", p[0]);
         assert!(Simulation::new(scene(max_live)).is_err());
     }
 }

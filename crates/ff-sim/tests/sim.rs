@@ -117,7 +117,7 @@ fn every_scene_problem_is_named() {
     ] {
         assert!(err.contains(field), "`{field}` missing from: {err}");
     }
-    assert!(Scene::default().problems().is_empty());
+    assert!(Scene::default().validate().is_ok());
 }
 
 #[test]

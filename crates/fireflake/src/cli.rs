@@ -38,6 +38,10 @@ out/rising-flame. One frame is one step of the scene's dt. A SCENE is a TOML fil
 built-in scene (`fireflake scenes` lists them; `fireflake scenes --print NAME` prints one to start \
 from). Same scene and seed give the same frames and exports, at any --threads.";
 
+/// The largest `--size`: 4096 cells across, the widest square grid `ff-grid` accepts
+/// ([`ff_grid::MAX_CELLS`] is 4096^2).
+pub const MAX_SIZE_FLAG: i64 = 4096;
+
 /// `fireflake`.
 #[derive(Debug, Parser)]
 #[command(name = "fireflake", version, about = ABOUT, long_about = LONG_ABOUT, after_help = EXIT_CODES)]
@@ -122,7 +126,7 @@ pub struct SceneArgs {
     #[arg(long, value_name = "S")]
     pub seed: Option<u64>,
     /// Grid cells across (the height keeps the scene's aspect ratio); for quick looks.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(8..=2048))]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(8..=MAX_SIZE_FLAG))]
     pub size: Option<u16>,
 }
 
@@ -198,7 +202,7 @@ pub struct RunArgs {
     #[arg(long, value_parser = parse_method, value_name = "M")]
     method: Option<Method>,
     /// Frames to write [default: the scene's `frames`, 300 for the built-ins].
-    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=ff_sim::Scene::MAX_FRAMES as u64))]
     frames: Option<u64>,
     #[command(flatten)]
     out: OutArgs,
@@ -216,7 +220,7 @@ pub struct RunArgs {
     /// Write DIR/checkpoint.ffc every K frames and at the last frame (it is always written
     /// when Ctrl-C stops a run), to continue from with --resume.
     #[arg(long, value_name = "K", help_heading = "Checkpoints",
-          value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+          value_parser = clap::value_parser!(u64).range(1..=ff_sim::Scene::MAX_FRAMES as u64))]
     checkpoint_every: Option<u64>,
     /// Continue the run in DIR from its checkpoint, writing into DIR, up to --frames
     /// [default: the frame count it was started with]. The scene and every output option
@@ -233,7 +237,7 @@ pub struct CompareArgs {
     #[command(flatten)]
     scene: SceneArgs,
     /// Frames to write [default: the scene's `frames`].
-    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    #[arg(long, short = 'n', value_name = "N", value_parser = clap::value_parser!(u64).range(1..=ff_sim::Scene::MAX_FRAMES as u64))]
     frames: Option<u64>,
     #[command(flatten)]
     out: OutArgs,
@@ -284,11 +288,7 @@ pub const MAX_FRAME_PIXELS: u64 = 4096 * 4096;
 /// Refuses (exit 2) a `--scale` that would make frames of more than
 /// [`MAX_FRAME_PIXELS`] for this grid, before anything is allocated; `panels` frames sit
 /// side by side (2 under `compare`).
-fn check_frame_size(
-    doc: &scene_file::SceneDoc,
-    render: Option<&RenderSettings>,
-    panels: u64,
-) -> CliResult<()> {
+fn check_frame_size(doc: &ff_sim::Scene, render: Option<&RenderSettings>, panels: u64) -> CliResult<()> {
     let Some(r) = render else { return Ok(()) };
     let (w, h) =
         (doc.fluid.nx as u64 * u64::from(r.scale) * panels, doc.fluid.ny as u64 * u64::from(r.scale));
@@ -391,7 +391,7 @@ pub fn execute(cli: Cli) -> CliResult<()> {
                 Some(name) => {
                     let doc = scenes::builtin(&name)
                         .ok_or_else(|| CliError::usage(format!("no built-in scene `{name}`")))?;
-                    print!("{}", doc.to_toml());
+                    print!("{}", scene_file::to_toml(&doc));
                 }
                 None => {
                     if !quiet {
@@ -419,7 +419,7 @@ fn resume_plan(a: &RunArgs, quiet: bool) -> CliResult<RunPlan> {
     let file = dir.join(resume::CHECKPOINT_FILE);
     let doc = scene_file::parse(&state.scene_toml)
         .map_err(|p| scene_file::scene_error(&format!("{} (its scene)", file.display()), &p))?;
-    if resume::doc_fingerprint(&doc) != state.scene_fingerprint {
+    if doc.fingerprint() != state.scene_fingerprint {
         return Err(CliError::io(format!(
             "`{}`: the scene does not read back exactly as it was written; the checkpoint cannot \
              continue the run bit for bit",
@@ -478,7 +478,7 @@ fn validate(args: &[String], quiet: bool) -> CliResult<()> {
                         d.fluid.sources.len(),
                         if d.fluid.sources.len() == 1 { "" } else { "s" },
                         d.frames,
-                        if scene_file::wind_of(d).is_some() { ", wind" } else { "" }
+                        if d.wind.is_some_and(|w| w.is_active()) { ", wind" } else { "" }
                     );
                 }
             }

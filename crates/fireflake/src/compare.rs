@@ -14,8 +14,9 @@ use crate::output::{OutDir, Policy};
 use crate::render::{RenderSettings, Renderer, encode_png};
 use crate::resume;
 use crate::run::{DivergedJson, frame_input, frame_png};
-use crate::scene_file::{LoadedScene, SceneDoc};
+use crate::scene_file::LoadedScene;
 use crate::session::{self, FrameStats, Totals, VERSION, secs};
+use ff_sim::Scene;
 
 /// What `compare` does.
 #[derive(Debug, Clone)]
@@ -70,7 +71,7 @@ fn metric(m: &RunMetrics, name: &str) -> f64 {
 /// The metrics table as Markdown: each metric under both methods, the paper's claim
 /// and whether this run bears it out.
 #[must_use]
-pub fn metrics_table(doc: &SceneDoc, frames: usize, paper: &RunMetrics, kim: &RunMetrics) -> String {
+pub fn metrics_table(doc: &Scene, frames: usize, paper: &RunMetrics, kim: &RunMetrics) -> String {
     let mut s = format!(
         "# {}: paper vs kim2017\n\nSame flame and seed ({}), {frames} frames of {} x {} cells, dt {}. \
          Each value is the run's mean over frames (reversals: over the whole run).\n\n\
@@ -107,7 +108,7 @@ struct CompareJson<'a> {
     layout: &'static str,
     metrics: Metrics,
     timings: Totals,
-    scene: &'a SceneDoc,
+    scene: &'a Scene,
     frames: PerMethod<'a>,
 }
 

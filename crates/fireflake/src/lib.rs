@@ -21,12 +21,12 @@
 //! # Example
 //!
 //! ```
-//! use fireflake::scene_file::{SceneDoc, parse};
+//! use fireflake::scene_file::{Scene, parse};
 //!
 //! let doc = parse("version = 1\n[fluid]\nnx = 64\nny = 64\n").unwrap();
 //! assert_eq!(doc.fluid.nx, 64);
 //! // A missing key takes the paper's value.
-//! assert_eq!(doc.fluid.dt, SceneDoc::default().fluid.dt);
+//! assert_eq!(doc.fluid.dt, Scene::default().fluid.dt);
 //! // Unknown keys are errors that name the field, line and column.
 //! let err = parse("version = 1\n[fluid]\ndtt = 0.1\n").unwrap_err();
 //! assert_eq!(err[0].field, "fluid.dtt");
@@ -49,6 +49,5 @@ pub mod scene_file;
 pub mod scenes;
 mod session;
 pub mod trace;
-pub mod wind;
 
 pub use session::{FrameStats, FrameTimes, Overrides, Totals, VERSION};

@@ -20,7 +20,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{CliError, CliResult};
 use crate::render::RenderSettings;
-use crate::scene_file::SceneDoc;
 use crate::session::{FrameStats, Totals};
 
 /// The checkpoint's file name in the run's folder.
@@ -41,7 +40,7 @@ pub struct RunState {
     pub scene_toml: String,
     /// Where the scene came from, as errors show it.
     pub scene_source: String,
-    /// [`doc_fingerprint`] of the scene, to check the TOML reads back exactly.
+    /// [`ff_sim::Scene::fingerprint`] of the scene, to check the TOML reads back exactly.
     pub scene_fingerprint: u64,
     /// Rendering settings; `None` when the run draws no frames.
     pub render: Option<RenderSettings>,
@@ -57,12 +56,6 @@ pub struct RunState {
     pub frames: Vec<FrameStats>,
     /// Timings of the run so far.
     pub totals: Totals,
-}
-
-/// A fingerprint of every setting of a scene (floats by their exact value).
-#[must_use]
-pub fn doc_fingerprint(doc: &SceneDoc) -> u64 {
-    fnv1a(format!("{doc:?}").as_bytes())
 }
 
 /// The bytes of a checkpoint file.

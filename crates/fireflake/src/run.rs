@@ -13,8 +13,9 @@ use crate::output::{OutDir, Policy};
 use crate::preview::Preview;
 use crate::render::{FrameInput, RenderSettings, Renderer, encode_png};
 use crate::resume::{self, RunState};
-use crate::scene_file::{LoadedScene, SceneDoc};
+use crate::scene_file::{self, LoadedScene};
 use crate::session::{self, FrameStats, Totals, VERSION, secs};
+use ff_sim::Scene;
 
 /// What `run` does.
 #[derive(Debug, Clone)]
@@ -73,7 +74,7 @@ struct RunJson<'a> {
     totals: TotalsJson,
     metrics: RunMetrics,
     timings: Totals,
-    scene: &'a SceneDoc,
+    scene: &'a Scene,
     frames: &'a [FrameStats],
 }
 
@@ -324,9 +325,9 @@ fn write_checkpoint(
         version: VERSION.to_owned(),
         frame: frames.len(),
         frames_requested: plan.frames,
-        scene_toml: doc.to_toml(),
+        scene_toml: scene_file::to_toml(doc),
         scene_source: plan.scene.source.to_string(),
-        scene_fingerprint: resume::doc_fingerprint(doc),
+        scene_fingerprint: doc.fingerprint(),
         render: plan.render,
         particles: plan.particles,
         fields: plan.fields,

@@ -4,127 +4,24 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use ff_chaos::ChaosConfig;
-use ff_emit::EmitterConfig;
-use ff_fluid::FluidConfig;
-use ff_sim::{ForceParams, Method, SCENE_VERSION, Scene, SparkParams};
-use serde::{Deserialize, Serialize};
+use ff_sim::{SCENE_VERSION, Scene};
 use toml::de::{DeTable, DeValue};
 
 use crate::error::{CliError, CliResult};
 use crate::scenes;
-use crate::wind::Wind;
 
-/// Most grid cells a run accepts: 2048 x 2048. Larger grids are refused by validation,
-/// before anything is allocated.
-pub const MAX_RUN_CELLS: usize = 2048 * 2048;
-/// Most cells along one axis a run accepts.
-pub const MAX_RUN_AXIS: usize = 8192;
-/// Most live sparks a scene may allow (`emission.max_live`).
-pub const MAX_RUN_SPARKS: usize = 5_000_000;
-/// Most uniform draws per chaos sample (`chaos.zeta`): the solver's own bound, which the
-/// scene's validation applies.
-pub use ff_chaos::MAX_ZETA;
-/// Most frames a run writes (`frames`, or `--frames`). A run lists the files it will
-/// write before it starts and keeps every frame's statistics for `run.json`, some 2 KB
-/// a frame in all: a million frames is about 2 GB, and more is refused before anything
-/// is allocated.
-pub const MAX_RUN_FRAMES: usize = 1_000_000;
 /// Scene files larger than this are refused unread.
 const MAX_FILE_BYTES: u64 = 16 << 20;
 
-/// A scene file: every setting of [`Scene`] plus the command's own `[wind]` table.
-///
-/// The top-level keys are those of [`Scene`] (one `version`, `name`, `method`, `seed`,
-/// `frames` and the tables `fluid`, `sparks`, `emission`, `forces`, `chaos`) and the
-/// optional `[wind]`. Unknown keys are errors at every level; a missing key takes the
-/// paper's value, except `version`, which every file must state.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SceneDoc {
-    /// Format version; required in a file, must be [`SCENE_VERSION`].
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub version: Option<u32>,
-    /// See [`Scene::name`].
-    pub name: String,
-    /// See [`Scene::method`].
-    pub method: Method,
-    /// See [`Scene::seed`].
-    pub seed: u64,
-    /// See [`Scene::frames`].
-    pub frames: usize,
-    /// See [`Scene::fluid`].
-    pub fluid: FluidConfig,
-    /// See [`Scene::sparks`].
-    pub sparks: SparkParams,
-    /// See [`Scene::emission`].
-    pub emission: EmitterConfig,
-    /// See [`Scene::forces`].
-    pub forces: ForceParams,
-    /// See [`Scene::chaos`].
-    pub chaos: ChaosConfig,
-    /// A steady cross-wind on the sparks (absent: no wind).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub wind: Option<Wind>,
-}
-
-impl Default for SceneDoc {
-    fn default() -> Self {
-        let mut doc = Self::from_scene(Scene::default(), None);
-        doc.version = None;
-        doc
-    }
-}
-
-impl SceneDoc {
-    /// The document of `scene` (with `version` set) and an optional wind.
-    #[must_use]
-    pub fn from_scene(scene: Scene, wind: Option<Wind>) -> Self {
-        let Scene { version, name, method, seed, frames, fluid, sparks, emission, forces, chaos } = scene;
-        Self {
-            version: Some(version),
-            name,
-            method,
-            seed,
-            frames,
-            fluid,
-            sparks,
-            emission,
-            forces,
-            chaos,
-            wind,
-        }
-    }
-
-    /// The simulation's scene (the `[wind]` table is the command's, not the scene's).
-    #[must_use]
-    pub fn scene(&self) -> Scene {
-        Scene {
-            version: self.version.unwrap_or(SCENE_VERSION),
-            name: self.name.clone(),
-            method: self.method,
-            seed: self.seed,
-            frames: self.frames,
-            fluid: self.fluid.clone(),
-            sparks: self.sparks,
-            emission: self.emission,
-            forces: self.forces,
-            chaos: self.chaos,
-        }
-    }
-
-    /// The scene as a TOML document that parses back to `self`, with a short header.
-    #[must_use]
-    pub fn to_toml(&self) -> String {
-        let mut doc = self.clone();
-        doc.version = Some(doc.version.unwrap_or(SCENE_VERSION));
-        let body = toml::to_string(&doc).unwrap_or_else(|e| format!("# could not print the scene: {e}\n"));
-        format!(
-            "# fireflake scene `{}`. Every key except `version` is optional: a missing key\n\
-             # takes the paper's value. docs/scenes.md describes every key.\n{body}",
-            self.name
-        )
-    }
+/// The scene as a TOML document that parses back to it, with a short header.
+#[must_use]
+pub fn to_toml(scene: &Scene) -> String {
+    let body = toml::to_string(scene).unwrap_or_else(|e| format!("# could not print the scene: {e}\n"));
+    format!(
+        "# fireflake scene `{}`. Every key except `version` is optional: a missing key\n\
+         # takes the paper's value. docs/scenes.md describes every key.\n{body}",
+        scene.name
+    )
 }
 
 /// Where a scene came from.
@@ -152,7 +49,7 @@ impl std::fmt::Display for SceneSource {
 #[derive(Debug, Clone)]
 pub struct LoadedScene {
     /// The settings.
-    pub doc: SceneDoc,
+    pub doc: Scene,
     /// Where they came from.
     pub source: SceneSource,
     /// The file's text (for locating validation problems), if it came from a file.
@@ -236,8 +133,9 @@ pub fn scene_error(file: &str, problems: &[Located]) -> CliError {
     CliError::scene(format!("{head}\n{}", lines.join("\n")))
 }
 
-/// Parses a scene file's text. Errors are the syntax or type error, located.
-pub fn parse(text: &str) -> Result<SceneDoc, Vec<Located>> {
+/// Parses a scene file's text straight into a [`Scene`]. Errors are the syntax or type
+/// error, located; a file must state its `version`.
+pub fn parse(text: &str) -> Result<Scene, Vec<Located>> {
     let table = match DeTable::parse(text) {
         Ok(t) => t,
         Err(e) => {
@@ -254,7 +152,7 @@ pub fn parse(text: &str) -> Result<SceneDoc, Vec<Located>> {
             problem: format!("missing; a scene file must start with `version = {SCENE_VERSION}`"),
         }]);
     }
-    toml::from_str::<SceneDoc>(text).map_err(|e| {
+    toml::from_str::<Scene>(text).map_err(|e| {
         let span = e.span().unwrap_or(0..0);
         let field = path_at(table.get_ref(), &span).unwrap_or_else(|| "(document)".into());
         vec![Located { at: Some(line_col(text, span.start)), field, problem: clean_message(e.message()) }]
@@ -265,50 +163,20 @@ fn clean_message(m: &str) -> String {
     m.trim().replace('\n', " ")
 }
 
-/// Every problem of a scene: the simulation's validation plus this command's limits,
+/// Every problem of a scene ([`Scene::validate`], which bounds every size and count),
 /// each located in `text` when it is given.
 #[must_use]
-pub fn problems(doc: &SceneDoc, text: Option<&str>) -> Vec<Located> {
-    let mut out: Vec<(String, String)> =
-        doc.scene().problems().into_iter().map(|p| (p.field, p.problem)).collect();
-    let (nx, ny) = (doc.fluid.nx, doc.fluid.ny);
-    let cells = nx.checked_mul(ny);
-    let grid_ok = ff_grid::GridShape::new(nx, ny).is_ok();
-    if grid_ok && (nx > MAX_RUN_AXIS || ny > MAX_RUN_AXIS || cells.is_none_or(|c| c > MAX_RUN_CELLS)) {
-        out.push((
-            "fluid.nx, fluid.ny".into(),
-            format!(
-                "a {nx} x {ny} grid is larger than this command runs (at most {MAX_RUN_CELLS} cells, \
-                 e.g. 2048 x 2048, and {MAX_RUN_AXIS} per axis)"
-            ),
-        ));
-    }
-    // Where the simulation's own (larger) bound already names a field, one problem is
-    // enough.
-    if doc.emission.max_live > MAX_RUN_SPARKS && !out.iter().any(|(f, _)| f == "emission.max_live") {
-        out.push((
-            "emission.max_live".into(),
-            format!("must be at most {MAX_RUN_SPARKS}, got {}", doc.emission.max_live),
-        ));
-    }
-    if doc.frames > MAX_RUN_FRAMES && !out.iter().any(|(f, _)| f == "frames") {
-        out.push((
-            "frames".into(),
-            format!("must be at most {MAX_RUN_FRAMES} for a run, got {}", doc.frames),
-        ));
-    }
-    if let Some(w) = &doc.wind {
-        out.extend(w.problems().into_iter().map(|(f, p)| (format!("wind.{f}"), p)));
-    }
+pub fn problems(doc: &Scene, text: Option<&str>) -> Vec<Located> {
+    let out = doc.validate().err().unwrap_or_default();
     let table = text.and_then(|t| DeTable::parse(t).ok());
     let mut located: Vec<Located> = out
         .into_iter()
-        .map(|(field, problem)| {
+        .map(|p| {
             let at = table.as_ref().and_then(|t| {
-                let first = field.split(',').next().unwrap_or(&field).trim();
+                let first = p.path.split(',').next().unwrap_or(&p.path).trim();
                 span_of(t.get_ref(), first).map(|s| line_col(text.unwrap_or_default(), s.start))
             });
-            Located { at, field, problem }
+            Located { at, field: p.path, problem: p.message }
         })
         .collect();
     // In file order; problems of keys the file does not set (defaults) last.
@@ -420,12 +288,6 @@ fn span_of(table: &DeTable<'_>, path: &str) -> Option<Range<usize>> {
     span
 }
 
-/// The wind of a scene document as a force, if it has one.
-#[must_use]
-pub fn wind_of(doc: &SceneDoc) -> Option<Wind> {
-    doc.wind.filter(|w| w.is_active())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -441,22 +303,16 @@ mod tests {
     }
 
     #[test]
-    fn the_document_has_the_scenes_top_level_keys() {
-        let scene = toml::Table::try_from(Scene::default()).unwrap();
-        let doc =
-            toml::Table::try_from(SceneDoc::from_scene(Scene::default(), Some(Wind::default()))).unwrap();
-        let mut a: Vec<String> = scene.keys().cloned().collect();
-        a.push("wind".to_owned());
-        let mut b: Vec<String> = doc.keys().cloned().collect();
-        a.sort();
-        b.sort();
-        assert_eq!(a, b);
+    fn a_scene_round_trips_through_its_toml() {
+        let scene = Scene { wind: Some(ff_sim::Wind::default()), ..Scene::default() };
+        assert_eq!(parse(&to_toml(&scene)).unwrap(), scene);
+        assert_eq!(parse(&to_toml(&Scene::default())).unwrap(), Scene::default());
     }
 
     #[test]
     fn missing_keys_take_the_papers_values() {
         let doc = parse("version = 1\n").unwrap();
-        assert_eq!(doc.scene(), Scene::default());
+        assert_eq!(doc, Scene::default());
         assert!(doc.wind.is_none());
     }
 
@@ -502,9 +358,9 @@ mod tests {
 
     #[test]
     fn large_grids_are_refused_before_allocation() {
-        let text = "version = 1\n[fluid]\nnx = 4096\nny = 4096\n";
+        let text = "version = 1\n[fluid]\nnx = 8192\nny = 8192\n";
         let p = problems(&parse(text).unwrap(), Some(text));
         assert_eq!(p.len(), 1, "{p:?}");
-        assert!(p[0].field.contains("fluid.nx") && p[0].problem.contains("larger"), "{p:?}");
+        assert!(p[0].field.contains("fluid.nx") && p[0].problem.contains("invalid"), "{p:?}");
     }
 }

@@ -1,10 +1,7 @@
 //! The built-in scenes.
 
-use ff_fluid::{Source, SourceShape};
-use ff_sim::Scene;
-
-use crate::scene_file::SceneDoc;
-use crate::wind::Wind;
+use ff_fluid::{Face, Source, SourceShape};
+use ff_sim::{Scene, Wind};
 
 /// A built-in scene: its name, what it shows and how to build it.
 #[derive(Debug, Clone, Copy)]
@@ -14,7 +11,7 @@ pub struct Builtin {
     /// One line for `fireflake scenes`.
     pub about: &'static str,
     /// Builds the scene.
-    pub build: fn() -> SceneDoc,
+    pub build: fn() -> Scene,
 }
 
 /// Every built-in scene; the first is the default.
@@ -38,15 +35,15 @@ pub const BUILTINS: &[Builtin] = &[
 
 /// The built-in scene called `name`.
 #[must_use]
-pub fn builtin(name: &str) -> Option<SceneDoc> {
+pub fn builtin(name: &str) -> Option<Scene> {
     BUILTINS.iter().find(|b| b.name == name).map(|b| (b.build)())
 }
 
-fn rising_flame() -> SceneDoc {
-    SceneDoc::from_scene(Scene::default(), None)
+fn rising_flame() -> Scene {
+    Scene::default()
 }
 
-fn campfire() -> SceneDoc {
+fn campfire() -> Scene {
     let mut scene = Scene { name: "campfire".into(), ..Scene::default() };
     scene.fluid.nx = 384;
     scene.fluid.ny = 256;
@@ -72,18 +69,23 @@ fn campfire() -> SceneDoc {
     scene.fluid.cooling = 0.8;
     scene.emission.budget_per_step = 96;
     scene.seed = 3;
-    SceneDoc::from_scene(scene, None)
+    scene
 }
 
-fn torch_in_crosswind() -> SceneDoc {
+fn torch_in_crosswind() -> Scene {
     let mut scene = Scene { name: "torch-in-crosswind".into(), ..Scene::default() };
     scene.fluid.sources = vec![Source {
         region: SourceShape::Circle { centre: [0.35, 0.4], radius: 0.03 },
         temperature: 5.0,
-        velocity: [0.4, 0.3],
+        velocity: [0.0, 0.3],
         turbulence: 0.7,
     }];
+    // The wind blows in through the left face and out through the right one: it leans
+    // the flame and carries the sparks.
+    scene.fluid.boundary.left = Face::Open;
+    scene.fluid.boundary.right = Face::Open;
     scene.emission.probability = 0.08;
     scene.seed = 3;
-    SceneDoc::from_scene(scene, Some(Wind { velocity: [0.3, 0.0], strength: 0.8 }))
+    scene.wind = Some(Wind { velocity: [0.3, 0.0], strength: 0.8 });
+    scene
 }

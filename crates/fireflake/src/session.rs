@@ -11,7 +11,8 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{CliError, CliResult};
-use crate::scene_file::{self, LoadedScene, SceneDoc, SceneSource};
+use crate::scene_file::{self, LoadedScene, SceneSource};
+use ff_sim::Scene;
 
 /// The crate version, recorded in every output.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -31,7 +32,7 @@ pub struct Overrides {
 
 impl Overrides {
     /// Applies the overrides to `doc`.
-    pub fn apply(&self, doc: &mut SceneDoc) {
+    pub fn apply(&self, doc: &mut Scene) {
         if let Some(m) = self.method {
             doc.method = m;
         }
@@ -70,13 +71,9 @@ pub fn source_label(s: &SceneSource) -> String {
     }
 }
 
-/// Builds the simulation of a validated scene, with its wind.
-pub fn build_sim(doc: &SceneDoc, emission: bool) -> CliResult<Simulation> {
-    let mut b = Simulation::builder(doc.scene()).emission(emission);
-    if let Some(w) = scene_file::wind_of(doc) {
-        b = b.force(w);
-    }
-    b.build().map_err(|e| match e {
+/// Builds the simulation of a validated scene.
+pub fn build_sim(doc: &Scene, emission: bool) -> CliResult<Simulation> {
+    Simulation::builder(doc.clone()).emission(emission).build().map_err(|e| match e {
         SimError::InvalidScene(p) => CliError::scene(format!(
             "invalid scene: {}",
             p.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")

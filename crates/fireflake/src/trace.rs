@@ -13,8 +13,9 @@ use crate::error::{CliError, CliResult};
 use crate::output::{OutDir, Policy};
 use crate::plot;
 use crate::render::encode_png;
-use crate::scene_file::{LoadedScene, SceneDoc};
+use crate::scene_file::LoadedScene;
 use crate::session::{self, VERSION};
+use ff_sim::Scene;
 
 /// What `trace` does.
 #[derive(Debug, Clone)]
@@ -70,7 +71,7 @@ pub struct Trace {
 
 /// The release point: just above the top edge of the first source, at its centre.
 #[must_use]
-pub fn release_point(doc: &SceneDoc) -> Vector {
+pub fn release_point(doc: &Scene) -> Vector {
     let h = 1.0 / doc.fluid.nx as Real;
     match doc.fluid.sources.first().map(|s| s.region) {
         Some(SourceShape::Rect { centre, size }) => Vector::new(centre[0], centre[1] + 0.5 * size[1] + h),
@@ -81,7 +82,7 @@ pub fn release_point(doc: &SceneDoc) -> Vector {
 
 /// Warms the flame up for `warmup` steps with emission off, releases one spark at the
 /// flame's base and follows it for at most `steps` steps.
-pub fn trace(doc: &SceneDoc, steps: usize, warmup: usize) -> CliResult<Trace> {
+pub fn trace(doc: &Scene, steps: usize, warmup: usize) -> CliResult<Trace> {
     let mut sim = session::build_sim(doc, false)?;
     let what = format!("{} ({})", doc.name, doc.method);
     for _ in 0..warmup {
@@ -150,7 +151,7 @@ struct TraceJson<'a> {
     rise: f64,
     reversals_per_rise: f64,
     scene_source: String,
-    scene: &'a SceneDoc,
+    scene: &'a Scene,
 }
 
 /// Runs the plan: `trace.csv`, `trace.png` and `trace.json`.

@@ -253,7 +253,7 @@ const BAD: &[(&str, &str, &[&str])] = &[
         "version = 1\n[fluid]\nnx = 1000000\nny = 1000000\n",
         &["bad.toml:3:1", "fluid.nx", "1000000"],
     ),
-    ("large grid", "version = 1\n[fluid]\nnx = 4096\nny = 4096\n", &["bad.toml:3:1", "fluid.nx", "4194304"]),
+    ("large grid", "version = 1\n[fluid]\nnx = 8192\nny = 8192\n", &["bad.toml:3:1", "fluid.nx", "16777216"]),
     (
         "nan coefficient",
         "version = 1\n[fluid]\ncooling = nan\n",
@@ -458,7 +458,7 @@ fn built_in_scenes_print_and_parse_back() {
         assert_ok(&fireflake(&["validate", file.to_str().unwrap()], dir.path()));
     }
     assert!(fireflake::scenes::builtin("torch-in-crosswind").unwrap().wind.is_some());
-    assert_eq!(fireflake::scenes::builtin("rising-flame").unwrap().scene(), ff_sim::Scene::default());
+    assert_eq!(fireflake::scenes::builtin("rising-flame").unwrap(), ff_sim::Scene::default());
 }
 
 #[test]

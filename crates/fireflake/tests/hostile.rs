@@ -11,10 +11,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use ff_sim::{Scene, Simulation};
-use fireflake::scene_file::{self, MAX_RUN_CELLS, MAX_RUN_FRAMES, MAX_RUN_SPARKS, MAX_ZETA, SceneDoc};
+use ff_chaos::MAX_ZETA;
+use ff_emit::MAX_LIVE;
+use ff_grid::MAX_CELLS;
+use ff_sim::{Scene, Simulation, Wind};
+use fireflake::scene_file;
 use fireflake::scenes::BUILTINS;
-use fireflake::wind::Wind;
 use proptest::prelude::*;
 use proptest::strategy::ValueTree;
 
@@ -101,20 +103,17 @@ fn check_text(text: &str) -> Result<Vec<String>, Vec<String>> {
 /// grid (the rest of it as it is) it builds, with its wind, exactly as `fireflake run`
 /// builds it, and a step then fails only by diverging (when the step is cheap enough to
 /// take: substeps and solver iterations may be set to millions).
-fn assert_valid_is_within_limits(doc: &SceneDoc) {
+fn assert_valid_is_within_limits(doc: &Scene) {
     let (nx, ny) = (doc.fluid.nx, doc.fluid.ny);
-    assert!(nx.checked_mul(ny).is_some_and(|c| c <= MAX_RUN_CELLS), "{nx} x {ny}");
-    assert!(doc.frames <= MAX_RUN_FRAMES && doc.emission.max_live <= MAX_RUN_SPARKS);
+    assert!(nx.checked_mul(ny).is_some_and(|c| c <= MAX_CELLS), "{nx} x {ny}");
+    assert!(doc.frames <= Scene::MAX_FRAMES && doc.emission.max_live <= MAX_LIVE);
     assert!(doc.chaos.zeta <= MAX_ZETA);
-    assert_eq!(doc.scene().problems(), []);
+    assert_eq!(doc.validate(), Ok(()));
     let mut small = doc.clone();
     (small.fluid.nx, small.fluid.ny) = (16, 16);
     assert_eq!(scene_file::problems(&small, None), []);
-    let mut b = Simulation::builder(small.scene());
-    if let Some(w) = scene_file::wind_of(&small) {
-        b = b.force(w);
-    }
-    let mut sim = b.build().unwrap_or_else(|e| panic!("a validated scene does not build: {e}"));
+    let mut sim =
+        Simulation::new(small.clone()).unwrap_or_else(|e| panic!("a validated scene does not build: {e}"));
     let f = &small.fluid;
     let work = f.max_substeps.saturating_mul(f.max_iterations).saturating_mul(f.sources.len().max(1));
     if work <= 20_000 && small.chaos.zeta <= 64 {
@@ -166,7 +165,7 @@ fn real_keys() -> Vec<Key> {
             }
         }
     }
-    let doc = SceneDoc::from_scene(Scene::default(), Some(Wind::default()));
+    let doc = Scene { wind: Some(Wind::default()), ..Scene::default() };
     let table = toml::Table::try_from(&doc).unwrap();
     let mut out = Vec::new();
     walk("", &table, &mut out);
@@ -543,7 +542,7 @@ fn mutate(text: &[u8], mutations: &[Mutation]) -> Vec<u8> {
 
 /// The built-in scenes as `fireflake scenes --print` writes them.
 fn builtin_texts() -> Vec<String> {
-    BUILTINS.iter().map(|b| (b.build)().to_toml()).collect()
+    BUILTINS.iter().map(|b| scene_file::to_toml(&(b.build)())).collect()
 }
 
 // ---------------------------------------------------------------------------------------

@@ -11,9 +11,10 @@ use std::cell::Cell;
 use std::time::Instant;
 
 use ff_forces::{ForceSet, SparkSet};
+use ff_sim::Scene;
 use ff_sim::Simulation;
 use fireflake::Overrides;
-use fireflake::scene_file::{self, SceneDoc};
+use fireflake::scene_file;
 use fireflake::scenes::{self, BUILTINS};
 
 struct Counting;
@@ -100,7 +101,7 @@ struct Report {
 }
 
 /// The document of built-in scene `name`, with `--size` applied when given.
-fn scene(name: &str, size: Option<usize>) -> SceneDoc {
+fn scene(name: &str, size: Option<usize>) -> Scene {
     let mut doc = scenes::builtin(name).unwrap_or_else(|| panic!("no built-in scene `{name}`"));
     Overrides { size, ..Overrides::default() }.apply(&mut doc);
     let problems = scene_file::problems(&doc, None);
@@ -108,13 +109,9 @@ fn scene(name: &str, size: Option<usize>) -> SceneDoc {
     doc
 }
 
-/// The simulation `fireflake run` builds: the scene's preset forces plus its wind.
-fn build(doc: &SceneDoc) -> Simulation {
-    let mut b = Simulation::builder(doc.scene());
-    if let Some(w) = scene_file::wind_of(doc) {
-        b = b.force(w);
-    }
-    b.build().unwrap()
+/// The simulation `fireflake run` builds.
+fn build(doc: &Scene) -> Simulation {
+    Simulation::new(doc.clone()).unwrap()
 }
 
 /// `STEPS` steps of `name` on a one-thread rayon pool of its own (so that every

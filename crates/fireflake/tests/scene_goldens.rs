@@ -1,9 +1,10 @@
 //! Every built-in scene, built as the `fireflake` command builds it: the same bits across
 //! runs and at 1 and 2 threads, and against a committed golden hash.
 
+use ff_sim::Scene;
 use ff_sim::Simulation;
 use fireflake::Overrides;
-use fireflake::scene_file::{self, SceneDoc};
+use fireflake::scene_file;
 use fireflake::scenes::BUILTINS;
 
 /// The workspace tests' hash and pool helpers, so that every golden hash of the project
@@ -37,7 +38,7 @@ fn size(name: &str) -> usize {
 /// The built-in scene `name` at [`size`], with emission opened up (every candidate cell
 /// spawns, up to 1500 a step and 40 000 live) so that more than 8192 sparks are alive and
 /// every per-spark pass runs in parallel too.
-fn scene(name: &str) -> SceneDoc {
+fn scene(name: &str) -> Scene {
     let mut doc = fireflake::scenes::builtin(name).unwrap();
     Overrides { size: Some(size(name)), ..Overrides::default() }.apply(&mut doc);
     doc.emission.probability = 1.0;
@@ -51,11 +52,7 @@ fn scene(name: &str) -> SceneDoc {
 /// Hash and live count after [`STEPS`] steps of the simulation `fireflake run` builds.
 fn run(name: &str) -> (u64, usize) {
     let doc = scene(name);
-    let mut b = Simulation::builder(doc.scene());
-    if let Some(w) = scene_file::wind_of(&doc) {
-        b = b.force(w);
-    }
-    let mut sim = b.build().unwrap();
+    let mut sim = Simulation::new(doc).unwrap();
     for _ in 0..STEPS {
         sim.step().unwrap_or_else(|e| panic!("{name}: {e}"));
     }
@@ -108,8 +105,7 @@ fn a_different_seed_changes_the_hash() {
     let hash = |seed: u64| {
         let mut doc = scene(name);
         doc.seed = seed;
-        let mut sim =
-            Simulation::builder(doc.scene()).force(scene_file::wind_of(&doc).unwrap()).build().unwrap();
+        let mut sim = Simulation::new(doc).unwrap();
         for _ in 0..10 {
             sim.step().unwrap();
         }

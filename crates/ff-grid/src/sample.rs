@@ -1,0 +1,194 @@
+//! The one bilinear sampler of the workspace.
+//!
+//! [`Sampler`] reads one lattice of stored values at a position in *lattice units*
+//! (a world position divided by `h`): [`Field::sample`](crate::Field::sample) and the
+//! gradient samplers go through it, and so do the fluid's advection kernels, which work
+//! in cell units and sample sixteen points at a time with [`Sampler::sample_lanes`] (the
+//! same arithmetic, so the same bits).
+//!
+//! Clamping: a coordinate is clamped to the lattice's extent (`max` returns the other
+//! operand for NaN, so a NaN coordinate reads as 0, the left or bottom edge); every index
+//! is then in range, whatever the input.
+
+use crate::field::Field;
+use crate::math::Real;
+
+/// Points sampled together by [`Sampler::sample_lanes`]: the index and weight
+/// arithmetic of a block runs in SIMD registers; only the reads of the stencils are
+/// scalar.
+pub const LANES: usize = 16;
+
+/// A block of [`LANES`] values.
+pub type Lanes = [Real; LANES];
+
+/// The bilinear stencil of one sample: the index of its lower-left value and the
+/// fractional weights along x and y.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stencil {
+    /// Index of the lower-left value in the field's row-major data.
+    pub idx: usize,
+    /// Weight of the right column, in `[0, 1]`.
+    pub fx: Real,
+    /// Weight of the upper row, in `[0, 1]`.
+    pub fy: Real,
+}
+
+/// One lattice of stored values, read bilinearly at positions in lattice units.
+#[derive(Debug, Clone, Copy)]
+pub struct Sampler<'a> {
+    data: &'a [Real],
+    width: usize,
+    /// Offset of value `(0, 0)` in cell units.
+    ox: Real,
+    oy: Real,
+    /// Largest coordinate along each axis in lattice units (`width - 1`, `height - 1`).
+    max_x: Real,
+    max_y: Real,
+    /// Largest lower-left index along each axis (`width - 2`, `height - 2`).
+    last_i: i32,
+    last_j: i32,
+}
+
+impl<'a> Sampler<'a> {
+    /// The sampler of `field`.
+    #[inline]
+    #[must_use]
+    pub fn new(field: &'a Field) -> Self {
+        let (ox, oy) = field.lattice().offset();
+        let (w, h) = (field.width(), field.height());
+        // A grid axis is at most `MAX_CELLS_PER_AXIS` (2^16) cells: the casts are exact.
+        Self {
+            data: field.as_slice(),
+            width: w,
+            ox,
+            oy,
+            max_x: (w - 1) as Real,
+            max_y: (h - 1) as Real,
+            last_i: (w - 2) as i32,
+            last_j: (h - 2) as i32,
+        }
+    }
+
+    /// The stored values, row-major.
+    #[inline]
+    #[must_use]
+    pub fn data(&self) -> &'a [Real] {
+        self.data
+    }
+
+    /// Values per row.
+    #[inline]
+    #[must_use]
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// The clamped stencil at cell-unit position `(x, y)`.
+    #[inline(always)]
+    #[must_use]
+    pub fn stencil(&self, x: Real, y: Real) -> Stencil {
+        let gx = (x - self.ox).max(0.0).min(self.max_x);
+        let gy = (y - self.oy).max(0.0).min(self.max_y);
+        // In range for `i32` (a lattice is far narrower than 2^31 values): 32-bit
+        // conversions are the cheap ones.
+        let i = (gx as i32).min(self.last_i);
+        let j = (gy as i32).min(self.last_j);
+        Stencil { idx: j as usize * self.width + i as usize, fx: gx - i as Real, fy: gy - j as Real }
+    }
+
+    /// The four values of a stencil: lower-left, lower-right, upper-left, upper-right.
+    #[inline(always)]
+    #[must_use]
+    pub fn corners(&self, s: &Stencil) -> [Real; 4] {
+        let w = self.width;
+        let d = &self.data[s.idx..s.idx + w + 2];
+        [d[0], d[1], d[w], d[w + 1]]
+    }
+
+    /// Bilinear sample at cell-unit position `(x, y)`, clamped to the lattice.
+    #[inline(always)]
+    #[must_use]
+    pub fn sample(&self, x: Real, y: Real) -> Real {
+        let s = self.stencil(x, y);
+        let [f00, f10, f01, f11] = self.corners(&s);
+        let a = f00 + (f10 - f00) * s.fx;
+        let b = f01 + (f11 - f01) * s.fx;
+        a + (b - a) * s.fy
+    }
+
+    /// Whether [`Sampler::sample_lanes`] applies: every clamped coordinate is below
+    /// `2^22` (always so for grids [`GridShape`](crate::GridShape) accepts).
+    #[inline]
+    #[must_use]
+    pub fn lanes_apply(&self) -> bool {
+        self.max_x < FLOOR_SMALL_LIMIT && self.max_y < FLOOR_SMALL_LIMIT
+    }
+
+    /// [`Sampler::sample`] at [`LANES`] points: the same arithmetic, so the same bits.
+    /// Only for samplers where [`Sampler::lanes_apply`] holds.
+    #[inline(always)]
+    #[must_use]
+    pub fn sample_lanes(&self, x: &Lanes, y: &Lanes) -> Lanes {
+        let w = self.width;
+        let mut idx = [0usize; LANES];
+        let (mut fx, mut fy) = ([0.0; LANES], [0.0; LANES]);
+        for k in 0..LANES {
+            let gx = (x[k] - self.ox).max(0.0).min(self.max_x);
+            let gy = (y[k] - self.oy).max(0.0).min(self.max_y);
+            let i = floor_small(gx).min(self.last_i);
+            let j = floor_small(gy).min(self.last_j);
+            fx[k] = gx - i as Real;
+            fy[k] = gy - j as Real;
+            idx[k] = j as usize * w + i as usize;
+        }
+        // The reads are scalar (no gathers in the baseline instruction set); the blend is
+        // done as each stencil arrives.
+        let mut out = [0.0; LANES];
+        for k in 0..LANES {
+            let d = &self.data[idx[k]..idx[k] + w + 2];
+            let a = d[0] + (d[1] - d[0]) * fx[k];
+            let b = d[w] + (d[w + 1] - d[w]) * fx[k];
+            out[k] = a + (b - a) * fy[k];
+        }
+        out
+    }
+}
+
+/// `x as i32` for `0 <= x < 2^22`, in operations that vectorise (the saturating `as`
+/// conversion does not): adding `2^23` rounds `x` to the nearest integer in the low
+/// mantissa bits, and one comparison turns the rounding into truncation.
+const FLOOR_SMALL_LIMIT: Real = 4_194_304.0; // 2^22
+
+#[inline(always)]
+fn floor_small(x: Real) -> i32 {
+    const MAGIC: Real = 8_388_608.0; // 2^23
+    let rounded = ((x + MAGIC).to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
+    rounded - i32::from(rounded as Real > x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{GridShape, Lattice};
+
+    #[test]
+    fn floor_small_is_truncation() {
+        for x in [0.0, 0.25, 0.5, 0.999_999, 1.0, 1.5, 2.5, 1023.75, 4_194_303.0] {
+            assert_eq!(floor_small(x), x as i32, "{x}");
+        }
+    }
+
+    #[test]
+    fn lanes_match_single_samples_bit_for_bit() {
+        let shape = GridShape::new(13, 7).unwrap();
+        let f = Field::from_fn(shape, Lattice::FaceX, |p| (7.0 * p.x).sin() + p.y * p.y);
+        let s = Sampler::new(&f);
+        assert!(s.lanes_apply());
+        let xs: Lanes = std::array::from_fn(|k| -1.0 + 1.05 * k as Real);
+        let ys: Lanes = std::array::from_fn(|k| 8.0 - 0.61 * k as Real);
+        let lanes = s.sample_lanes(&xs, &ys);
+        for k in 0..LANES {
+            assert_eq!(lanes[k].to_bits(), s.sample(xs[k], ys[k]).to_bits(), "lane {k}");
+        }
+    }
+}
