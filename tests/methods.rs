@@ -24,10 +24,17 @@ fn run(method: Method) -> (RunMetrics, usize) {
 /// 0.48); the asserted margins (1.5x, 3x, 1.2x) are about half the measured excess, so
 /// the test fails when a method stops doing what the figure shows, not on noise.
 ///
+/// Fig. 3 is read as *spread* (docs/model.md): the sparks in cool air (`T_i < 0.1`) cover
+/// clearly more of the domain's tiles of 1/32 of the width under `paper`. Measured mean
+/// cool spread here 0.496 vs 0.309 of the 1024 tiles (1.60x); with seeds 2-4, 0.494 vs
+/// 0.298, 0.503 vs 0.280 and 0.497 vs 0.304 (1.66x, 1.80x, 1.63x). The `paper` forces
+/// with the chaos term switched off (`phi` and both `delta`s 0) reach only 1.05x-1.07x
+/// of kim2017 on seeds 1-4, so the asserted 1.3x (about half the measured excess) holds
+/// because of chaotic advection, not because of the other forces.
+///
 /// The plain fraction of sparks in cool air does *not* separate the methods on this flame
 /// (0.59 vs 0.64): the chaos term speeds up exactly the sparks in cool air, which then
-/// leave the domain sooner. What Fig. 3 shows is dispersed sparks in the cool air around
-/// the flame, which is what is asserted.
+/// leave the domain sooner. It is not the claim and is not asserted.
 #[test]
 fn paper_disperses_more_than_kim2017_on_the_same_flame() {
     let (paper, paper_live) = run(Method::Paper);
@@ -64,6 +71,13 @@ fn paper_disperses_more_than_kim2017_on_the_same_flame() {
         "coverage: paper {} vs kim2017 {}",
         paper.coverage,
         kim.coverage
+    );
+    // The Fig. 3 claim: the sparks in cool air occupy clearly more of the domain.
+    assert!(
+        paper.cool_spread >= 1.3 * kim.cool_spread,
+        "cool spread: paper {} vs kim2017 {}",
+        paper.cool_spread,
+        kim.cool_spread
     );
 }
 

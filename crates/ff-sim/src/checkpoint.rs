@@ -22,8 +22,9 @@ use ff_grid::{Field, Lattice, MacGrid, Real, Vector};
 use crate::sim::{Removed, Simulation};
 
 const MAGIC: &[u8; 8] = b"FFSIMCK\0";
-/// The checkpoint format this build writes and reads.
-pub const CHECKPOINT_FORMAT: u32 = 1;
+/// The checkpoint format this build writes and reads. Format 2 added the Fig. 3 cool
+/// spread to the run metrics' words.
+pub const CHECKPOINT_FORMAT: u32 = 2;
 
 /// Why a checkpoint could not be restored. The simulation is unchanged after any of these.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -19,9 +19,11 @@
 //! [`ff_forces::SparkForce`] and run after the preset's forces, one batch call per step.
 //!
 //! Each step reports what the figures of the paper claim, as numbers ([`StepMetrics`]):
-//! the fraction of sparks in cool air (Fig. 3), the spread of speeds among neighbours
-//! (Fig. 5), horizontal reversals per unit rise (Fig. 2) and the dispersed fraction
-//! (Fig. 4).
+//! how far the sparks in cool air have spread over the domain (Fig. 3, the tiles of
+//! [`COOL_SPREAD_TILES`] per width holding a spark below [`COOL_SPREAD_TEMPERATURE`]), the
+//! spread of speeds among neighbours (Fig. 5), horizontal reversals per unit rise
+//! (Fig. 2) and the dispersed fraction (Fig. 4); and, for information, the plain fraction
+//! of sparks in cool air.
 //!
 //! Same scene and seed give bit-identical sparks and fields at any thread count: every
 //! random draw is keyed by (seed, spark id, step) or (seed, step), every parallel pass
@@ -70,7 +72,10 @@ mod scene;
 mod sim;
 
 pub use checkpoint::{CHECKPOINT_FORMAT, CheckpointError};
-pub use metrics::{MIN_NEIGHBOURS, NEIGHBOURHOOD_CELLS, REVERSAL_DEADBAND, RunMetrics, StepMetrics};
+pub use metrics::{
+    COOL_SPREAD_TEMPERATURE, COOL_SPREAD_TILES, MIN_NEIGHBOURS, NEIGHBOURHOOD_CELLS, REVERSAL_DEADBAND,
+    RunMetrics, StepMetrics,
+};
 pub use scene::{ForceParams, Method, SCENE_VERSION, Scene, SceneProblem, SparkParams};
 pub use sim::{
     Diverged, PhaseTimes, Removed, SORT_EVERY, SimError, Simulation, SimulationBuilder, StepReport,

@@ -14,11 +14,24 @@ pub const MIN_NEIGHBOURS: u32 = 4;
 /// flips through it are not counted as reversals.
 pub const REVERSAL_DEADBAND: Real = 1e-3;
 
+/// A spark is in cool air for the Fig. 3 spread ([`StepMetrics::cool_spread`]) when its
+/// normalised temperature `T_i` is below this (docs/model.md: `T_i < 0.1`). Fixed, unlike
+/// `sparks.cool_threshold`, which only sets the plain [`StepMetrics::cool_fraction`].
+pub const COOL_SPREAD_TEMPERATURE: Real = 0.1;
+
+/// Tiles per domain width for the Fig. 3 spread: the domain (one unit wide, `ny h` high)
+/// is cut into square tiles of side `1 / COOL_SPREAD_TILES`, `COOL_SPREAD_TILES` across and
+/// `ceil(COOL_SPREAD_TILES * ny h)` up (8 x 8 cells each at 256 cells across). The tiling
+/// follows the domain, not the grid, so the measure means the same at any resolution.
+pub const COOL_SPREAD_TILES: usize = 32;
+
 /// The metrics of one step.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct StepMetrics {
     /// Fraction of live sparks whose normalised temperature is below
-    /// `sparks.cool_threshold` (Fig. 3: `paper` keeps more sparks in cool air).
+    /// `sparks.cool_threshold`. Reported for information, not a claim: Fig. 3 is about
+    /// the *spread* of the cool sparks ([`StepMetrics::cool_spread`]); the chaos term
+    /// speeds up exactly the sparks in cool air, so under `paper` they also leave sooner.
     pub cool_fraction: f64,
     /// Mean over neighbourhoods (weighted by spark count) of the coefficient of variation
     /// of speed, `std / mean` (Fig. 5: `paper` has widely different speeds side by side).
@@ -36,6 +49,11 @@ pub struct StepMetrics {
     /// least one spark: how far the sparks have spread into the air around the flame
     /// (Fig. 3: `kim2017` sparks stay on the flame's flow structures).
     pub coverage: f64,
+    /// Fraction of the domain's tiles (the [`COOL_SPREAD_TILES`] tiling) holding at least
+    /// one spark in cool air (`T_i <` [`COOL_SPREAD_TEMPERATURE`]): how far the cool sparks
+    /// have spread (Fig. 3, read as spread: `paper` keeps cool sparks over clearly more of
+    /// the domain than `kim2017`). In `[0, 1]`; 0 without live sparks.
+    pub cool_spread: f64,
 }
 
 /// Run-level accumulation of [`StepMetrics`].
@@ -55,6 +73,8 @@ pub struct RunMetrics {
     pub dispersed_cool_fraction: f64,
     /// Mean coverage over steps with live sparks.
     pub coverage: f64,
+    /// Mean cool spread over steps with live sparks (the Fig. 3 claim).
+    pub cool_spread: f64,
     /// Sums behind the means.
     #[serde(skip)]
     sums: Sums,
@@ -71,6 +91,7 @@ struct Sums {
     dispersed: f64,
     dispersed_cool: f64,
     coverage: f64,
+    cool_spread: f64,
 }
 
 impl RunMetrics {
@@ -85,6 +106,7 @@ impl RunMetrics {
             self.dispersed_fraction.to_bits(),
             self.dispersed_cool_fraction.to_bits(),
             self.coverage.to_bits(),
+            self.cool_spread.to_bits(),
             s.cool.to_bits(),
             s.cool_n,
             s.spread.to_bits(),
@@ -94,6 +116,7 @@ impl RunMetrics {
             s.dispersed.to_bits(),
             s.dispersed_cool.to_bits(),
             s.coverage.to_bits(),
+            s.cool_spread.to_bits(),
         ]
     }
 
@@ -107,6 +130,7 @@ impl RunMetrics {
             disp_f,
             disp_cool_f,
             cov_f,
+            cool_spread_f,
             cool,
             cool_n,
             spread,
@@ -116,6 +140,7 @@ impl RunMetrics {
             dispersed,
             dispersed_cool,
             coverage,
+            cool_spread,
         ] = w
         else {
             return None;
@@ -129,6 +154,7 @@ impl RunMetrics {
             dispersed_fraction: f(disp_f),
             dispersed_cool_fraction: f(disp_cool_f),
             coverage: f(cov_f),
+            cool_spread: f(cool_spread_f),
             sums: Sums {
                 cool: f(cool),
                 cool_n,
@@ -139,6 +165,7 @@ impl RunMetrics {
                 dispersed: f(dispersed),
                 dispersed_cool: f(dispersed_cool),
                 coverage: f(coverage),
+                cool_spread: f(cool_spread),
             },
         })
     }
@@ -152,6 +179,7 @@ impl RunMetrics {
             s.dispersed += m.dispersed_fraction;
             s.dispersed_cool += m.dispersed_cool_fraction;
             s.coverage += m.coverage;
+            s.cool_spread += m.cool_spread;
             s.cool_n += 1;
         }
         if spread_valid {
@@ -165,6 +193,7 @@ impl RunMetrics {
         self.dispersed_fraction = mean(s.dispersed, s.cool_n);
         self.dispersed_cool_fraction = mean(s.dispersed_cool, s.cool_n);
         self.coverage = mean(s.coverage, s.cool_n);
+        self.cool_spread = mean(s.cool_spread, s.cool_n);
         self.speed_spread = mean(s.spread, s.spread_n);
         self.reversals_per_rise = if s.rise > 0.0 { s.reversals as f64 / s.rise } else { 0.0 };
     }
@@ -223,5 +252,76 @@ impl SpreadBins {
         }
         let occupied = self.count.iter().filter(|&&c| c > 0).count();
         ((total > 0).then(|| weighted / total as f64), occupied as f64 / n as f64)
+    }
+}
+
+/// The tiles of the Fig. 3 spread that hold a spark in cool air: one bit per tile, reused
+/// every step (no allocation once sized).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct CoolTiles {
+    bits: Vec<u64>,
+    rows: usize,
+    occupied: usize,
+}
+
+impl CoolTiles {
+    /// Clears every tile for a new step on `shape`'s domain.
+    pub(crate) fn clear(&mut self, shape: &GridShape) {
+        // ceil(COOL_SPREAD_TILES * ny h) with h = 1 / nx, in integers.
+        self.rows = (COOL_SPREAD_TILES * shape.ny()).div_ceil(shape.nx()).max(1);
+        self.bits.clear();
+        self.bits.resize((COOL_SPREAD_TILES * self.rows).div_ceil(64), 0);
+        self.occupied = 0;
+    }
+
+    /// Marks the tile holding `p` (clamped into the domain; NaN reads as the first tile).
+    #[inline]
+    pub(crate) fn mark(&mut self, p: Vector) {
+        let scale = COOL_SPREAD_TILES as Real;
+        let i = ((p.x * scale) as usize).min(COOL_SPREAD_TILES - 1);
+        let j = ((p.y * scale) as usize).min(self.rows - 1);
+        let b = j * COOL_SPREAD_TILES + i;
+        let (word, bit) = (&mut self.bits[b / 64], 1u64 << (b % 64));
+        self.occupied += usize::from(*word & bit == 0);
+        *word |= bit;
+    }
+
+    /// Distinct tiles marked since [`CoolTiles::clear`].
+    pub(crate) fn occupied(&self) -> usize {
+        self.occupied
+    }
+
+    /// Those tiles as a fraction of all tiles.
+    pub(crate) fn fraction(&self) -> f64 {
+        self.occupied() as f64 / (COOL_SPREAD_TILES * self.rows) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cool_tiles_count_distinct_tiles_of_a_32nd_of_the_width() {
+        // 256 x 128 cells: one unit wide, half a unit high: 32 x 16 tiles of 8 cells.
+        let shape = GridShape::new(256, 128).unwrap();
+        let mut t = CoolTiles::default();
+        t.clear(&shape);
+        assert_eq!(t.rows, 16);
+        let tile = 1.0 / 32.0;
+        t.mark(Vector::new(0.1 * tile, 0.1 * tile));
+        t.mark(Vector::new(0.9 * tile, 0.9 * tile)); // the same tile
+        t.mark(Vector::new(1.1 * tile, 0.5 * tile)); // its right neighbour
+        t.mark(Vector::new(1.0, 0.5)); // the top-right corner, clamped in
+        t.mark(Vector::new(0.99, 0.49)); // the same tile
+        assert_eq!(t.occupied(), 3);
+        assert_eq!(t.fraction(), 3.0 / 512.0);
+        t.clear(&shape);
+        assert_eq!(t.occupied(), 0);
+        // A height that is not a whole number of tiles rounds up: 48 x 64 -> 32 x 43.
+        t.clear(&GridShape::new(48, 64).unwrap());
+        assert_eq!(t.rows, 43);
+        t.mark(Vector::new(0.5, 64.0 / 48.0));
+        assert_eq!(t.occupied(), 1);
     }
 }

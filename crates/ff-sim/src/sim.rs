@@ -13,7 +13,9 @@ use ff_grid::{Real, Vector};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::{REVERSAL_DEADBAND, RunMetrics, SpreadBins, StepMetrics};
+use crate::metrics::{
+    COOL_SPREAD_TEMPERATURE, CoolTiles, REVERSAL_DEADBAND, RunMetrics, SpreadBins, StepMetrics,
+};
 use crate::scene::{Method, Scene, SceneProblem};
 
 /// One chunk of the integration pass: its index, its partial sums (reversals, rise) and
@@ -223,6 +225,7 @@ impl SimulationBuilder {
             v_old: Vec::new(),
             partials: Vec::new(),
             bins: SpreadBins::default(),
+            cool_tiles: CoolTiles::default(),
             order: Vec::new(),
             cell_starts: Vec::new(),
             reorder: ReorderScratch::new(),
@@ -275,6 +278,7 @@ pub struct Simulation {
     v_old: Vec<Vector>,
     partials: Vec<(u64, f64)>,
     bins: SpreadBins,
+    cool_tiles: CoolTiles,
     order: Vec<u32>,
     cell_starts: Vec<u32>,
     reorder: ReorderScratch,
@@ -685,11 +689,15 @@ impl Simulation {
         let n = s.len();
         let cool = self.scene.sparks.cool_threshold;
         let (mut n_cool, mut n_disp, mut n_disp_cool) = (0usize, 0usize, 0usize);
-        for (&k, &t) in s.kinds().iter().zip(s.temperatures()) {
+        self.cool_tiles.clear(self.fluid.shape());
+        for ((&k, &t), &p) in s.kinds().iter().zip(s.temperatures()).zip(s.positions()) {
             let (c, d) = (usize::from(t < cool), usize::from(k == SparkKind::Dispersed));
             n_cool += c;
             n_disp += d;
             n_disp_cool += c & d;
+            if t < COOL_SPREAD_TEMPERATURE {
+                self.cool_tiles.mark(p);
+            }
         }
         let frac = |c: usize| if n > 0 { c as f64 / n as f64 } else { 0.0 };
         let (spread, coverage) =
@@ -702,6 +710,7 @@ impl Simulation {
             dispersed_fraction: frac(n_disp),
             dispersed_cool_fraction: frac(n_disp_cool),
             coverage,
+            cool_spread: self.cool_tiles.fraction(),
         };
         self.run_metrics.add(&m, n, spread.is_some());
         m

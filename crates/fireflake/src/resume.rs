@@ -26,7 +26,9 @@ use crate::session::{FrameStats, Totals};
 /// The checkpoint's file name in the run's folder.
 pub const CHECKPOINT_FILE: &str = "checkpoint.ffc";
 const MAGIC: &[u8; 8] = b"FFRUNCK\0";
-const FORMAT: u32 = 1;
+/// The run checkpoint format this build writes and reads. Format 2: the per-frame metrics
+/// in the header and the simulation checkpoint (its format 2) carry the Fig. 3 cool spread.
+const FORMAT: u32 = 2;
 
 /// The run-level part of a checkpoint.
 #[derive(Debug, Clone, Serialize, Deserialize)]
