@@ -44,20 +44,28 @@ enum Claim {
     Higher,
     /// `paper` above 0, `kim2017` exactly 0 (structurally: no chaos term).
     OnlyPaper,
+    /// No claim: reported for information, never marked as holding or not.
+    Info,
 }
 
 /// Each metric: its name in `RunMetrics`, what it measures, and the paper's claim.
 const ROWS: &[(&str, &str, Claim)] = &[
-    ("cool_fraction", "Fig. 3: fraction of sparks in cool air", Claim::Higher),
+    (
+        "cool_spread",
+        "Fig. 3: share of the domain's tiles (1/32 of the width) holding a spark in cool air (T_i < 0.1)",
+        Claim::Higher,
+    ),
     ("speed_spread", "Fig. 5: spread of speeds among neighbours (std / mean)", Claim::Higher),
     ("reversals_per_rise", "Fig. 2: sideways velocity reversals per unit of rise", Claim::Higher),
     ("dispersed_fraction", "Fig. 4: fraction of dispersed (pink) sparks", Claim::OnlyPaper),
     ("dispersed_cool_fraction", "Fig. 3: fraction dispersed and in cool air", Claim::OnlyPaper),
     ("coverage", "Fig. 3: share of the domain's 16-cell tiles holding a spark", Claim::Higher),
+    ("cool_fraction", "fraction of sparks in cool air (T_i < sparks.cool_threshold)", Claim::Info),
 ];
 
 fn metric(m: &RunMetrics, name: &str) -> f64 {
     match name {
+        "cool_spread" => m.cool_spread,
         "cool_fraction" => m.cool_fraction,
         "speed_spread" => m.speed_spread,
         "reversals_per_rise" => m.reversals_per_rise,
@@ -68,7 +76,7 @@ fn metric(m: &RunMetrics, name: &str) -> f64 {
 }
 
 /// The metrics table as Markdown: each metric under both methods, the paper's claim
-/// and whether this run bears it out.
+/// and whether this run bears it out (`-` for a metric reported for information only).
 #[must_use]
 pub fn metrics_table(doc: &SceneDoc, frames: usize, paper: &RunMetrics, kim: &RunMetrics) -> String {
     let mut s = format!(
@@ -80,14 +88,16 @@ pub fn metrics_table(doc: &SceneDoc, frames: usize, paper: &RunMetrics, kim: &Ru
     for (name, what, claim) in ROWS {
         let (p, k) = (metric(paper, name), metric(kim, name));
         let (text, holds) = match claim {
-            Claim::Higher => ("paper > kim2017", p > k),
-            Claim::OnlyPaper => ("paper > 0 = kim2017", p > 0.0 && k == 0.0),
+            Claim::Higher => ("paper > kim2017", Some(p > k)),
+            Claim::OnlyPaper => ("paper > 0 = kim2017", Some(p > 0.0 && k == 0.0)),
+            Claim::Info => ("none (information only)", None),
         };
-        let _ = writeln!(
-            s,
-            "| {name} | {p:.4} | {k:.4} | {what} | {text} | {} |",
-            if holds { "yes" } else { "no" }
-        );
+        let holds = match holds {
+            Some(true) => "yes",
+            Some(false) => "no",
+            None => "-",
+        };
+        let _ = writeln!(s, "| {name} | {p:.4} | {k:.4} | {what} | {text} | {holds} |");
     }
     s
 }

@@ -251,8 +251,9 @@ pub fn timing_lines(t: &Totals, note: &str) -> String {
 #[must_use]
 pub fn metrics_line(m: &RunMetrics) -> String {
     format!(
-        "  metrics  cool {:.3}, speed spread {:.3}, reversals/rise {:.2}, dispersed {:.3}, \
-         dispersed in cool air {:.3}, coverage {:.3}",
+        "  metrics  cool spread {:.3}, cool {:.3}, speed spread {:.3}, reversals/rise {:.2}, \
+         dispersed {:.3}, dispersed in cool air {:.3}, coverage {:.3}",
+        m.cool_spread,
         m.cool_fraction,
         m.speed_spread,
         m.reversals_per_rise,

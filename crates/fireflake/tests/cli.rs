@@ -168,6 +168,8 @@ fn run_30_frames_of_the_default_scene() {
         assert!(!last[key].is_null(), "frame stats have `{key}`: {last}");
     }
     assert!(json["metrics"]["coverage"].as_f64().unwrap() > 0.0);
+    let cool_spread = json["metrics"]["cool_spread"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&cool_spread), "cool spread {cool_spread}");
     let live = last["live"].as_u64().unwrap() as usize;
     assert!(live > 50, "sparks are alive at frame 30: {live}");
 
@@ -469,6 +471,7 @@ fn compare_writes_side_by_side_frames_and_a_metrics_table() {
     assert_ok(&o);
     let table = stdout(&o);
     for m in [
+        "cool_spread",
         "cool_fraction",
         "speed_spread",
         "reversals_per_rise",
@@ -479,6 +482,9 @@ fn compare_writes_side_by_side_frames_and_a_metrics_table() {
         assert!(table.contains(m), "{table}");
     }
     assert_eq!(fs::read_to_string(dir.join("c/metrics.md")).unwrap().trim(), table.trim());
+    let row = |name: &str| table.lines().find(|l| l.starts_with(&format!("| {name} |"))).unwrap().to_owned();
+    assert!(row("cool_spread").contains("| paper > kim2017 |"), "{table}");
+    assert!(row("cool_fraction").ends_with("| none (information only) | - |"), "{table}");
     let img = decode(&dir.join("c/frames/frame_00015.png"));
     assert_eq!(img.dimensions(), (96, 48), "paper | kim2017");
     let json: serde_json::Value =
@@ -487,6 +493,9 @@ fn compare_writes_side_by_side_frames_and_a_metrics_table() {
     assert_eq!(json["frames"]["paper"].as_array().unwrap().len(), 15);
     assert_eq!(json["frames"]["kim2017"].as_array().unwrap().len(), 15);
     assert_eq!(json["metrics"]["kim2017"]["dispersed_fraction"], 0.0);
+    for m in ["paper", "kim2017"] {
+        assert!(json["metrics"][m]["cool_spread"].is_f64(), "{m}: compare.json has the cool spread");
+    }
 }
 
 #[test]
