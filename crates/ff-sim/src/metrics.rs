@@ -1,4 +1,4 @@
-//! The paper-claim metrics (MODEL.md, "What the figures claim, as numbers").
+//! The paper-claim metrics (docs/model.md, "What the figures claim, as numbers").
 
 use ff_grid::{GridShape, Real, Vector};
 use serde::{Deserialize, Serialize};

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 /// The scene format version this build reads and writes.
 pub const SCENE_VERSION: u32 = 1;
 
-/// Which method drives the sparks (MODEL.md, "Two methods, one engine").
+/// Which method drives the sparks (docs/model.md, "Two methods, one engine").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {

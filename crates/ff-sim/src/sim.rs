@@ -238,7 +238,7 @@ impl SimulationBuilder {
     }
 }
 
-/// The force list of a scene's method (MODEL.md, "Two methods, one engine").
+/// The force list of a scene's method (docs/model.md, "Two methods, one engine").
 #[must_use]
 pub fn preset_forces(scene: &Scene) -> ForceSet {
     let f = &scene.forces;
@@ -251,7 +251,7 @@ pub fn preset_forces(scene: &Scene) -> ForceSet {
     }
 }
 
-/// Flame, emitter, forces and chaos composed into one step (MODEL.md's order):
+/// Flame, emitter, forces and chaos composed into one step (the order of docs/model.md):
 ///
 /// 1. the flame advances one `dt` (Stable Fluids);
 /// 2. the emitter spawns sparks where eq. 9 holds (bounded by its probability, budget
