@@ -10,7 +10,7 @@ use ff_grid::{MAX_COEFFICIENT, Real};
 /// The scene format version this build reads and writes.
 pub const SCENE_VERSION: u32 = 1;
 
-/// Which method drives the sparks (MODEL.md, "Two methods, one engine").
+/// Which method drives the sparks (docs/model.md, "Two methods, one engine").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
 pub enum Method {

@@ -12,7 +12,9 @@ use ff_forces::{
 use ff_grid::par::{CHUNK, for_each_chunk, map_chunks};
 use ff_grid::{Problem, Real, StepContext, Vector};
 
-use crate::metrics::{REVERSAL_DEADBAND, RunMetrics, SpreadBins, StepMetrics};
+use crate::metrics::{
+    COOL_SPREAD_TEMPERATURE, CoolTiles, REVERSAL_DEADBAND, RunMetrics, SpreadBins, StepMetrics,
+};
 use crate::scene::{Method, Scene};
 
 /// Sparks are re-sorted by grid cell every this many steps, so that sparks near each other
@@ -218,6 +220,7 @@ impl SimulationBuilder {
             v_old: Vec::new(),
             partials: Vec::new(),
             bins: SpreadBins::default(),
+            cool_tiles: CoolTiles::default(),
             order: Vec::new(),
             cell_starts: Vec::new(),
             reorder: ReorderScratch::new(),
@@ -230,7 +233,7 @@ impl SimulationBuilder {
     }
 }
 
-/// The force list of a scene's method (MODEL.md, "Two methods, one engine").
+/// The force list of a scene's method (docs/model.md, "Two methods, one engine").
 #[must_use]
 pub fn preset_forces(scene: &Scene) -> ForceSet {
     let f = &scene.forces;
@@ -247,7 +250,7 @@ pub fn preset_forces(scene: &Scene) -> ForceSet {
     }
 }
 
-/// Flame, emitter, forces and chaos composed into one step (MODEL.md's order):
+/// Flame, emitter, forces and chaos composed into one step (the order of docs/model.md):
 ///
 /// 1. the flame advances one `dt` (Stable Fluids);
 /// 2. the emitter spawns sparks where eq. 9 holds (bounded by its probability, budget
@@ -277,6 +280,7 @@ pub struct Simulation {
     v_old: Vec<Vector>,
     partials: Vec<(u64, f64)>,
     bins: SpreadBins,
+    cool_tiles: CoolTiles,
     order: Vec<u32>,
     cell_starts: Vec<u32>,
     reorder: ReorderScratch,
@@ -671,11 +675,15 @@ impl Simulation {
         let n = s.len();
         let cool = self.scene.sparks.cool_threshold;
         let (mut n_cool, mut n_disp, mut n_disp_cool) = (0usize, 0usize, 0usize);
-        for (&k, &t) in s.kinds().iter().zip(s.temperatures()) {
+        self.cool_tiles.clear(self.fluid.shape());
+        for ((&k, &t), &p) in s.kinds().iter().zip(s.temperatures()).zip(s.positions()) {
             let (c, d) = (usize::from(t < cool), usize::from(k == SparkKind::Dispersed));
             n_cool += c;
             n_disp += d;
             n_disp_cool += c & d;
+            if t < COOL_SPREAD_TEMPERATURE {
+                self.cool_tiles.mark(p);
+            }
         }
         let frac = |c: usize| if n > 0 { c as f64 / n as f64 } else { 0.0 };
         let (spread, coverage) =
@@ -688,6 +696,7 @@ impl Simulation {
             dispersed_fraction: frac(n_disp),
             dispersed_cool_fraction: frac(n_disp_cool),
             coverage,
+            cool_spread: self.cool_tiles.fraction(),
         };
         self.run_metrics.add(&m, n, spread.is_some());
         m
