@@ -22,7 +22,8 @@ Exit codes:
   0  success
   2  usage error: unknown command or flag, bad flag value
   3  invalid scene: TOML syntax, unknown key, wrong type, a value out of range
-  4  I/O error: scene file missing or unreadable, output folder refused or not writable
+  4  I/O error: scene file missing, unreadable, not a regular file or over 1 MiB; output folder
+     refused or not writable
   5  the simulation diverged (the frames before it are kept)
   130  stopped by Ctrl-C after a whole frame (continue with `run --resume DIR`)";
 

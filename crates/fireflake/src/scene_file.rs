@@ -30,8 +30,12 @@ pub use ff_chaos::MAX_ZETA;
 /// a frame in all: a million frames is about 2 GB, and more is refused before anything
 /// is allocated.
 pub const MAX_RUN_FRAMES: usize = 1_000_000;
-/// Scene files larger than this are refused unread.
-const MAX_FILE_BYTES: u64 = 16 << 20;
+/// Most bytes a scene file may hold: 1 MiB (a scene is a few kilobytes of TOML). A
+/// larger file is refused (exit 4) without being read, and the file is read through a
+/// bound of this many bytes, so one that grows while it is read is refused as well and
+/// memory stays bounded. Paths that are not regular files (FIFOs, devices, sockets) are
+/// refused before they are opened.
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
 
 /// A scene file: every setting of [`Scene`] plus the command's own `[wind]` table.
 ///
@@ -197,17 +201,7 @@ pub fn load(arg: Option<&str>) -> CliResult<LoadedScene> {
             "scene file `{arg}` not found (and `{arg}` is not a built-in scene: {names})"
         )));
     }
-    let meta = std::fs::metadata(path).map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
-    if meta.is_dir() {
-        return Err(CliError::io(format!("scene file `{arg}` is a folder, not a TOML file")));
-    }
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(CliError::scene(format!(
-            "{arg}: {} bytes is too large for a scene file (at most {MAX_FILE_BYTES})",
-            meta.len()
-        )));
-    }
-    let bytes = std::fs::read(path).map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
+    let bytes = read_scene_file(arg, path)?;
     let text = String::from_utf8(bytes).map_err(|e| {
         CliError::scene(format!(
             "{arg}: not UTF-8 text (invalid byte at offset {})",
@@ -216,6 +210,77 @@ pub fn load(arg: Option<&str>) -> CliResult<LoadedScene> {
     })?;
     let doc = parse(&text).map_err(|problems| scene_error(arg, &problems))?;
     Ok(LoadedScene { doc, source: SceneSource::File(path.to_owned()), text: Some(text) })
+}
+
+/// Reads a scene file's bytes: a regular file (a symlink to one is followed) of at most
+/// [`MAX_FILE_BYTES`]; anything else is exit 4, naming the path and what it is. The type
+/// and size are checked before the file is opened (opening a FIFO with no writer would
+/// block), checked again on the opened file, and the read itself stops one byte past the
+/// limit.
+fn read_scene_file(arg: &str, path: &Path) -> CliResult<Vec<u8>> {
+    use std::io::Read;
+    let not_a_file = |kind: std::fs::FileType| {
+        CliError::io(format!(
+            "scene file `{arg}` is {}, not a regular file; a scene is a TOML file",
+            file_kind(kind)
+        ))
+    };
+    let too_large = |size: String| {
+        CliError::io(format!(
+            "scene file `{arg}` is too large: {size}; a scene file holds at most {MAX_FILE_BYTES} bytes (1 MiB)"
+        ))
+    };
+    let meta = std::fs::metadata(path).map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
+    if !meta.file_type().is_file() {
+        return Err(not_a_file(meta.file_type()));
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(too_large(format!("{} bytes", meta.len())));
+    }
+    let mut options = std::fs::OpenOptions::new();
+    options.read(true);
+    // A second guard, should the path be swapped for a FIFO after the check: opening it
+    // without blocking (O_NONBLOCK; it has no effect on a regular file).
+    #[cfg(any(target_os = "linux", target_os = "android"))]
+    std::os::unix::fs::OpenOptionsExt::custom_flags(&mut options, 0o4000);
+    let file = options.open(path).map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
+    let meta = file.metadata().map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
+    if !meta.file_type().is_file() {
+        return Err(not_a_file(meta.file_type()));
+    }
+    let cap = meta.len().min(MAX_FILE_BYTES) as usize + 1;
+    let mut bytes = Vec::with_capacity(cap);
+    file.take(MAX_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(too_large(format!("more than {MAX_FILE_BYTES} bytes")));
+    }
+    Ok(bytes)
+}
+
+/// What a path that is not a regular file is, for the error naming it.
+fn file_kind(kind: std::fs::FileType) -> &'static str {
+    if kind.is_dir() {
+        return "a folder";
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if kind.is_fifo() {
+            return "a FIFO (named pipe)";
+        }
+        if kind.is_socket() {
+            return "a socket";
+        }
+        if kind.is_char_device() {
+            return "a character device";
+        }
+        if kind.is_block_device() {
+            return "a block device";
+        }
+    }
+    "a special file"
 }
 
 fn builtin_scene(name: &str) -> Option<LoadedScene> {

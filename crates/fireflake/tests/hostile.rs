@@ -771,8 +771,9 @@ fn the_command_refuses_huge_frames_and_sizes_from_flags() {
     assert!(!dir.path().join("o3").exists());
 }
 
-/// Files that are not scenes at all: too large, not UTF-8, nested past the parser's
-/// limit.
+/// Files that are not scenes at all: not UTF-8, nested past the parser's limit (exit 3),
+/// too large (exit 4, as for every file that cannot be read as a scene: see
+/// `bad_paths.rs`).
 #[test]
 fn the_command_refuses_files_that_are_not_scenes() {
     let dir = TempDir::new("files");
@@ -781,11 +782,18 @@ fn the_command_refuses_files_that_are_not_scenes() {
     fs::write(dir.path().join("binary.toml"), b"version = 1\nname = \"\xff\xfe\"\n").unwrap();
     let deep = format!("version = 1\n[fluid]\nnx = {}{}\n", "[".repeat(100_000), "]".repeat(100_000));
     fs::write(dir.path().join("deep.toml"), deep).unwrap();
-    for (file, needle) in [("big.toml", "too large"), ("binary.toml", "UTF-8"), ("deep.toml", "fluid.nx")] {
+    for (file, needle) in [("binary.toml", "UTF-8"), ("deep.toml", "fluid.nx")] {
         let o = fireflake(&["validate", file], dir.path());
         assert_exit_3_naming(&o, &[needle], file);
         let o = fireflake(&["run", file, "--out", "o"], dir.path());
         assert_exit_3_naming(&o, &[needle], file);
+        assert!(!dir.path().join("o").exists());
+    }
+    for args in [&["validate", "big.toml"][..], &["run", "big.toml", "--out", "o"]] {
+        let o = fireflake(args, dir.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(4), "{args:?}: {err}");
+        assert!(err.contains("too large") && err.contains("big.toml"), "{args:?}: {err}");
         assert!(!dir.path().join("o").exists());
     }
 }
