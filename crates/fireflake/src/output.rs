@@ -5,8 +5,9 @@
 //! folder's `.fireflake-manifest` lists the files fireflake wrote there; a file not
 //! listed is *foreign* and is never overwritten or removed. A folder holding anything is
 //! refused unless `--force` (or, for the default folder, when all it holds is an earlier
-//! run); with `--force` an earlier run's files are replaced (rewritten, or removed when
-//! the new run does not write them) and foreign files stay as they were.
+//! run); with `--force` an earlier run's files are replaced (removed before the new run
+//! writes anything, so no file of the earlier run stays behind) and foreign files stay as
+//! they were.
 
 use std::collections::BTreeSet;
 use std::fs;
@@ -59,8 +60,8 @@ impl OutDir {
     /// Checks and prepares `root` for a run that will write the files `planned`
     /// (relative paths with `/`): creates it if missing, refuses it per `policy`,
     /// refuses any planned path a foreign file occupies, removes the files of an
-    /// earlier run that this one will not rewrite, and records the plan in the
-    /// manifest.
+    /// earlier run (under [`Policy::Resume`], only those the run does not go on with),
+    /// and records the plan in the manifest.
     pub fn prepare(
         root: &Path,
         planned: impl IntoIterator<Item = String>,
@@ -118,9 +119,12 @@ impl OutDir {
                 }
             }
         }
+        // An earlier run's files go, all of them (what this run writes it writes anew), so
+        // the folder never mixes two runs: not a checkpoint this run does not write, nor
+        // frames past where it stops. A resumed run keeps its own.
         let mut replaced = 0;
         for f in &scan.ours {
-            if f == MANIFEST || planned.contains(f) {
+            if f == MANIFEST || (policy == Policy::Resume && planned.contains(f)) {
                 replaced += usize::from(planned.contains(f));
                 continue;
             }
@@ -400,6 +404,10 @@ mod tests {
         assert!(
             !root.join("old.txt").exists(),
             "the earlier run's file the new run does not write is removed"
+        );
+        assert!(
+            !root.join("a.txt").exists(),
+            "and so is one it plans: it may not write it (a checkpoint, frames past a divergence)"
         );
         // A foreign file: refused unless forced, and never touched.
         fs::write(root.join("mine.txt"), b"keep").unwrap();
