@@ -85,7 +85,8 @@ Output (DIR, default out/SCENE-NAME):
   .fireflake-manifest             the files fireflake wrote here
 Files are written whole (temporary name, then rename). A folder holding anything is refused unless \
 --force, or unless it is the default folder and holds only an earlier run; --force replaces an earlier \
-run's files and never touches files fireflake did not write.
+run's files and never touches files fireflake did not write. run.json is there from the start, marked \
+\"completed\": false until the end, and names the checkpoint to resume from.
 
 Checkpoints: DIR/checkpoint.ffc holds the scene, the options, the frames done and the whole simulation \
 state (fields, sparks, emitter memory, step counter; random draws are keyed by seed, spark id and step). \

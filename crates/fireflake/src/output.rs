@@ -216,6 +216,13 @@ impl OutDir {
         &self.written
     }
 
+    /// How many different files were written so far (a file rewritten, as `run.json` and
+    /// the checkpoint are, counts once).
+    #[must_use]
+    pub fn files_written(&self) -> usize {
+        self.written.iter().collect::<BTreeSet<_>>().len()
+    }
+
     /// Bytes written so far.
     #[must_use]
     pub fn bytes(&self) -> u64 {

@@ -52,7 +52,9 @@ pub struct Resume {
     pub sim: Vec<u8>,
 }
 
-/// `run.json`.
+/// `run.json`. Written when the run starts (`completed: false`), rewritten after each
+/// checkpoint and at the end, each time whole (temporary name, then rename), so a run
+/// that was killed leaves one that says so and names the checkpoint to resume from.
 #[derive(Debug, Serialize)]
 struct RunJson<'a> {
     tool: &'static str,
@@ -62,6 +64,7 @@ struct RunJson<'a> {
     interrupted: bool,
     diverged: Option<DivergedJson>,
     checkpoint: Option<CheckpointJson>,
+    resume_from: Option<ResumeFromJson>,
     resumed_from: Option<usize>,
     scene_source: String,
     method: String,
@@ -98,6 +101,32 @@ struct CheckpointJson {
     file: &'static str,
     frame: usize,
     every: Option<usize>,
+}
+
+/// The checkpoint `run --resume DIR` goes on from.
+#[derive(Debug, Serialize)]
+struct ResumeFromJson {
+    /// Its path, relative to the run's folder.
+    checkpoint: &'static str,
+    /// The frame it is the state after.
+    frame: usize,
+}
+
+/// Where a run stands when its `run.json` is written.
+#[derive(Debug, Clone, Copy)]
+struct Status<'a> {
+    completed: bool,
+    interrupted: bool,
+    diverged: Option<&'a Diverged>,
+    /// The frame of the latest checkpoint in the folder.
+    checkpoint: Option<usize>,
+}
+
+impl Status<'_> {
+    /// A run still going, with its latest checkpoint.
+    fn running(checkpoint: Option<usize>) -> Self {
+        Self { completed: false, interrupted: false, diverged: None, checkpoint }
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -169,6 +198,22 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
     let mut diverged = None;
     let mut interrupted = false;
     let mut checkpoint_frame = plan.resume.as_ref().map(|r| r.state.frame);
+    // run.json from the start: a run killed from here on leaves one marked incomplete.
+    let mut now = totals;
+    now.wall = prior_wall + secs(started.elapsed());
+    now.peak_rss_bytes = session::peak_rss_bytes();
+    if let Err(e) = write_run_json(
+        plan,
+        &sim,
+        renderer.as_ref(),
+        &frames,
+        now,
+        Status::running(checkpoint_frame),
+        &mut out,
+    ) {
+        let _ = out.finish();
+        return Err(e);
+    }
     // The picture of frame k is drawn while frame k + 1 is simulated (from a copy of what
     // it shows), so both cores have work: `pending` is the frame simulated but not drawn.
     let mut pending: Option<Pending> = None;
@@ -233,6 +278,19 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
                 return Err(e);
             }
             checkpoint_frame = Some(k);
+            // The run goes on: run.json names the new checkpoint (at the end of the run,
+            // the final run.json below does).
+            if !interrupted && k < plan.frames {
+                let mut now = totals;
+                now.peak_rss_bytes = session::peak_rss_bytes();
+                let status = Status::running(checkpoint_frame);
+                if let Err(e) = write_run_json(plan, &sim, renderer.as_ref(), &frames, now, status, &mut out)
+                {
+                    bar.finish_and_clear();
+                    let _ = out.finish();
+                    return Err(e);
+                }
+            }
         }
         if interrupted {
             break;
@@ -247,50 +305,13 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
     }
     totals.wall = prior_wall + secs(started.elapsed());
     totals.peak_rss_bytes = session::peak_rss_bytes();
-    let mut exports = Vec::new();
-    if plan.particles {
-        exports.push("particles");
-    }
-    if plan.fields {
-        exports.push("fields");
-    }
-    let json = RunJson {
-        tool: "fireflake",
-        version: VERSION,
-        command: "run",
+    let status = Status {
         completed: complete,
         interrupted,
-        diverged: diverged.as_ref().map(DivergedJson::from),
-        checkpoint: checkpoint_frame.map(|frame| CheckpointJson {
-            file: resume::CHECKPOINT_FILE,
-            frame,
-            every: plan.checkpoint_every,
-        }),
-        resumed_from: plan.resume.as_ref().map(|r| r.state.frame),
-        scene_source: plan.scene.source.to_string(),
-        method: doc.method.to_string(),
-        seed: doc.seed,
-        frames_requested: plan.frames,
-        frames_done: frames.len(),
-        render: renderer.as_ref().map(|r| RenderJson {
-            settings: *r.settings(),
-            width: r.size().0,
-            height: r.size().1,
-        }),
-        exports,
-        totals: TotalsJson {
-            emitted: sim.emitted_total(),
-            removed: sim.removed_total(),
-            live_at_end: sim.sparks().len(),
-        },
-        metrics: *sim.run_metrics(),
-        timings: totals,
-        scene: doc,
-        frames: &frames,
+        diverged: diverged.as_ref(),
+        checkpoint: checkpoint_frame,
     };
-    let text = serde_json::to_string_pretty(&json)
-        .map_err(|e| CliError::io(format!("cannot format run.json: {e}")))?;
-    out.write("run.json", text.as_bytes())?;
+    write_run_json(plan, &sim, renderer.as_ref(), &frames, totals, status, &mut out)?;
     out.finish()?;
     let what = format!("{} ({})", doc.name, doc.method);
     if let Some(d) = diverged {
@@ -309,6 +330,67 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
         eprintln!("{}", summary(plan, &sim, &totals, &out, renderer.as_ref()));
     }
     Ok(())
+}
+
+/// Writes `run.json` (replacing the previous one atomically): the run as it stands, with
+/// the frames done so far.
+fn write_run_json(
+    plan: &RunPlan,
+    sim: &Simulation,
+    renderer: Option<&Renderer>,
+    frames: &[FrameStats],
+    timings: Totals,
+    status: Status<'_>,
+    out: &mut OutDir,
+) -> CliResult<()> {
+    let doc = &plan.scene.doc;
+    let mut exports = Vec::new();
+    if plan.particles {
+        exports.push("particles");
+    }
+    if plan.fields {
+        exports.push("fields");
+    }
+    let json = RunJson {
+        tool: "fireflake",
+        version: VERSION,
+        command: "run",
+        completed: status.completed,
+        interrupted: status.interrupted,
+        diverged: status.diverged.map(DivergedJson::from),
+        checkpoint: status.checkpoint.map(|frame| CheckpointJson {
+            file: resume::CHECKPOINT_FILE,
+            frame,
+            every: plan.checkpoint_every,
+        }),
+        resume_from: status
+            .checkpoint
+            .map(|frame| ResumeFromJson { checkpoint: resume::CHECKPOINT_FILE, frame }),
+        resumed_from: plan.resume.as_ref().map(|r| r.state.frame),
+        scene_source: plan.scene.source.to_string(),
+        method: doc.method.to_string(),
+        seed: doc.seed,
+        frames_requested: plan.frames,
+        frames_done: frames.len(),
+        render: renderer.map(|r| RenderJson {
+            settings: *r.settings(),
+            width: r.size().0,
+            height: r.size().1,
+        }),
+        exports,
+        totals: TotalsJson {
+            emitted: sim.emitted_total(),
+            removed: sim.removed_total(),
+            live_at_end: sim.sparks().len(),
+        },
+        metrics: *sim.run_metrics(),
+        timings,
+        scene: doc,
+        frames,
+    };
+    let text = serde_json::to_string_pretty(&json)
+        .map_err(|e| CliError::io(format!("cannot format run.json: {e}")))?;
+    out.write("run.json", text.as_bytes())
 }
 
 /// Writes `checkpoint.ffc` (replacing the previous one atomically).
@@ -479,7 +561,7 @@ fn summary(plan: &RunPlan, sim: &Simulation, totals: &Totals, out: &OutDir, r: O
         None => ", no frames drawn".into(),
     };
     let (replaced, kept) = out.replaced_and_kept();
-    let mut folder = format!("  output   {} files, {:.1} MB", out.written().len(), out.bytes() as f64 / 1e6);
+    let mut folder = format!("  output   {} files, {:.1} MB", out.files_written(), out.bytes() as f64 / 1e6);
     if replaced > 0 {
         folder.push_str(&format!("; replaced an earlier run's {replaced} files"));
     }

@@ -196,6 +196,81 @@ fn ctrl_c_stops_compare_after_a_whole_frame_with_its_results_so_far() {
     assert!(fs::read_to_string(dir.join("metrics.md")).unwrap().contains(&format!("{done} frames")));
 }
 
+/// run.json exists from the start, rewritten whole after each checkpoint: a run killed
+/// with SIGKILL (no chance to write anything) leaves one that says it is incomplete and
+/// names a checkpoint that is there, and `--resume` from it finishes the run.
+#[cfg(unix)]
+#[test]
+fn a_killed_run_leaves_run_json_naming_the_checkpoint_to_resume_from() {
+    let t = TempDir::new("sigkill");
+    let dir = t.join("run");
+    let mut args = vec!["run"];
+    args.extend_from_slice(SCENE);
+    args.extend_from_slice(&["--frames", "1000000", "--checkpoint-every", "4", "--out", "run", "--quiet"]);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fireflake"))
+        .args(&args)
+        .current_dir(t.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("the binary starts");
+    // From the start: incomplete, no checkpoint yet (or already one).
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let mut first = None;
+    let mut seen_checkpoints = 0;
+    loop {
+        assert!(Instant::now() < deadline, "run.json did not name two checkpoints within 120 s");
+        // A reader never sees half a run.json: it is renamed into place whole.
+        if let Ok(bytes) = fs::read(dir.join("run.json")) {
+            let j: serde_json::Value = serde_json::from_slice(&bytes).expect("run.json is always whole JSON");
+            assert_eq!(j["completed"], false, "{j}");
+            first.get_or_insert_with(|| j.clone());
+            if let Some(f) = j["resume_from"]["frame"].as_u64() {
+                seen_checkpoints = seen_checkpoints.max(f / 4);
+            }
+        }
+        if seen_checkpoints >= 2 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().expect("SIGKILL is sent");
+    child.wait().unwrap();
+    let first = first.unwrap();
+    assert_eq!(first["frames_requested"], 1_000_000);
+
+    let j = run_json(&dir);
+    assert_eq!(j["completed"], false);
+    assert_eq!(j["interrupted"], false);
+    assert!(j["diverged"].is_null());
+    let from = &j["resume_from"];
+    let checkpoint = from["checkpoint"].as_str().expect("resume_from names a checkpoint");
+    assert!(dir.join(checkpoint).is_file(), "`{checkpoint}` is there");
+    let k = from["frame"].as_u64().unwrap() as usize;
+    assert!(k >= 8 && k.is_multiple_of(4), "{k}");
+    assert_eq!(j["checkpoint"]["frame"], k);
+    assert_eq!(j["frames_done"], k, "run.json counts the frames of its checkpoint");
+    assert_eq!(j["frames"].as_array().map(Vec::len), Some(k));
+    assert!(frame_count(&dir) >= k, "every frame it counts is on disk");
+    let manifest = fs::read_to_string(dir.join(".fireflake-manifest")).unwrap();
+    assert!(manifest.lines().any(|l| l == "run.json"), "run.json is listed in the manifest");
+
+    let n = k + 5;
+    let n_s = n.to_string();
+    assert_ok(&fireflake(&["run", "--resume", "run", "--frames", &n_s, "--quiet"], t.path()));
+    let j = run_json(&dir);
+    assert_eq!(j["completed"], true);
+    assert_eq!(j["frames_done"], n);
+    // The checkpoint on disk may be newer than the run.json that named it (killed between
+    // the two); the resume goes on from the checkpoint.
+    assert!(j["resumed_from"].as_u64().is_some_and(|r| r as usize >= k), "{}", j["resumed_from"]);
+    let mut straight = vec!["run"];
+    straight.extend_from_slice(SCENE);
+    straight.extend_from_slice(&["--frames", &n_s, "--out", "straight", "--quiet"]);
+    assert_ok(&fireflake(&straight, t.path()));
+    assert_same_frames(&t.join("straight"), &dir, n);
+}
+
 #[test]
 fn bad_resumes_are_refused_with_the_reason() {
     let t = TempDir::new("bad");
