@@ -7,7 +7,7 @@ use ff_sim::Method;
 
 use crate::compare::{ComparePlan, compare};
 use crate::error::{CliError, CliResult};
-use crate::output::Policy;
+use crate::output::{FolderLock, Policy};
 use crate::render::{ColorBy, RenderSettings};
 use crate::resume;
 use crate::run::{Resume, RunPlan, run};
@@ -23,7 +23,7 @@ Exit codes:
   2  usage error: unknown command or flag, bad flag value
   3  invalid scene: TOML syntax, unknown key, wrong type, a value out of range
   4  I/O error: scene file missing, unreadable, not a regular file or over 1 MiB; output folder
-     refused or not writable
+     refused, in use by another run, or not writable
   5  the simulation diverged (the frames before it are kept)
   130  stopped by Ctrl-C after a whole frame (continue with `run --resume DIR`)";
 
@@ -83,10 +83,12 @@ Output (DIR, default out/SCENE-NAME):
   fields/frame_NNNNN_{u,v,T}.npy  with --export fields
   preview.gif                     with --gif
   .fireflake-manifest             the files fireflake wrote here
+  .fireflake-lock                 locked by the run writing the folder: one run per folder
 Files are written whole (temporary name, then rename). A folder holding anything is refused unless \
 --force, or unless it is the default folder and holds only an earlier run; --force replaces an earlier \
-run's files and never touches files fireflake did not write. run.json is there from the start, marked \
-\"completed\": false until the end, and names the checkpoint to resume from.
+run's files and never touches files fireflake did not write. A folder another run is writing is refused \
+(exit 4), --force or not. run.json is there from the start, marked \"completed\": false until the end, and \
+names the checkpoint to resume from.
 
 Checkpoints: DIR/checkpoint.ffc holds the scene, the options, the frames done and the whole simulation \
 state (fields, sparks, emitter memory, step counter; random draws are keyed by seed, spark id and step). \
@@ -335,7 +337,10 @@ pub fn execute(cli: Cli) -> CliResult<()> {
         return Err(CliError::usage("no command"));
     };
     match command {
-        Command::Run(a) if a.resume.is_some() => run(&resume_plan(&a, quiet)?),
+        Command::Run(a) if a.resume.is_some() => {
+            let (plan, lock) = resume_plan(&a, quiet)?;
+            run(&plan, Some(lock))
+        }
         Command::Run(a) => {
             let scene =
                 session::load_valid(a.scene.scene.as_deref(), &overrides(&a.scene, a.method, a.frames))?;
@@ -354,7 +359,7 @@ pub fn execute(cli: Cli) -> CliResult<()> {
                 resume: None,
             };
             check_frame_size(&plan.scene.doc, plan.render.as_ref(), 1)?;
-            run(&plan)
+            run(&plan, None)
         }
         Command::Compare(a) => {
             let scene = session::load_valid(a.scene.scene.as_deref(), &overrides(&a.scene, None, a.frames))?;
@@ -414,9 +419,17 @@ pub fn execute(cli: Cli) -> CliResult<()> {
 }
 
 /// The plan of `run --resume DIR`: everything from DIR's checkpoint but `--frames`,
-/// `--checkpoint-every` and `--quiet`.
-fn resume_plan(a: &RunArgs, quiet: bool) -> CliResult<RunPlan> {
+/// `--checkpoint-every` and `--quiet`; and DIR's lock, taken before the checkpoint is
+/// read (so no other run can change it meanwhile).
+fn resume_plan(a: &RunArgs, quiet: bool) -> CliResult<(RunPlan, FolderLock)> {
     let dir = a.resume.clone().unwrap_or_default();
+    // A folder without a checkpoint is refused as it is (not even locked).
+    if std::fs::symlink_metadata(dir.join(resume::CHECKPOINT_FILE))
+        .is_err_and(|e| e.kind() == std::io::ErrorKind::NotFound)
+    {
+        return Err(resume::no_checkpoint(&dir));
+    }
+    let lock = FolderLock::take(&dir)?;
     let (state, sim) = resume::read(&dir)?;
     let file = dir.join(resume::CHECKPOINT_FILE);
     let doc = scene_file::parse(&state.scene_toml)
@@ -440,7 +453,7 @@ fn resume_plan(a: &RunArgs, quiet: bool) -> CliResult<RunPlan> {
             state.frame
         )));
     }
-    Ok(RunPlan {
+    let plan = RunPlan {
         scene: LoadedScene { doc, source: SceneSource::Checkpoint(state.scene_source.clone()), text: None },
         out: dir,
         policy: Policy::Resume,
@@ -452,7 +465,8 @@ fn resume_plan(a: &RunArgs, quiet: bool) -> CliResult<RunPlan> {
         quiet,
         checkpoint_every: a.checkpoint_every.map(|k| k as usize).or(state.checkpoint_every),
         resume: Some(Resume { state, sim }),
-    })
+    };
+    Ok((plan, lock))
 }
 
 fn validate(args: &[String], quiet: bool) -> CliResult<()> {

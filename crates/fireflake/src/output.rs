@@ -8,11 +8,19 @@
 //! run); with `--force` an earlier run's files are replaced (removed before the new run
 //! writes anything, so no file of the earlier run stays behind) and foreign files stay as
 //! they were.
+//!
+//! One run writes a folder at a time: a run holds an exclusive lock (the operating
+//! system's file lock, [`std::fs::File::try_lock`]) on the folder's `.fireflake-lock`
+//! from before it looks at the folder until it ends, and a second run into the folder is
+//! refused (exit 4) naming the first (its PID and command line, which the lock file
+//! holds as text). The system releases the lock when its process ends, however it ends,
+//! so a lock file left by a killed run blocks nothing.
 
 use std::collections::BTreeSet;
 use std::fs;
-use std::io::Write;
+use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use crate::error::{CliError, CliResult};
 
@@ -20,6 +28,14 @@ use crate::error::{CliError, CliResult};
 pub const MANIFEST: &str = ".fireflake-manifest";
 const MANIFEST_HEADER: &str = "# fireflake output manifest 1: the files fireflake wrote in this folder";
 const TMP_SUFFIX: &str = ".fireflake-tmp";
+/// The lock file's name, in the output folder. It is neither listed in the manifest nor
+/// foreign: folder scans pass it over, and no run removes it (but the one that created it,
+/// when it refuses the folder before writing anything there).
+pub const LOCK_FILE: &str = ".fireflake-lock";
+/// How long a run refused by a held lock waits for the holder to write who it is.
+const LOCK_WAIT: Duration = Duration::from_secs(1);
+/// Most bytes of a lock file read back for the refusal's message.
+const LOCK_TEXT_MAX: u64 = 4096;
 /// Folder scans stop at this depth (deeper entries are foreign by definition).
 const MAX_DEPTH: usize = 6;
 
@@ -37,10 +53,192 @@ pub enum Policy {
     Resume,
 }
 
+/// The exclusive lock on an output folder, held as long as this value lives (see the
+/// module's documentation).
+#[derive(Debug)]
+pub struct FolderLock {
+    root: PathBuf,
+    file: fs::File,
+    /// This run created the lock file (the folder had none).
+    created: bool,
+    /// The run writes into the folder: the lock file stays there. Until then, a lock file
+    /// this run created is removed again when the lock is dropped, so a refused folder is
+    /// left exactly as it was.
+    keep: bool,
+}
+
+impl FolderLock {
+    /// Takes the lock on `root`, creating the folder if it is missing (and refusing a
+    /// path that is not a folder): exit 4 when another run holds it, naming that run.
+    pub fn take(root: &Path) -> CliResult<Self> {
+        let shown = root.display();
+        match fs::symlink_metadata(root) {
+            Ok(m) if m.is_dir() => {}
+            Ok(_) => {
+                return Err(CliError::io(format!(
+                    "output folder `{shown}` exists and is not a folder; choose another --out"
+                )));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                fs::create_dir_all(root)
+                    .map_err(|e| CliError::io_at("cannot create output folder", root, &e))?;
+            }
+            Err(e) => return Err(CliError::io_at("cannot use output folder", root, &e)),
+        }
+        let path = root.join(LOCK_FILE);
+        let deadline = Instant::now() + LOCK_WAIT;
+        loop {
+            if let Some((mut file, created)) = open_lock_file(&path)? {
+                match file.try_lock() {
+                    // Locked, but the file may have been removed (by a run that created it
+                    // and then refused the folder) or replaced since it was opened: the
+                    // lock counts only on the file the folder names; otherwise, again.
+                    Ok(()) if is_same_file(&file, &path) => {
+                        let lock = Self { root: root.to_path_buf(), file, created, keep: false };
+                        lock.record_holder(&path)?;
+                        return Ok(lock);
+                    }
+                    Ok(()) => {}
+                    Err(fs::TryLockError::WouldBlock) => {
+                        if let Some(holder) = read_holder(&mut file) {
+                            return Err(in_use(root, &holder));
+                        }
+                        // The holder has not written who it is yet, or is letting go.
+                    }
+                    Err(fs::TryLockError::Error(e)) => {
+                        return Err(CliError::io_at("cannot lock output folder", &path, &e));
+                    }
+                }
+            }
+            if Instant::now() >= deadline {
+                return Err(in_use(root, "which has not said which it is"));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The folder.
+    #[must_use]
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Writes this process's PID and command line into the lock file, for the message of
+    /// a run it refuses.
+    fn record_holder(&self, path: &Path) -> CliResult<()> {
+        let command: Vec<String> = std::env::args_os()
+            .map(|a| a.to_string_lossy().chars().map(|c| if c.is_control() { '?' } else { c }).collect())
+            .collect();
+        let mut command = command.join(" ");
+        if command.len() > 1000 {
+            let mut end = 1000;
+            while !command.is_char_boundary(end) {
+                end -= 1;
+            }
+            command.truncate(end);
+            command.push_str("...");
+        }
+        let text = format!(
+            "# fireflake: the run writing this folder holds this file locked\npid {}\ncommand {command}\n",
+            std::process::id()
+        );
+        self.file
+            .set_len(0)
+            .and_then(|()| (&self.file).write_all(text.as_bytes()))
+            .map_err(|e| CliError::io_at("cannot write", path, &e))
+    }
+}
+
+impl Drop for FolderLock {
+    fn drop(&mut self) {
+        if self.created && !self.keep {
+            // Removed while still locked: a run that opened it meanwhile finds, once it
+            // holds the lock, that the folder no longer names it, and opens again.
+            let _ = fs::remove_file(self.root.join(LOCK_FILE));
+        } else {
+            // No holder: nothing for a refused run to read as one.
+            let _ = self.file.set_len(0);
+        }
+        // The lock itself goes when the file is closed, right after this.
+    }
+}
+
+/// Opens (or creates) the lock file at `path` for reading and writing, never truncating
+/// it: the file and whether this call created it; `None` when it appeared or vanished
+/// meanwhile (try again). Anything but a regular file there is refused.
+fn open_lock_file(path: &Path) -> CliResult<Option<(fs::File, bool)>> {
+    let mut options = fs::OpenOptions::new();
+    options.read(true).write(true);
+    let opened = match fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_file() => options.open(path).map(|f| (f, false)),
+        Ok(_) => {
+            return Err(CliError::io(format!(
+                "`{}` is in the way of fireflake's lock file and is not a file fireflake wrote; \
+                 move it or choose another --out",
+                path.display()
+            )));
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            options.create_new(true).open(path).map(|f| (f, true))
+        }
+        Err(e) => Err(e),
+    };
+    match opened {
+        Ok(f) => Ok(Some(f)),
+        Err(e) if matches!(e.kind(), std::io::ErrorKind::NotFound | std::io::ErrorKind::AlreadyExists) => {
+            Ok(None)
+        }
+        Err(e) => Err(CliError::io_at("cannot open the lock file", path, &e)),
+    }
+}
+
+/// Whether the open `file` is the file `path` names now (not a symlink to it).
+fn is_same_file(file: &fs::File, path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (file.metadata(), fs::symlink_metadata(path)) {
+            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino() && b.file_type().is_file(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = file;
+        fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_file())
+    }
+}
+
+/// The holder a lock file names (`pid N: `command``), once it has written it whole.
+fn read_holder(file: &mut fs::File) -> Option<String> {
+    let mut text = String::new();
+    file.rewind().ok()?;
+    file.take(LOCK_TEXT_MAX).read_to_string(&mut text).ok()?;
+    if !text.ends_with('\n') {
+        return None;
+    }
+    let field = |key: &str| text.lines().find_map(|l| l.strip_prefix(key)).map(str::trim);
+    let pid = field("pid ")?;
+    Some(match field("command ") {
+        Some(c) if !c.is_empty() => format!("pid {pid}: `{c}`"),
+        _ => format!("pid {pid}"),
+    })
+}
+
+fn in_use(root: &Path, holder: &str) -> CliError {
+    CliError::io(format!(
+        "output folder `{}` is in use by another fireflake run ({holder}); one run writes a folder \
+         at a time: wait for that run to end, or choose another --out",
+        root.display()
+    ))
+}
+
 /// An output folder being written.
 #[derive(Debug)]
 pub struct OutDir {
     root: PathBuf,
+    /// Held while the folder is written.
+    _lock: FolderLock,
     planned: BTreeSet<String>,
     written: Vec<String>,
     /// `written[..synced]` are known to be on the disk (see [`OutDir::sync_written`]).
@@ -58,30 +256,30 @@ struct Scan {
 
 impl OutDir {
     /// Checks and prepares `root` for a run that will write the files `planned`
-    /// (relative paths with `/`): creates it if missing, refuses it per `policy`,
-    /// refuses any planned path a foreign file occupies, removes the files of an
-    /// earlier run (under [`Policy::Resume`], only those the run does not go on with),
-    /// and records the plan in the manifest.
+    /// (relative paths with `/`): creates it if missing, takes its lock
+    /// ([`FolderLock::take`]), refuses it per `policy`, refuses any planned path a
+    /// foreign file occupies, removes the files of an earlier run (under
+    /// [`Policy::Resume`], only those the run does not go on with), and records the plan
+    /// in the manifest.
     pub fn prepare(
         root: &Path,
         planned: impl IntoIterator<Item = String>,
         policy: Policy,
     ) -> CliResult<Self> {
+        Self::prepare_locked(FolderLock::take(root)?, planned, policy)
+    }
+
+    /// [`OutDir::prepare`] of the folder `lock` holds (taken earlier, e.g. before the
+    /// folder's checkpoint is read).
+    pub fn prepare_locked(
+        mut lock: FolderLock,
+        planned: impl IntoIterator<Item = String>,
+        policy: Policy,
+    ) -> CliResult<Self> {
         let mut planned: BTreeSet<String> = planned.into_iter().collect();
+        let root = lock.root().to_path_buf();
+        let root = root.as_path();
         let shown = root.display();
-        match fs::symlink_metadata(root) {
-            Ok(m) if m.is_dir() => {}
-            Ok(_) => {
-                return Err(CliError::io(format!(
-                    "output folder `{shown}` exists and is not a folder; choose another --out"
-                )));
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                fs::create_dir_all(root)
-                    .map_err(|e| CliError::io_at("cannot create output folder", root, &e))?;
-            }
-            Err(e) => return Err(CliError::io_at("cannot use output folder", root, &e)),
-        }
         let scan = scan(root)?;
         let earlier: Vec<&String> = scan.ours.iter().filter(|f| f.as_str() != MANIFEST).collect();
         if policy == Policy::Resume {
@@ -119,6 +317,8 @@ impl OutDir {
                 }
             }
         }
+        // From here on the folder is this run's.
+        lock.keep = true;
         // An earlier run's files go, all of them (what this run writes it writes anew), so
         // the folder never mixes two runs: not a checkpoint this run does not write, nor
         // frames past where it stops. A resumed run keeps its own.
@@ -135,6 +335,7 @@ impl OutDir {
         }
         let out = Self {
             root: root.to_path_buf(),
+            _lock: lock,
             planned,
             written: Vec::new(),
             synced: 0,
@@ -321,6 +522,9 @@ fn scan(root: &Path) -> CliResult<Scan> {
             let name = entry.file_name().to_string_lossy().into_owned();
             let path = if rel.is_empty() { name.clone() } else { format!("{rel}/{name}") };
             let kind = entry.file_type().map_err(|e| CliError::io_at("cannot inspect", &entry.path(), &e))?;
+            if path == LOCK_FILE && kind.is_file() {
+                continue;
+            }
             if kind.is_dir() && depth < MAX_DEPTH {
                 stack.push((entry.path(), path, depth + 1));
             } else if kind.is_file()
@@ -405,6 +609,7 @@ mod tests {
         write_atomic(&root.join("a.txt"), b"1").unwrap();
         write_atomic(&root.join("old.txt"), b"1").unwrap();
         out.finish().unwrap();
+        drop(out);
         // An earlier run: refused when the folder must be empty, replaced otherwise.
         assert!(OutDir::prepare(&root, plan(&["a.txt"]), Policy::EmptyOnly).is_err());
         OutDir::prepare(&root, plan(&["a.txt"]), Policy::ReplaceEarlierRun).unwrap();
@@ -422,6 +627,43 @@ mod tests {
         OutDir::prepare(&root, plan(&["a.txt"]), Policy::Force).unwrap();
         assert!(OutDir::prepare(&root, plan(&["mine.txt"]), Policy::Force).is_err());
         assert_eq!(fs::read(root.join("mine.txt")).unwrap(), b"keep");
+        fs::remove_dir_all(root).unwrap();
+    }
+
+    #[test]
+    fn one_holder_at_a_time() {
+        let root = temp("lock");
+        let out = OutDir::prepare(&root, plan(&["a.txt"]), Policy::EmptyOnly).unwrap();
+        let text = fs::read_to_string(root.join(LOCK_FILE)).unwrap();
+        assert!(text.contains(&format!("pid {}\n", std::process::id())), "{text}");
+        // Even this process's second try is refused (a lock per open file), naming it,
+        // whatever the policy.
+        for policy in [Policy::EmptyOnly, Policy::Force, Policy::Resume] {
+            let err = OutDir::prepare(&root, plan(&["a.txt"]), policy).unwrap_err();
+            assert_eq!(err.kind.exit_code(), 4);
+            assert!(err.message.contains(&format!("pid {}", std::process::id())), "{}", err.message);
+        }
+        drop(out);
+        assert_eq!(fs::read_to_string(root.join(LOCK_FILE)).unwrap(), "", "emptied when let go");
+        // The lock file is neither foreign nor listed: the folder counts as empty.
+        let out = OutDir::prepare(&root, plan(&["a.txt"]), Policy::EmptyOnly).unwrap();
+        assert!(!fs::read_to_string(root.join(MANIFEST)).unwrap().contains(LOCK_FILE));
+        drop(out);
+        fs::remove_dir_all(root).unwrap();
+    }
+
+    #[test]
+    fn a_refused_folder_keeps_no_lock_file_of_its_refusal() {
+        let root = temp("refused");
+        fs::create_dir_all(&root).unwrap();
+        fs::write(root.join("mine.txt"), b"keep").unwrap();
+        assert!(OutDir::prepare(&root, plan(&["a.txt"]), Policy::EmptyOnly).is_err());
+        assert!(!root.join(LOCK_FILE).exists(), "the refused run removed the lock file it created");
+        // Something else where the lock file goes is refused, and left alone.
+        fs::create_dir(root.join(LOCK_FILE)).unwrap();
+        let err = OutDir::prepare(&root, plan(&["a.txt"]), Policy::Force).unwrap_err();
+        assert!(err.message.contains("in the way"), "{}", err.message);
+        assert!(root.join(LOCK_FILE).is_dir());
         fs::remove_dir_all(root).unwrap();
     }
 }

@@ -126,18 +126,22 @@ pub fn decode(bytes: &[u8]) -> Result<(RunState, &[u8]), String> {
     Ok((state, sim))
 }
 
+/// The error of a folder without a checkpoint (exit 4).
+#[must_use]
+pub fn no_checkpoint(dir: &Path) -> CliError {
+    CliError::io(format!(
+        "`{}` holds no checkpoint ({CHECKPOINT_FILE}); a run writes one with --checkpoint-every K \
+         and when it is interrupted",
+        dir.display()
+    ))
+}
+
 /// Reads `dir`'s checkpoint: exit 4 when there is none or it is damaged.
 pub fn read(dir: &Path) -> CliResult<(RunState, Vec<u8>)> {
     let path = dir.join(CHECKPOINT_FILE);
     let bytes = match std::fs::read(&path) {
         Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            return Err(CliError::io(format!(
-                "`{}` holds no checkpoint ({CHECKPOINT_FILE}); a run writes one with --checkpoint-every K \
-                 and when it is interrupted",
-                dir.display()
-            )));
-        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(no_checkpoint(dir)),
         Err(e) => return Err(CliError::io_at("cannot read checkpoint", &path, &e)),
     };
     let (state, sim) = decode(&bytes).map_err(|e| CliError::io(format!("`{}`: {e}", path.display())))?;

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::error::{CliError, CliResult};
 use crate::export;
-use crate::output::{OutDir, Policy};
+use crate::output::{FolderLock, OutDir, Policy};
 use crate::preview::Preview;
 use crate::render::{FrameInput, RenderSettings, Renderer, encode_png};
 use crate::resume::{self, RunState};
@@ -172,8 +172,9 @@ fn planned(plan: &RunPlan) -> Vec<String> {
 }
 
 /// Runs the plan: exit 0, or the error (exit 4 on I/O, 5 on divergence, 130 when
-/// interrupted).
-pub fn run(plan: &RunPlan) -> CliResult<()> {
+/// interrupted). `lock` is the output folder's lock when it was taken already (`--resume`
+/// takes it before reading the checkpoint); otherwise the run takes it.
+pub fn run(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
     let started = Instant::now();
     let doc = &plan.scene.doc;
     let mut sim = session::build_sim(doc, true)?;
@@ -187,7 +188,11 @@ pub fn run(plan: &RunPlan) -> CliResult<()> {
         None => (0, Vec::new(), Totals::default()),
     };
     let prior_wall = totals.wall;
-    let mut out = OutDir::prepare(&plan.out, planned(plan), plan.policy)?;
+    let lock = match lock {
+        Some(l) => l,
+        None => FolderLock::take(&plan.out)?,
+    };
+    let mut out = OutDir::prepare_locked(lock, planned(plan), plan.policy)?;
     let mut renderer = plan.render.map(|s| Renderer::new(*sim.fluid().shape(), s));
     let mut preview = (plan.gif && plan.render.is_some()).then(|| Preview::new(plan.frames));
     if let Some(p) = preview.as_mut() {
