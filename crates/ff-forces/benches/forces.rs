@@ -6,7 +6,7 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use ff_forces::{
     Airflow, Buoyancy, Drag, FluidView, ForceContext, ForceSet, Lift, NeighbourGrid, NewSpark, SparkForce,
-    SparkSet, SparkStateMut, SparkVorticity, VaryingBuoyancy, Vector,
+    SparkSet, SparkStateMut, SparkVorticity, StateColumns, VaryingBuoyancy, Vector,
 };
 use ff_grid::{Field, GridShape, Lattice, MacGrid, StepContext};
 
@@ -118,7 +118,8 @@ fn forces(c: &mut Criterion) {
     for (name, force) in &builtins {
         group.bench_function(*name, |b| {
             b.iter(|| {
-                force.update_state(&ctx, &mut SparkStateMut { eta: &mut eta });
+                force
+                    .update_state(&ctx, &mut SparkStateMut { eta: &mut eta, columns: StateColumns::empty() });
                 force.add_accelerations(&ctx, black_box(&mut accel));
             });
         });

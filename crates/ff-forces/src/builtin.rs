@@ -7,11 +7,12 @@
 //! the default unit mass.
 
 use ff_grid::math::{UP, cross, cross_curl};
-use ff_grid::problem::{check_coefficient, check_non_negative, check_range, into_result};
-use ff_grid::{Curl, GridShape, Problem, Real, Vector};
+use ff_grid::problem::{check_coefficient, check_non_negative, check_positive, check_range, into_result};
+use ff_grid::{Curl, GridShape, MAX_COEFFICIENT, Problem, Real, Vector};
 
 use crate::force::{ForceContext, SparkForce, SparkStateMut, sphere_volume};
 use crate::neighbour::NO_NEIGHBOUR;
+use crate::spark::StateColumn;
 use ff_grid::par::for_each_item;
 
 /// The largest accepted [`SparkVorticity::radius_cells`]: the pair search reads the
@@ -445,4 +446,94 @@ impl SparkForce for SparkVorticity {
             add_finite(a, self.acceleration(me, other, eta[i], t[i]));
         });
     }
+}
+/// The name of [`EmberCooling`]'s per-spark column: each spark's own normalised
+/// temperature.
+pub const EMBER_TEMPERATURE: &str = "ember_temperature";
+
+/// An ember's own temperature (not in the paper, whose forces use the gas temperature
+/// `T_i`): each spark carries a normalised temperature of its own, in the column
+/// [`EMBER_TEMPERATURE`], that starts at the gas temperature where it is born and relaxes
+/// toward the gas temperature around it,
+///
+/// `dT_e/dt = -(T_e - T_i) (1 + cool_air_boost (1 - T_i)) / time_constant`,
+///
+/// applied exactly over a step (`T_e = T_i + (T_e - T_i) exp(-rate dt)`): an ember in hot
+/// gas keeps glowing, one thrown into cool air dims, the faster the cooler the air. It
+/// adds no acceleration; the renderer's `glow` colouring reads the column when it exists,
+/// so embers visibly dim as they fly away.
+///
+/// ```
+/// use ff_forces::{EMBER_TEMPERATURE, EmberCooling, SparkForce};
+///
+/// let cooling = EmberCooling::default();
+/// assert_eq!(cooling.state_columns()[0].name, EMBER_TEMPERATURE);
+/// // Half a time constant in cold air (boost 3: four times the rate) from 1.0:
+/// let t = cooling.cooled(1.0, 0.0, 0.5 * cooling.time_constant);
+/// assert!((t - (-2.0f32).exp()).abs() < 1e-6);
+/// // In gas at its own temperature nothing changes.
+/// assert_eq!(cooling.cooled(0.7, 0.7, 1.0), 0.7);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields, default)
+)]
+pub struct EmberCooling {
+    /// Relaxation time toward the gas temperature in the hottest gas, seconds. Default
+    /// 1.5. Finite, `> 0`.
+    pub time_constant: Real,
+    /// How much faster an ember cools in cool air: the rate is multiplied by
+    /// `1 + cool_air_boost (1 - T_i)`. Default 3 (four times faster in ambient air).
+    /// Finite, `>= 0`.
+    pub cool_air_boost: Real,
+}
+
+impl Default for EmberCooling {
+    fn default() -> Self {
+        Self { time_constant: 1.5, cool_air_boost: 3.0 }
+    }
+}
+
+impl EmberCooling {
+    /// The ember temperature after `dt` seconds in gas of normalised temperature `gas`,
+    /// from `ember` (see the type's docs).
+    #[inline]
+    #[must_use]
+    pub fn cooled(&self, ember: Real, gas: Real, dt: Real) -> Real {
+        let rate = (1.0 + self.cool_air_boost * (1.0 - gas)) / self.time_constant;
+        gas + (ember - gas) * (-rate * dt).exp()
+    }
+}
+
+const EMBER_COLUMNS: [StateColumn; 1] = [StateColumn { name: EMBER_TEMPERATURE, initial: Real::NAN }];
+
+impl SparkForce for EmberCooling {
+    fn name(&self) -> &str {
+        "ember_cooling"
+    }
+
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut p = Vec::new();
+        check_positive(&mut p, "time_constant", self.time_constant, MAX_COEFFICIENT);
+        check_non_negative(&mut p, "cool_air_boost", self.cool_air_boost);
+        into_result(p)
+    }
+
+    fn state_columns(&self) -> &[StateColumn] {
+        &EMBER_COLUMNS
+    }
+
+    /// A spark whose ember temperature is not set yet (NaN: born this step) starts at the
+    /// gas temperature around it; every other relaxes toward it over the step.
+    fn update_state(&self, ctx: &ForceContext<'_>, state: &mut SparkStateMut<'_>) {
+        let Some(ember) = state.columns.get_mut(EMBER_TEMPERATURE) else { return };
+        let (gas, dt) = (ctx.sparks.temperatures(), ctx.step.dt);
+        for_each_item(ember, |i, t| {
+            *t = if t.is_nan() { gas[i] } else { self.cooled(*t, gas[i], dt) };
+        });
+    }
+
+    fn add_accelerations(&self, _ctx: &ForceContext<'_>, _accel: &mut [Vector]) {}
 }

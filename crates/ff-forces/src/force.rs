@@ -2,7 +2,7 @@
 
 use ff_grid::{Curl, Field, GridShape, MacGrid, Problem, Real, StepContext, Vector};
 
-use crate::spark::SparkSet;
+use crate::spark::{SparkSet, StateColumn, StateColumns};
 
 /// The flame as forces see it: the grid fields, read only through `ff-grid` sampling.
 #[derive(Debug, Clone, Copy)]
@@ -115,6 +115,10 @@ pub struct SparkStateMut<'a> {
     /// Lifetimes `eta` (eq. 11), one per spark, as updated so far this step by the forces
     /// before this one.
     pub eta: &'a mut [Real],
+    /// The named columns forces declared ([`SparkForce::state_columns`]), as updated so
+    /// far this step. (While `update_state` runs they are here, not in
+    /// [`ForceContext::sparks`].)
+    pub columns: StateColumns<'a>,
 }
 
 /// A force on sparks, evaluated for all sparks at once.
@@ -159,6 +163,16 @@ pub trait SparkForce: Send + Sync {
     /// problems under the force's key.
     fn validate(&self) -> Result<(), Vec<Problem>> {
         Ok(())
+    }
+
+    /// The per-spark `f32` columns this force owns (the default: none). A
+    /// [`ForceSet`](crate::ForceSet) adds them to the sparks before the first step; they
+    /// then travel with the sparks through sorting, culling and compaction, reach the
+    /// exports and the checkpoints, and this force reads and writes them in
+    /// [`SparkForce::update_state`] through [`SparkStateMut::columns`]. Names are shared:
+    /// two forces that declare the same name share one column.
+    fn state_columns(&self) -> &[StateColumn] {
+        &[]
     }
 
     /// Updates per-spark state this force owns (the default does nothing).

@@ -8,7 +8,7 @@ use ff_grid::{Curl, Problem, Real, StepContext, Vector};
 
 use crate::force::{FluidView, ForceContext, MassModel, SparkForce, SparkStateMut};
 use crate::neighbour::NeighbourGrid;
-use crate::spark::SparkSet;
+use crate::spark::{SparkSet, StateColumns};
 
 /// Wall-clock time of one force in the last [`ForceSet::compute`].
 #[derive(Debug, Clone, PartialEq)]
@@ -122,6 +122,18 @@ impl ForceSet {
         ff_grid::problem::into_result(out)
     }
 
+    /// Adds to `sparks` every named column the forces declare
+    /// ([`SparkForce::state_columns`]) that it lacks. [`ForceSet::compute`] does this
+    /// itself; a simulation calls it once when built, so the columns exist from the
+    /// start (for exports and checkpoints).
+    pub fn prepare(&self, sparks: &mut SparkSet) {
+        for f in &self.forces {
+            for c in f.state_columns() {
+                sparks.add_column(c.name, c.initial);
+            }
+        }
+    }
+
     /// The forces, in evaluation order.
     #[must_use]
     pub fn forces(&self) -> &[Box<dyn SparkForce>] {
@@ -179,6 +191,7 @@ impl ForceSet {
     pub fn compute(&mut self, step: &StepContext, fluid: FluidView<'_>, sparks: &mut SparkSet) -> &[Vector] {
         let step = *step;
         let start = Instant::now();
+        self.prepare(sparks);
         let n = sparks.len();
         self.timings.n_sparks = n;
 
@@ -204,18 +217,21 @@ impl ForceSet {
         let Self { forces, air_velocity, curl, inv_mass, accel, eta_state, nearest, timings, .. } = self;
 
         // State: forces see the sparks as they were at the start of the step and update a
-        // copy of the lifetimes, which then replaces the column.
+        // copy of the lifetimes, which then replaces the column, and the named columns,
+        // moved out of the set for the while (no copy, no allocation).
         eta_state.clear();
         eta_state.extend_from_slice(sparks.etas());
+        let mut extra = std::mem::take(&mut sparks.extra);
         {
             let ctx = ForceContext { fluid, step, sparks, air_velocity, curl, inv_mass, nearest };
-            let mut state = SparkStateMut { eta: eta_state };
+            let mut state = SparkStateMut { eta: eta_state, columns: StateColumns(&mut extra) };
             for (force, timing) in forces.iter().zip(timings.forces.iter_mut()) {
                 let t0 = Instant::now();
                 force.update_state(&ctx, &mut state);
                 timing.update_state = t0.elapsed();
             }
         }
+        sparks.extra = extra;
         sparks.eta.copy_from_slice(eta_state);
 
         accel.clear();

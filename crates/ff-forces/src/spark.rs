@@ -62,6 +62,49 @@ pub struct SparkColumnsMut<'a> {
     pub kind: &'a mut [SparkKind],
 }
 
+/// A per-spark `f32` column that a force declares ([`SparkForce::state_columns`]
+/// (crate::SparkForce::state_columns)): its name and the value a new spark starts with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateColumn {
+    /// The column's name, as exports and checkpoints spell it (`ember_temperature`).
+    pub name: &'static str,
+    /// The value a spark gets when it is pushed (NaN is allowed: "not set yet", for a
+    /// force that initialises its state at the spark's first step).
+    pub initial: Real,
+}
+
+/// One named per-spark column kept in a [`SparkSet`] beside the built-in ones.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Extra {
+    pub(crate) name: String,
+    pub(crate) initial: Real,
+    pub(crate) data: Vec<Real>,
+}
+
+/// Mutable access to the named columns of a [`SparkSet`], by name; what
+/// [`SparkForce::update_state`](crate::SparkForce::update_state) gets.
+#[derive(Debug)]
+pub struct StateColumns<'a>(pub(crate) &'a mut [Extra]);
+
+impl StateColumns<'_> {
+    /// No columns (for calling a force's `update_state` by hand, in a test or a bench).
+    #[must_use]
+    pub fn empty() -> Self {
+        StateColumns(&mut [])
+    }
+
+    /// The column named `name`, if the set has one.
+    #[must_use]
+    pub fn get(&self, name: &str) -> Option<&[Real]> {
+        self.0.iter().find(|c| c.name == name).map(|c| &c.data[..])
+    }
+
+    /// The column named `name`, mutably, if the set has one.
+    pub fn get_mut(&mut self, name: &str) -> Option<&mut [Real]> {
+        self.0.iter_mut().find(|c| c.name == name).map(|c| &mut c.data[..])
+    }
+}
+
 /// Every live spark, stored as a structure of arrays.
 ///
 /// Each attribute is its own `Vec`, so that a force touching positions and velocities
@@ -77,6 +120,27 @@ pub struct SparkColumnsMut<'a> {
 /// columns hold in reserve. [`ForceSet`](crate::ForceSet) keeps another
 /// [`ForceSet::SCRATCH_BYTES_PER_SPARK`](crate::ForceSet::SCRATCH_BYTES_PER_SPARK) of
 /// per-step scratch per spark.
+///
+/// # Force-owned columns
+///
+/// Beside the built-in columns a set holds any number of named `f32` columns
+/// ([`SparkSet::add_column`]; a force declares its own through
+/// [`SparkForce::state_columns`](crate::SparkForce::state_columns)). They are pushed,
+/// removed, reordered and cleared with the others, so index `i` is spark `i` in them too.
+///
+/// ```
+/// use ff_forces::{NewSpark, SparkSet, Vector};
+///
+/// let mut sparks = SparkSet::new();
+/// sparks.add_column("charge", 1.5);
+/// for id in 0..3 {
+///     sparks.push(NewSpark { id, position: Vector::ZERO, velocity: Vector::ZERO, radius: 0.01, eta: 1.0 });
+/// }
+/// sparks.column_mut("charge").unwrap()[1] = 7.0;
+/// sparks.retain_mask(&[true, true, false]);
+/// assert_eq!(sparks.column("charge").unwrap(), &[1.5, 7.0]);
+/// assert_eq!(sparks.column_names().collect::<Vec<_>>(), ["charge"]);
+/// ```
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SparkSet {
     pub(crate) id: Vec<u64>,
@@ -87,6 +151,7 @@ pub struct SparkSet {
     pub(crate) eta: Vec<Real>,
     pub(crate) age: Vec<Real>,
     pub(crate) kind: Vec<SparkKind>,
+    pub(crate) extra: Vec<Extra>,
 }
 
 impl SparkSet {
@@ -113,7 +178,67 @@ impl SparkSet {
             eta: Vec::with_capacity(n),
             age: Vec::with_capacity(n),
             kind: Vec::with_capacity(n),
+            extra: Vec::new(),
         }
+    }
+
+    /// Adds a named `f32` column, every live spark holding `initial` in it, and every
+    /// spark pushed later too. A column of that name already there is kept as it is.
+    pub fn add_column(&mut self, name: &str, initial: Real) {
+        if self.extra.iter().any(|c| c.name == name) {
+            return;
+        }
+        let mut data = Vec::with_capacity(self.id.capacity());
+        data.resize(self.len(), initial);
+        self.extra.push(Extra { name: name.to_owned(), initial, data });
+    }
+
+    /// The column named `name`, if there is one.
+    #[must_use]
+    pub fn column(&self, name: &str) -> Option<&[Real]> {
+        self.extra.iter().find(|c| c.name == name).map(|c| &c.data[..])
+    }
+
+    /// The column named `name`, mutably, if there is one.
+    pub fn column_mut(&mut self, name: &str) -> Option<&mut [Real]> {
+        self.extra.iter_mut().find(|c| c.name == name).map(|c| &mut c.data[..])
+    }
+
+    /// The value sparks pushed later get in the column named `name`.
+    #[must_use]
+    pub fn column_initial(&self, name: &str) -> Option<Real> {
+        self.extra.iter().find(|c| c.name == name).map(|c| c.initial)
+    }
+
+    /// The names of the named columns, in the order they were added.
+    pub fn column_names(&self) -> impl Iterator<Item = &str> {
+        self.extra.iter().map(|c| c.name.as_str())
+    }
+
+    /// The named columns, `(name, values)`, in the order they were added.
+    pub fn named_columns(&self) -> impl Iterator<Item = (&str, &[Real])> {
+        self.extra.iter().map(|c| (c.name.as_str(), &c.data[..]))
+    }
+
+    /// Replaces the values of the named column `name` (adding it, with `initial` for
+    /// later sparks, if it is not there). For restoring a saved set.
+    ///
+    /// # Panics
+    ///
+    /// When `values.len()` is not the spark count.
+    pub fn set_column(&mut self, name: &str, initial: Real, values: Vec<Real>) {
+        assert_eq!(values.len(), self.len(), "set_column: one value per spark");
+        match self.extra.iter_mut().find(|c| c.name == name) {
+            Some(c) => c.data = values,
+            None => self.extra.push(Extra { name: name.to_owned(), initial, data: values }),
+        }
+    }
+
+    /// Bytes of column storage per live spark: [`SparkSet::BYTES_PER_SPARK`] plus four
+    /// for each named column.
+    #[must_use]
+    pub fn bytes_per_spark(&self) -> usize {
+        Self::BYTES_PER_SPARK + self.extra.len() * size_of::<Real>()
     }
 
     /// Number of live sparks.
@@ -140,6 +265,9 @@ impl SparkSet {
         self.eta.reserve(additional);
         self.age.reserve(additional);
         self.kind.reserve(additional);
+        for c in &mut self.extra {
+            c.data.reserve(additional);
+        }
     }
 
     /// Appends a spark: temperature 0, age 0, [`SparkKind::NearFlame`].
@@ -152,6 +280,9 @@ impl SparkSet {
         self.eta.push(spark.eta);
         self.age.push(0.0);
         self.kind.push(SparkKind::NearFlame);
+        for c in &mut self.extra {
+            c.data.push(c.initial);
+        }
     }
 
     /// Removes every spark (capacity is kept).
@@ -164,6 +295,9 @@ impl SparkSet {
         self.eta.clear();
         self.age.clear();
         self.kind.clear();
+        for c in &mut self.extra {
+            c.data.clear();
+        }
     }
 
     /// Unique spark identifiers.
@@ -254,7 +388,7 @@ impl SparkSet {
             return 0;
         };
         let keep = &keep[first..];
-        let Self { id, position, velocity, radius, temperature, eta, age, kind } = self;
+        let Self { id, position, velocity, radius, temperature, eta, age, kind, extra } = self;
         if !ff_grid::par::runs_parallel(n - first) {
             compact(id, first, keep);
             compact(position, first, keep);
@@ -264,6 +398,9 @@ impl SparkSet {
             compact(eta, first, keep);
             compact(age, first, keep);
             compact(kind, first, keep);
+            for c in extra.iter_mut() {
+                compact(&mut c.data, first, keep);
+            }
         } else {
             // The columns are independent, and each is compacted in order by one task: the
             // same result on any number of threads.
@@ -276,6 +413,9 @@ impl SparkSet {
                 s.spawn(|_| compact(temperature, first, keep));
                 s.spawn(|_| compact(eta, first, keep));
                 s.spawn(|_| compact(age, first, keep));
+                for c in extra.iter_mut() {
+                    s.spawn(|_| compact(&mut c.data, first, keep));
+                }
                 compact(kind, first, keep);
             });
         }
@@ -312,6 +452,9 @@ impl SparkSet {
         gather(&mut self.eta, order, &mut scratch.reals);
         gather(&mut self.age, order, &mut scratch.reals);
         gather(&mut self.kind, order, &mut scratch.kinds);
+        for c in &mut self.extra {
+            gather(&mut c.data, order, &mut scratch.reals);
+        }
     }
 }
 

@@ -8,9 +8,13 @@
 //! step), so a simulation restored from a checkpoint continues bit for bit as the one
 //! that wrote it.
 //!
+//! The sparks' named columns (the per-spark state forces declare, such as
+//! `ember_temperature`) are saved with the built-in ones.
+//!
 //! Not included: the scene itself (the caller builds the simulation from the same scene,
 //! and [`Simulation::restore_checkpoint`] refuses a checkpoint of another scene by its
-//! fingerprint), and any state a user force keeps in its own fields.
+//! fingerprint), and any state a user force keeps in its own fields rather than in
+//! declared columns.
 //!
 //! Format, little-endian throughout: the magic `FFSIMCK\0`, a `u32` format version, the
 //! payload length (`u64`), the payload, and an FNV-1a 64 checksum of the payload. Floats
@@ -23,7 +27,8 @@ use crate::sim::{Removed, Simulation};
 
 const MAGIC: &[u8; 8] = b"FFSIMCK\0";
 /// The checkpoint format this build writes and reads. Format 2 added the Fig. 3 cool
-/// spread to the run metrics' words.
+/// spread to the run metrics' words, the sparks' named columns, and fingerprints the
+/// serialised scene.
 pub const CHECKPOINT_FORMAT: u32 = 2;
 
 /// Why a checkpoint could not be restored. The simulation is unchanged after any of these.
@@ -212,6 +217,16 @@ impl Simulation {
         for &k in sparks.kinds() {
             w.u8(k as u8);
         }
+        // The named columns forces own: count, then each name, its initial value, values.
+        w.u64(sparks.column_names().count() as u64);
+        for (name, values) in sparks.named_columns() {
+            w.u64(name.len() as u64);
+            for &b in name.as_bytes() {
+                w.u8(b);
+            }
+            w.f32s(&[sparks.column_initial(name).unwrap_or(Real::NAN)]);
+            w.f32s(values);
+        }
         let payload = w.0;
         let mut out = Vec::with_capacity(payload.len() + 28);
         out.extend_from_slice(MAGIC);
@@ -302,6 +317,23 @@ impl Simulation {
                 k => Err(damaged(format!("spark kind {k}"))),
             })
             .collect::<Result<_, _>>()?;
+        let n_columns = r.len(9, "the named spark columns")?;
+        let mut columns = Vec::with_capacity(n_columns);
+        for _ in 0..n_columns {
+            let len = r.len(1, "a spark column name")?;
+            let name = std::str::from_utf8(r.take(len, "a spark column name")?)
+                .map_err(|_| damaged("a spark column name is not UTF-8"))?
+                .to_owned();
+            let initial = match r.f32s("a spark column's initial value")?[..] {
+                [x] => x,
+                _ => return Err(damaged(format!("column `{name}` has no initial value"))),
+            };
+            let values = r.f32s("a spark column")?;
+            if values.len() != n {
+                return Err(damaged(format!("{n} spark ids but {} values in column `{name}`", values.len())));
+            }
+            columns.push((name, initial, values));
+        }
         if r.at != payload.len() {
             return Err(damaged(format!("{} unread bytes at the end", payload.len() - r.at)));
         }
@@ -335,6 +367,9 @@ impl Simulation {
             cols.temperature.copy_from_slice(&temps);
             cols.age.copy_from_slice(&ages);
             cols.kind.copy_from_slice(&kinds);
+        }
+        for (name, initial, values) in columns {
+            sparks.set_column(&name, initial, values);
         }
         let mut velocity = MacGrid::zeros(shape);
         velocity.u = u;

@@ -3,7 +3,9 @@
 use ff_chaos::ChaosConfig;
 use ff_emit::EmitterConfig;
 use ff_fluid::FluidConfig;
-use ff_forces::{Airflow, Buoyancy, Drag, Lift, SparkForce, SparkVorticity, VaryingBuoyancy, Wind};
+use ff_forces::{
+    Airflow, Buoyancy, Drag, EmberCooling, Lift, SparkForce, SparkVorticity, VaryingBuoyancy, Wind,
+};
 use ff_grid::problem::{Problem, check_non_negative, check_positive, check_range, into_result};
 use ff_grid::{MAX_COEFFICIENT, Real};
 
@@ -109,6 +111,11 @@ pub struct ForceParams {
     pub varying_buoyancy: VaryingBuoyancy,
     /// Eq. 12 (the `paper` method).
     pub vorticity: SparkVorticity,
+    /// Each spark's own temperature, cooling toward the gas around it (not in the paper;
+    /// absent: off, and the sparks glow by the gas temperature as the paper's forces
+    /// read it). Either method.
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
+    pub ember_cooling: Option<EmberCooling>,
 }
 
 /// Every setting of a run. `Default` is the paper's rising flame: 256 x 256, `dt = 0.1`,
@@ -214,6 +221,9 @@ impl ForceParams {
         nest(&mut out, "buoyancy", self.buoyancy.validate());
         nest(&mut out, "varying_buoyancy", self.varying_buoyancy.validate());
         nest(&mut out, "vorticity", self.vorticity.validate());
+        if let Some(e) = &self.ember_cooling {
+            nest(&mut out, "ember_cooling", e.validate());
+        }
         into_result(out)
     }
 }

@@ -198,6 +198,8 @@ impl SimulationBuilder {
             forces.push(f);
         }
         forces.validate().map_err(SimError::InvalidScene)?;
+        let mut sparks = SparkSet::new();
+        forces.prepare(&mut sparks);
         if scene.sparks.mass_density > 0.0 {
             forces.set_mass_model(MassModel::Physical { density: scene.sparks.mass_density });
         }
@@ -211,7 +213,7 @@ impl SimulationBuilder {
             emitter,
             forces,
             chaos,
-            sparks: SparkSet::new(),
+            sparks,
             emission: self.emission,
             spawns: Vec::new(),
             keep: Vec::new(),
@@ -244,8 +246,12 @@ pub fn preset_forces(scene: &Scene) -> ForceSet {
         }
         Method::Kim2017 => set.with(Buoyancy { ..f.buoyancy }),
     };
-    match scene.wind.filter(Wind::is_active) {
+    let set = match scene.wind.filter(Wind::is_active) {
         Some(w) => set.with(w),
+        None => set,
+    };
+    match f.ember_cooling {
+        Some(e) => set.with(e),
         None => set,
     }
 }

@@ -16,12 +16,13 @@
 //!
 //! What is deliberately absent: a scripting layer or plugin loading. A custom force
 //! joins through `ff_sim::SimulationBuilder::force` in Rust, as the `[wind]` table's
-//! [`wind::Wind`] does.
+//! wind does (`ff_forces::Wind`, the `[wind]` table of a scene).
 //!
 //! # Example
 //!
 //! ```
-//! use fireflake::scene_file::{Scene, parse};
+//! use ff_sim::Scene;
+//! use fireflake::scene_file::parse;
 //!
 //! let doc = parse("version = 1\n[fluid]\nnx = 64\nny = 64\n").unwrap();
 //! assert_eq!(doc.fluid.nx, 64);

@@ -13,16 +13,21 @@ use fireflake::scenes::BUILTINS;
 mod support;
 use support::{hash_state, in_pool};
 
-/// Steps before the state is hashed.
-const STEPS: usize = 30;
+/// Steps before the state is hashed: enough for more than 8192 live sparks.
+fn steps(name: &str) -> usize {
+    match name {
+        "torch-in-crosswind" => 40,
+        _ => 30,
+    }
+}
 
-/// Committed hashes (see `support::hash_state`) after [`STEPS`] steps of each built-in scene as
+/// Committed hashes (see `support::hash_state`) after [`steps`] steps of each built-in scene as
 /// [`scene`] sets it up. They change only when the numerics change on purpose: rerun with
 /// `FF_UPDATE_GOLDEN=1` to see the new values, then commit them.
 const GOLDEN: [(&str, u64); 3] = [
     ("rising-flame", 0x8e7d_6a9b_74b6_076a),
     ("campfire", 0x4bd9_aff8_7955_b3c0),
-    ("torch-in-crosswind", 0x544f_1d4b_39f6_6a57),
+    ("torch-in-crosswind", 0x899e_8cf8_9b23_8b45),
 ];
 
 /// Cells across for each scene: the scenes' own flames, sources, winds, methods and
@@ -31,7 +36,11 @@ const GOLDEN: [(&str, u64); 3] = [
 fn size(name: &str) -> usize {
     match name {
         "campfire" => 224, // 224 x 149
-        _ => 192,          // 192 x 192
+        // Its wind carries the sparks out through the open right face within a couple of
+        // seconds: a finer grid (more candidate cells in the small torch) keeps enough
+        // of them alive.
+        "torch-in-crosswind" => 320,
+        _ => 192, // 192 x 192
     }
 }
 
@@ -49,11 +58,11 @@ fn scene(name: &str) -> Scene {
     doc
 }
 
-/// Hash and live count after [`STEPS`] steps of the simulation `fireflake run` builds.
+/// Hash and live count after [`steps`] steps of the simulation `fireflake run` builds.
 fn run(name: &str) -> (u64, usize) {
     let doc = scene(name);
     let mut sim = Simulation::new(doc).unwrap();
-    for _ in 0..STEPS {
+    for _ in 0..steps(name) {
         sim.step().unwrap_or_else(|e| panic!("{name}: {e}"));
     }
     (hash_state(&sim), sim.sparks().len())
