@@ -1,6 +1,7 @@
 //! Checkpoints: a restored simulation continues bit for bit; damaged or foreign
 //! checkpoints are refused without changing anything.
 
+use ff_forces::{EMBER_TEMPERATURE, EmberCooling};
 use ff_sim::{CheckpointError, Method, Scene, Simulation};
 use proptest::prelude::*;
 
@@ -39,6 +40,33 @@ fn restored_simulation_continues_bit_for_bit() {
         assert_eq!(resumed.removed_total(), straight.removed_total(), "{method}");
         assert!(resumed.checkpoint() == straight.checkpoint(), "{method}: the whole state is identical");
     }
+}
+
+/// With `ember_cooling` on, every spark carries its own temperature in a named column: a
+/// run checkpointed and resumed continues bit for bit, that column included.
+#[test]
+fn a_force_owned_column_is_checkpointed_and_resumed_bit_for_bit() {
+    let with_embers = || Scene {
+        forces: ff_sim::ForceParams { ember_cooling: Some(EmberCooling::default()), ..Default::default() },
+        ..scene(Method::Paper)
+    };
+    let mut straight = Simulation::new(with_embers()).unwrap();
+    run(&mut straight, 50);
+    let mut first = Simulation::new(with_embers()).unwrap();
+    run(&mut first, 29);
+    let saved = first.checkpoint();
+    let ember = |sim: &Simulation| sim.sparks().column(EMBER_TEMPERATURE).map(<[f32]>::to_vec);
+    let before = ember(&first).expect("the column exists");
+    assert!(before.len() > 10 && before.iter().all(|t| t.is_finite()), "set at every spark's first step");
+    drop(first);
+    let mut resumed = Simulation::new(with_embers()).unwrap();
+    resumed.restore_checkpoint(&saved).unwrap();
+    assert_eq!(ember(&resumed).unwrap(), before, "restored as saved");
+    run(&mut resumed, 21);
+    assert_eq!(resumed.sparks().ids(), straight.sparks().ids());
+    let (a, b) = (ember(&resumed).unwrap(), ember(&straight).unwrap());
+    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "the ember temperatures");
+    assert!(resumed.checkpoint() == straight.checkpoint(), "the whole state is identical");
 }
 
 #[test]

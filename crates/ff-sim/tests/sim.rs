@@ -153,3 +153,42 @@ fn emission_respects_the_cap_over_a_long_run() {
     assert!(ids.windows(2).all(|w| w[0] < w[1]), "duplicate spark ids");
     assert!(ids.last().is_some_and(|&m| m < sim.emitter().next_id()));
 }
+
+/// `ember_cooling` gives every spark its own temperature, set to the gas temperature at
+/// its first step and then relaxing toward the gas around it, faster in cool air: sparks
+/// that have flown into cool air are cooler than the gas they were born in, never hotter
+/// than 1, and the method's motion is unchanged (the force adds no acceleration).
+#[test]
+fn embers_cool_as_they_fly_into_cool_air() {
+    let mut scene = small(Method::Paper);
+    (scene.fluid.nx, scene.fluid.ny) = (96, 96);
+    scene.emission.probability = 0.3;
+    scene.forces.ember_cooling = Some(ff_forces::EmberCooling::default());
+    let mut with = Simulation::new(scene.clone()).unwrap();
+    scene.forces.ember_cooling = None;
+    let mut without = Simulation::new(scene).unwrap();
+    for _ in 0..80 {
+        with.step().unwrap();
+        without.step().unwrap();
+    }
+    let s = with.sparks();
+    assert_eq!(s.positions(), without.sparks().positions(), "no acceleration, same motion");
+    assert!(without.sparks().column(ff_forces::EMBER_TEMPERATURE).is_none());
+    let ember = s.column(ff_forces::EMBER_TEMPERATURE).unwrap();
+    assert!(ember.iter().all(|t| (0.0..=1.0).contains(t)), "finite and in [0, 1]");
+    // Old sparks in cool gas (`T_i < 0.1`): their embers have cooled well below the
+    // flame's 1.0, toward the gas.
+    let old_cool: Vec<usize> =
+        (0..s.len()).filter(|&i| s.ages()[i] > 1.5 && s.temperatures()[i] < 0.1).collect();
+    assert!(old_cool.len() > 10, "{} old sparks in cool air", old_cool.len());
+    let mean = old_cool.iter().map(|&i| ember[i]).sum::<f32>() / old_cool.len() as f32;
+    assert!(mean < 0.2, "old embers in cool air have dimmed: mean {mean}");
+    // They relax toward the gas, so they lag it: still warmer than the cool air around.
+    let gas = old_cool.iter().map(|&i| s.temperatures()[i]).sum::<f32>() / old_cool.len() as f32;
+    assert!(mean > gas, "embers {mean} lag the gas {gas}");
+    // Young sparks are still near the temperature they were born at.
+    let young: Vec<usize> = (0..s.len()).filter(|&i| s.ages()[i] <= 0.35).collect();
+    assert!(!young.is_empty());
+    let young_mean = young.iter().map(|&i| ember[i]).sum::<f32>() / young.len() as f32;
+    assert!(young_mean > 2.0 * mean, "young {young_mean} vs old {mean}");
+}

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use ff_forces::{SparkKind, SparkSet};
 use ff_grid::Field;
 
-/// The CSV header row.
+/// The CSV header row of the built-in columns (the sparks' named columns follow `kind`).
 pub const CSV_HEADER: &str = "id,x,y,vx,vy,temperature,eta,radius,age,kind";
 
 /// The `kind` column's spelling.
@@ -17,13 +17,20 @@ pub fn kind_name(k: SparkKind) -> &'static str {
     }
 }
 
-/// The sparks as CSV: [`CSV_HEADER`], then one row per spark in store order. Numbers
+/// The sparks as CSV: [`CSV_HEADER`] and the names of the sparks' named columns (the
+/// per-spark state forces declare, e.g. `ember_temperature`), then one row per spark in
+/// store order. Without named columns the bytes are exactly those of earlier versions.
+/// Numbers
 /// use Rust's shortest round-trip formatting, so the same sparks give the same bytes and
 /// every value parses back to the same `f32`.
 #[must_use]
 pub fn sparks_csv(s: &SparkSet) -> String {
     let mut out = String::with_capacity(64 + s.len() * 96);
     out.push_str(CSV_HEADER);
+    for name in s.column_names() {
+        out.push(',');
+        out.push_str(name);
+    }
     out.push('\n');
     for i in 0..s.len() {
         let (p, v) = (s.positions()[i], s.velocities()[i]);
@@ -41,6 +48,13 @@ pub fn sparks_csv(s: &SparkSet) -> String {
             s.ages()[i],
             kind_name(s.kinds()[i])
         );
+        if s.column_names().next().is_some() {
+            out.pop(); // the row's newline: the named columns go before it
+            for (_, values) in s.named_columns() {
+                let _ = write!(out, ",{}", values[i]);
+            }
+            out.push('\n');
+        }
     }
     out
 }
@@ -61,6 +75,9 @@ pub fn sparks_ply(s: &SparkSet, comment: &str) -> Vec<u8> {
     for name in ["x", "y", "z", "vx", "vy", "temperature", "eta", "radius", "age"] {
         let _ = writeln!(header, "property float {name}");
     }
+    for name in s.column_names() {
+        let _ = writeln!(header, "property float {name}");
+    }
     header.push_str("property uint id\nproperty uchar kind\nend_header\n");
     let mut out = Vec::with_capacity(header.len() + n * 41);
     out.extend_from_slice(header.as_bytes());
@@ -68,6 +85,9 @@ pub fn sparks_ply(s: &SparkSet, comment: &str) -> Vec<u8> {
         let (p, v) = (s.positions()[i], s.velocities()[i]);
         for x in [p.x, p.y, 0.0, v.x, v.y, s.temperatures()[i], s.etas()[i], s.radii()[i], s.ages()[i]] {
             out.extend_from_slice(&x.to_le_bytes());
+        }
+        for (_, values) in s.named_columns() {
+            out.extend_from_slice(&values[i].to_le_bytes());
         }
         let id = u32::try_from(s.ids()[i]).unwrap_or(u32::MAX);
         out.extend_from_slice(&id.to_le_bytes());
@@ -130,5 +150,24 @@ mod tests {
         assert!(header.contains("element vertex 2\n"));
         assert_eq!(ply.len() - end, 2 * 41);
         assert_eq!(f32::from_le_bytes(ply[end..end + 4].try_into().unwrap()), 0.3);
+    }
+
+    /// A force's named column is exported after the built-in attributes, in both formats.
+    #[test]
+    fn named_columns_follow_the_built_in_attributes() {
+        let mut s = sparks();
+        s.add_column("ember_temperature", 0.0);
+        s.column_mut("ember_temperature").unwrap().copy_from_slice(&[0.25, 0.75]);
+        let csv = sparks_csv(&s);
+        let rows: Vec<&str> = csv.lines().collect();
+        assert_eq!(rows[0], format!("{CSV_HEADER},ember_temperature"));
+        assert!(rows[1].ends_with(",near,0.25") && rows[2].ends_with(",near,0.75"), "{csv}");
+        let ply = sparks_ply(&s, "test");
+        let end = ply.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+        let header = std::str::from_utf8(&ply[..end]).unwrap();
+        assert!(header.contains("property float age\nproperty float ember_temperature\nproperty uint id\n"));
+        assert_eq!(ply.len() - end, 2 * 45);
+        let at = end + 9 * 4; // the tenth float of the first vertex
+        assert_eq!(f32::from_le_bytes(ply[at..at + 4].try_into().unwrap()), 0.25);
     }
 }

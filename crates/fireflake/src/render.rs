@@ -15,7 +15,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum ColorBy {
-    /// By the spark's temperature: white-yellow in hot gas, deep orange in cool air.
+    /// By the spark's temperature: white-yellow in hot gas, deep orange in cool air. With
+    /// `forces.ember_cooling` on, by each ember's own temperature, so embers dim as they
+    /// fly away from the flame.
     #[default]
     Glow,
     /// Dispersed sparks pink, near-flame sparks blue (the paper's Fig. 4).
@@ -264,6 +266,13 @@ impl Renderer {
         let fade = settings.fade;
         let max_age = input.max_age;
         let speed_max = settings.speed_max.max(1e-6);
+        // `glow` colours by the ember's own temperature where a force keeps one
+        // (`ember_cooling`), else by the gas temperature at the spark.
+        let ember = s.column(ff_forces::EMBER_TEMPERATURE);
+        let glow_t = |i: usize| {
+            let t = ember.map_or(s.temperatures()[i], |e| e[i]);
+            if t.is_nan() { s.temperatures()[i] } else { t }.clamp(0.0, 1.0)
+        };
         let n = s.len();
         self.splats.clear();
         self.splats.par_extend((0..n).into_par_iter().filter_map(|i| {
@@ -285,7 +294,7 @@ impl Renderer {
             let spread = 1.0 / (1.0 + len / (2.5 * sigma));
             let base = match settings.color_by {
                 ColorBy::Glow => {
-                    let t = s.temperatures()[i].clamp(0.0, 1.0);
+                    let t = glow_t(i);
                     let cool = [1.0, 0.36, 0.06];
                     let hot = [1.0, 0.86, 0.55];
                     let k = 0.9 + 0.9 * t;
@@ -307,7 +316,7 @@ impl Renderer {
             let k = life * birth * spread * r_px.clamp(0.6, 1.6);
             // A hot core, whiter than the spark's colour, inside a glow of that colour.
             let white = match settings.color_by {
-                ColorBy::Glow => 0.12 + 0.4 * s.temperatures()[i].clamp(0.0, 1.0),
+                ColorBy::Glow => 0.12 + 0.4 * glow_t(i),
                 ColorBy::Kind | ColorBy::Speed => 0.25,
             };
             let core = base.map(|c| k * (c + white * (1.4 - c)));
