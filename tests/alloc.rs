@@ -1,42 +1,10 @@
 //! No allocation inside a step once the simulation is warm (a counting global allocator).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-
 use ff_sim::{Method, Scene, Simulation};
-
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-#[expect(unsafe_code, reason = "a global allocator is an unsafe trait; this one only counts and forwards")]
-// SAFETY: every call forwards to the system allocator with the caller's arguments.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use fireflake_tests::alloc::{CountingAlloc, measure};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAlloc = CountingAlloc;
 
 /// Steps of a warm simulation allocate nothing: the fluid's scratch, the solver's
 /// hierarchy, the force set's buffers, the emitter's candidates and the sparks' columns
@@ -58,14 +26,17 @@ fn warm_steps_do_not_allocate() {
                 sim.step().unwrap();
             }
             assert!(sim.sparks().len() >= 250, "{method}: the cap was not reached");
-            ALLOCATIONS.store(0, Ordering::Relaxed);
-            COUNTING.store(true, Ordering::Relaxed);
-            for _ in 0..20 {
-                sim.step().unwrap();
-            }
-            COUNTING.store(false, Ordering::Relaxed);
-            let n = ALLOCATIONS.load(Ordering::Relaxed);
+            // The one pool thread runs the whole step (and this closure): its counters see
+            // every allocation of the step.
+            let ((), n, _) = measure(|| {
+                for _ in 0..20 {
+                    sim.step().unwrap();
+                }
+            });
             assert_eq!(n, 0, "{method}: {n} allocations in 20 warm steps");
+            // The counter does see an allocation on this thread.
+            let (v, probe, largest) = measure(|| vec![0u8; 4096]);
+            assert!(probe >= 1 && largest >= 4096 && v.len() == 4096);
         });
     }
 }

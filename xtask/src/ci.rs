@@ -16,7 +16,7 @@ const STEPS: &[Step] = &[
     (&["cargo", "bench", "--workspace", "--no-run"], &[]),
 ];
 
-pub fn run() -> Result<()> {
+pub(crate) fn run() -> Result<()> {
     for (argv, env) in STEPS {
         let line = argv.join(" ");
         eprintln!("==> {line}");

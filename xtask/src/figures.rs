@@ -43,7 +43,7 @@ fn fireflake(bin: &Path, args: &[&str]) -> Result<()> {
     Ok(())
 }
 
-pub fn run() -> Result<()> {
+pub(crate) fn run() -> Result<()> {
     let root = root();
     cargo(&["build", "--release", "-p", "fireflake"])?;
     let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);

@@ -1,8 +1,7 @@
 //! Laws, contracts and determinism of the spark forces, the neighbour search and the
 //! spark store.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use fireflake_tests::alloc::CountingAlloc;
 
 use ff_forces::{
     Airflow, Buoyancy, Drag, FluidView, ForceContext, ForceSet, Lift, MassModel, NO_NEIGHBOUR, NeighbourGrid,
@@ -15,38 +14,12 @@ use proptest::prelude::*;
 // ---------------------------------------------------------------------------------------
 // Helpers
 
-/// Counts allocations made on the current thread, to prove a warm step allocates nothing.
-struct CountingAlloc;
-
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-#[expect(unsafe_code, reason = "a counting global allocator that forwards to System")]
-unsafe impl GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: forwards the caller's valid layout to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` was returned by `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: as for `alloc` and `dealloc`; the caller upholds realloc's contract.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
 static GLOBAL: CountingAlloc = CountingAlloc;
 
-fn allocations_on_this_thread() -> usize {
-    ALLOCS.with(Cell::get)
+/// Allocations made on the current thread so far, to prove a warm step allocates nothing.
+fn allocations_on_this_thread() -> u64 {
+    fireflake_tests::alloc::counters().allocations
 }
 
 /// splitmix64, mapped to floats.

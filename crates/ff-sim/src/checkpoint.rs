@@ -37,8 +37,8 @@ pub enum CheckpointError {
     /// The bytes do not start with the checkpoint magic.
     #[error("not a fireflake simulation checkpoint")]
     NotACheckpoint,
-    /// Written in another format version.
-    #[error("checkpoint format {found} is not supported (this build reads format {supported})")]
+    /// Written by another version, in another format.
+    #[error("made by another version (checkpoint format {found}; this build reads format {supported})")]
     Format {
         /// The version in the file.
         found: u32,

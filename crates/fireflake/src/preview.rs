@@ -10,7 +10,7 @@ const MAX_SIDE: u32 = 256;
 
 /// Collects preview frames during a run.
 #[derive(Debug)]
-pub struct Preview {
+pub(crate) struct Preview {
     every: usize,
     delay_ms: u32,
     frames: Vec<RgbImage>,
@@ -20,13 +20,13 @@ impl Preview {
     /// A preview of a run of `frames` frames: every `k`-th frame (at most 100), shown at
     /// 20 frames per second.
     #[must_use]
-    pub fn new(frames: usize) -> Self {
+    pub(crate) fn new(frames: usize) -> Self {
         let every = frames.div_ceil(MAX_FRAMES).max(1);
         Self { every, delay_ms: 50, frames: Vec::new() }
     }
 
     /// Offers frame `k` (from 1).
-    pub fn add(&mut self, k: usize, img: &RgbImage) {
+    pub(crate) fn add(&mut self, k: usize, img: &RgbImage) {
         if !(k - 1).is_multiple_of(self.every) {
             return;
         }
@@ -44,7 +44,7 @@ impl Preview {
 
     /// The GIF's bytes.
     #[must_use]
-    pub fn encode(self) -> Vec<u8> {
+    pub(crate) fn encode(self) -> Vec<u8> {
         let mut buf = Vec::new();
         {
             let mut enc = GifEncoder::new_with_speed(&mut buf, 20);

@@ -85,7 +85,8 @@ pub fn decode(bytes: &[u8]) -> Result<(RunState, &[u8]), String> {
     let format = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
     if format != FORMAT {
         return Err(format!(
-            "checkpoint format {format} is not supported (this build reads format {FORMAT})"
+            "made by another version of fireflake (checkpoint format {format}; this build reads \
+             format {FORMAT}): run again without --resume"
         ));
     }
     if bytes.len() < 12 + 8 + 8 + 8 {

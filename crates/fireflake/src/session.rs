@@ -51,7 +51,7 @@ impl Overrides {
 }
 
 /// Loads a scene, applies `overrides` and validates it: exit 3 naming every problem.
-pub fn load_valid(arg: Option<&str>, overrides: &Overrides) -> CliResult<LoadedScene> {
+pub(crate) fn load_valid(arg: Option<&str>, overrides: &Overrides) -> CliResult<LoadedScene> {
     let mut loaded = scene_file::load(arg)?;
     overrides.apply(&mut loaded.doc);
     let problems = scene_file::problems(&loaded.doc, loaded.text.as_deref());
@@ -63,7 +63,7 @@ pub fn load_valid(arg: Option<&str>, overrides: &Overrides) -> CliResult<LoadedS
 
 /// The file name or built-in name, as errors show it.
 #[must_use]
-pub fn source_label(s: &SceneSource) -> String {
+pub(crate) fn source_label(s: &SceneSource) -> String {
     match s {
         SceneSource::File(p) => p.display().to_string(),
         SceneSource::Builtin(n) => (*n).to_owned(),
@@ -72,7 +72,7 @@ pub fn source_label(s: &SceneSource) -> String {
 }
 
 /// Builds the simulation of a validated scene.
-pub fn build_sim(doc: &Scene, emission: bool) -> CliResult<Simulation> {
+pub(crate) fn build_sim(doc: &Scene, emission: bool) -> CliResult<Simulation> {
     Simulation::builder(doc.clone()).emission(emission).build().map_err(|e| match e {
         SimError::InvalidScene(p) => CliError::scene(format!(
             "invalid scene: {}",
@@ -84,7 +84,7 @@ pub fn build_sim(doc: &Scene, emission: bool) -> CliResult<Simulation> {
 
 /// The exit-5 error of a diverged simulation.
 #[must_use]
-pub fn diverged_error(d: &Diverged, what: &str) -> CliError {
+pub(crate) fn diverged_error(d: &Diverged, what: &str) -> CliError {
     CliError::diverged(format!(
         "{what}: {d} (frame {}); try a smaller fluid.dt, a lower fluid.max_cfl or weaker forces; \
          the frames before it are kept",
@@ -191,7 +191,7 @@ impl Totals {
 /// Peak resident memory of this process so far, bytes: `VmHWM` of `/proc/self/status`
 /// (Linux only; `None` where that file does not exist).
 #[must_use]
-pub fn peak_rss_bytes() -> Option<u64> {
+pub(crate) fn peak_rss_bytes() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: u64 = line.trim_start_matches("VmHWM:").trim().trim_end_matches("kB").trim().parse().ok()?;
@@ -200,13 +200,13 @@ pub fn peak_rss_bytes() -> Option<u64> {
 
 /// Seconds of a duration.
 #[must_use]
-pub fn secs(d: Duration) -> f64 {
+pub(crate) fn secs(d: Duration) -> f64 {
     d.as_secs_f64()
 }
 
 /// A progress bar on stderr when it is a terminal and the command is not quiet.
 #[must_use]
-pub fn progress(len: u64, quiet: bool, what: &str) -> ProgressBar {
+pub(crate) fn progress(len: u64, quiet: bool, what: &str) -> ProgressBar {
     if quiet || !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
     }
@@ -221,7 +221,7 @@ pub fn progress(len: u64, quiet: bool, what: &str) -> ProgressBar {
 
 /// The summary lines of a run's timings.
 #[must_use]
-pub fn timing_lines(t: &Totals, note: &str) -> String {
+pub(crate) fn timing_lines(t: &Totals, note: &str) -> String {
     let p = &t.phases;
     format!(
         "  time     {:.1} s: simulate {:.1} s (fluid {:.1}, emission {:.2}, sort {:.2}, gather {:.2}, neighbours {:.2}, \
@@ -246,7 +246,7 @@ pub fn timing_lines(t: &Totals, note: &str) -> String {
 
 /// One line of the run metrics.
 #[must_use]
-pub fn metrics_line(m: &RunMetrics) -> String {
+pub(crate) fn metrics_line(m: &RunMetrics) -> String {
     format!(
         "  metrics  cool spread {:.3}, cool {:.3}, speed spread {:.3}, reversals/rise {:.2}, \
          dispersed {:.3}, dispersed in cool air {:.3}, coverage {:.3}",
@@ -262,7 +262,7 @@ pub fn metrics_line(m: &RunMetrics) -> String {
 
 /// One line of the removal reasons.
 #[must_use]
-pub fn removed_line(r: &Removed) -> String {
+pub(crate) fn removed_line(r: &Removed) -> String {
     format!(
         "{} (left the domain {}, too old {}, cooled {}, non-finite {})",
         r.total(),
@@ -275,7 +275,7 @@ pub fn removed_line(r: &Removed) -> String {
 
 /// A folder name from a scene name: lower-case letters, digits, `-` and `_`.
 #[must_use]
-pub fn slug(name: &str) -> String {
+pub(crate) fn slug(name: &str) -> String {
     let s: String = name
         .chars()
         .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c.to_ascii_lowercase() } else { '-' })

@@ -3,8 +3,6 @@
 //! panic and never allocate by a size they have not checked; `fireflake validate` and
 //! `fireflake run` exit 3 naming the field, having written nothing.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -17,6 +15,7 @@ use ff_grid::MAX_CELLS;
 use ff_sim::{Scene, Simulation, Wind};
 use fireflake::scene_file;
 use fireflake::scenes::BUILTINS;
+use fireflake_tests::alloc::CountingAlloc;
 use proptest::prelude::*;
 use proptest::strategy::ValueTree;
 
@@ -26,54 +25,14 @@ use common::TempDir;
 // ---------------------------------------------------------------------------------------
 // The largest single allocation, to show that no size is allocated before it is checked.
 
-struct Largest;
-
-thread_local! {
-    /// Whether this thread's allocations are being watched, and the largest so far.
-    static WATCHING: Cell<bool> = const { Cell::new(false) };
-    static LARGEST: Cell<usize> = const { Cell::new(0) };
-}
-
-fn note(size: usize) {
-    // `try_with`: a thread being torn down has no cells left, and must not panic.
-    if WATCHING.try_with(Cell::get).unwrap_or(false) {
-        let _ = LARGEST.try_with(|l| l.set(l.get().max(size)));
-    }
-}
-
-#[expect(unsafe_code, reason = "a global allocator is an unsafe trait; this one only measures and forwards")]
-// SAFETY: every call forwards to the system allocator with the caller's arguments; the
-// thread-local cells neither allocate nor lock.
-unsafe impl GlobalAlloc for Largest {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note(layout.size());
-        // SAFETY: forwarded unchanged.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note(new_size);
-        // SAFETY: forwarded unchanged.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Largest = Largest;
+static GLOBAL: CountingAlloc = CountingAlloc;
 
 /// Runs `f` and returns its result with the largest single allocation this thread made
 /// meanwhile.
 fn largest_allocation<T>(f: impl FnOnce() -> T) -> (T, usize) {
-    LARGEST.with(|l| l.set(0));
-    WATCHING.with(|w| w.set(true));
-    let t = f();
-    WATCHING.with(|w| w.set(false));
-    (t, LARGEST.with(Cell::get))
+    let (t, _, largest) = fireflake_tests::alloc::measure(f);
+    (t, largest)
 }
 
 // ---------------------------------------------------------------------------------------

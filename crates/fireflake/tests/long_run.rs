@@ -6,8 +6,6 @@
 //! `cargo test` runs 10 000 steps of each scene at 64 cells across (the `--size 64`
 //! override); `cargo test -- --ignored` runs 10 000 steps at the scenes' own sizes.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::time::Instant;
 
 use ff_forces::{ForceSet, SparkSet};
@@ -16,57 +14,16 @@ use ff_sim::Simulation;
 use fireflake::Overrides;
 use fireflake::scene_file;
 use fireflake::scenes::{self, BUILTINS};
-
-struct Counting;
-
-thread_local! {
-    /// Bytes allocated and not yet freed by this thread.
-    static LIVE_BYTES: Cell<isize> = const { Cell::new(0) };
-    /// Allocations (and reallocations) made by this thread.
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count(bytes: isize, allocations: u64) {
-    // `try_with`: a thread being torn down has no counters left, and must not panic.
-    let _ = LIVE_BYTES.try_with(|c| c.set(c.get() + bytes));
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + allocations));
-}
-
-fn counters() -> (isize, u64) {
-    (LIVE_BYTES.with(Cell::get), ALLOCATIONS.with(Cell::get))
-}
-
-#[expect(unsafe_code, reason = "a global allocator is an unsafe trait; this one only counts and forwards")]
-// SAFETY: every call forwards to the system allocator with the caller's arguments; the
-// counters are plain thread-local cells, which neither allocate nor lock.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count(layout.size() as isize, 1);
-        // SAFETY: forwarded unchanged.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count(layout.size() as isize, 1);
-        // SAFETY: forwarded unchanged.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        count(-(layout.size() as isize), 0);
-        // SAFETY: forwarded unchanged.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count(new_size as isize - layout.size() as isize, 1);
-        // SAFETY: forwarded unchanged.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use fireflake_tests::alloc::{self, CountingAlloc};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+/// This thread's live bytes and allocations so far.
+fn counters() -> (isize, u64) {
+    let c = alloc::counters();
+    (c.live_bytes, c.allocations)
+}
 
 /// Steps of every long run.
 const STEPS: usize = 10_000;

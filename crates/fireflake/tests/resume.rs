@@ -304,4 +304,16 @@ fn bad_resumes_are_refused_with_the_reason() {
     assert!(stderr(&o).contains("damaged"), "{}", stderr(&o));
     assert_eq!(fs::read(t.join("r/frames/frame_00006.png")).unwrap(), frame);
     assert!(!t.join("r/frames/frame_00007.png").exists());
+
+    // A checkpoint of an earlier format (format 1 hashed the scene's Debug text): "made by
+    // another version", exit 4, nothing changed.
+    let mut old = bytes.clone();
+    old[mid] ^= 0x55; // undamaged again
+    old[8..12].copy_from_slice(&1u32.to_le_bytes());
+    fs::write(&path, &old).unwrap();
+    let o = fireflake(&["run", "--resume", "r", "--frames", "9"], t.path());
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("made by another version of fireflake"), "{}", stderr(&o));
+    assert_eq!(fs::read(t.join("r/frames/frame_00006.png")).unwrap(), frame);
+    assert!(!t.join("r/frames/frame_00007.png").exists());
 }

@@ -7,11 +7,9 @@ use fireflake::Overrides;
 use fireflake::scene_file;
 use fireflake::scenes::BUILTINS;
 
-/// The workspace tests' hash and pool helpers, so that every golden hash of the project
-/// is the same function of the state.
-#[path = "../../../tests/support.rs"]
-mod support;
-use support::{hash_state, in_pool};
+// The workspace tests' hash and pool helpers, so that every golden hash of the project is
+// the same function of the state.
+use fireflake_tests::{hash_state, in_pool};
 
 /// Steps before the state is hashed: enough for more than 8192 live sparks.
 fn steps(name: &str) -> usize {

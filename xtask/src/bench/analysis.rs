@@ -6,7 +6,7 @@ use serde_json::Value;
 
 /// The median point estimate, in seconds, of one criterion `estimates.json`
 /// (`{"median": {"point_estimate": <ns>, ...}, ...}`).
-pub fn median_seconds(estimates_json: &str) -> Result<f64> {
+pub(super) fn median_seconds(estimates_json: &str) -> Result<f64> {
     let v: Value = serde_json::from_str(estimates_json).context("estimates.json is not JSON")?;
     let ns = v
         .get("median")
@@ -19,7 +19,7 @@ pub fn median_seconds(estimates_json: &str) -> Result<f64> {
 
 /// The least-squares slope of `ln y` against `ln x`: the exponent `p` of `y ~ x^p`.
 /// `None` with fewer than two distinct positive `x` or any non-positive value.
-pub fn fit_exponent(points: &[(f64, f64)]) -> Option<f64> {
+pub(super) fn fit_exponent(points: &[(f64, f64)]) -> Option<f64> {
     if points.len() < 2 || points.iter().any(|&(x, y)| !(x > 0.0 && y > 0.0)) {
         return None;
     }
@@ -33,7 +33,7 @@ pub fn fit_exponent(points: &[(f64, f64)]) -> Option<f64> {
 }
 
 /// Median of the values (the mean of the middle two for an even count).
-pub fn median(values: &[f64]) -> Option<f64> {
+pub(super) fn median(values: &[f64]) -> Option<f64> {
     if values.is_empty() {
         return None;
     }
@@ -45,13 +45,13 @@ pub fn median(values: &[f64]) -> Option<f64> {
 
 /// Jacobi's iterations at `n x n` from those measured at `n_ref x n_ref`: Jacobi needs
 /// on the order of `n^2` sweeps to a fixed relative residual.
-pub fn scale_iterations(iters_ref: f64, n_ref: usize, n: usize) -> f64 {
+pub(super) fn scale_iterations(iters_ref: f64, n_ref: usize, n: usize) -> f64 {
     let r = n as f64 / n_ref as f64;
     iters_ref * r * r
 }
 
 /// Short label of a spark count in entry names: `10k`, `100k`, `1m`.
-pub fn count_label(n: usize) -> String {
+pub(super) fn count_label(n: usize) -> String {
     if n >= 1_000_000 && n.is_multiple_of(1_000_000) {
         format!("{}m", n / 1_000_000)
     } else if n >= 1000 && n.is_multiple_of(1000) {
@@ -63,7 +63,7 @@ pub fn count_label(n: usize) -> String {
 
 /// A force's name as it appears in entry names: `SparkVorticity` -> `spark_vorticity`;
 /// anything but ASCII letters and digits becomes `_`.
-pub fn snake_case(name: &str) -> String {
+pub(super) fn snake_case(name: &str) -> String {
     let mut out = String::new();
     let mut prev_lower = false;
     for c in name.chars() {
@@ -87,7 +87,7 @@ pub fn snake_case(name: &str) -> String {
 }
 
 /// A duration for people: `850 ms`, `12 s`, `3.2 min`, `5.1 h`, `4.0 days`.
-pub fn human_duration(seconds: f64) -> String {
+pub(super) fn human_duration(seconds: f64) -> String {
     if seconds < 1.0 {
         format!("{:.0} ms", seconds * 1e3)
     } else if seconds < 120.0 {

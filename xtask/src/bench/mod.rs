@@ -366,7 +366,7 @@ fn target_dir(cargo: &str, root: &Path) -> Result<PathBuf> {
     Ok(PathBuf::from(dir))
 }
 
-pub fn run(args: &[String]) -> Result<()> {
+pub(crate) fn run(args: &[String]) -> Result<()> {
     let Some(plan) = Plan::parse(args)? else {
         println!("{HELP}");
         return Ok(());

@@ -4,7 +4,7 @@ use serde_json::{Map, Value, json};
 
 /// Which way a target points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Bound {
+pub(super) enum Bound {
     /// The value must be at most the target.
     AtMost,
     /// The value must be at least the target.
@@ -13,7 +13,7 @@ pub enum Bound {
 
 /// A target a value is judged against.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Target {
+pub(super) struct Target {
     pub bound: Bound,
     pub value: f64,
     /// `false` when this run cannot be compared with the target (e.g. a shortened scene
@@ -22,25 +22,25 @@ pub struct Target {
 }
 
 impl Target {
-    pub fn at_most(value: f64) -> Self {
+    pub(super) fn at_most(value: f64) -> Self {
         Self { bound: Bound::AtMost, value, judged: true }
     }
 
-    pub fn at_least(value: f64) -> Self {
+    pub(super) fn at_least(value: f64) -> Self {
         Self { bound: Bound::AtLeast, value, judged: true }
     }
 
     /// How far the value is from the target, as a factor: `value / target` for an upper
     /// bound, `target / value` for a lower bound. At most 1 passes; 3 means three times
     /// too slow.
-    pub fn ratio(&self, value: f64) -> f64 {
+    pub(super) fn ratio(&self, value: f64) -> f64 {
         match self.bound {
             Bound::AtMost => value / self.value,
             Bound::AtLeast => self.value / value,
         }
     }
 
-    pub fn passes(&self, value: f64) -> bool {
+    pub(super) fn passes(&self, value: f64) -> bool {
         self.ratio(value) <= 1.0
     }
 
@@ -55,7 +55,7 @@ impl Target {
 
 /// How a result compares with the machine's limits, measured in the same run.
 #[derive(Debug, Clone, PartialEq)]
-pub enum VsLimit {
+pub(super) enum VsLimit {
     /// A rate as a fraction of a limit rate (`what` names the limit).
     Fraction { value: f64, what: &'static str },
     /// A time as the number of five-point stencil sweeps over the same cells that take
@@ -65,7 +65,7 @@ pub enum VsLimit {
 
 /// One line of the report.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Entry {
+pub(super) struct Entry {
     /// Stable name (see docs/bench.md).
     pub name: String,
     /// `None` where nothing was measured (e.g. a property proven by a test).
@@ -81,7 +81,7 @@ pub struct Entry {
 }
 
 impl Entry {
-    pub fn new(name: impl Into<String>, value: f64, unit: &'static str) -> Self {
+    pub(super) fn new(name: impl Into<String>, value: f64, unit: &'static str) -> Self {
         Self {
             name: name.into(),
             value: Some(value),
@@ -94,33 +94,33 @@ impl Entry {
         }
     }
 
-    pub fn target(mut self, t: Target) -> Self {
+    pub(super) fn target(mut self, t: Target) -> Self {
         self.target = Some(t);
         self
     }
 
-    pub fn vs(mut self, v: Option<VsLimit>) -> Self {
+    pub(super) fn vs(mut self, v: Option<VsLimit>) -> Self {
         self.vs_limit = v;
         self
     }
 
-    pub fn note(mut self, note: impl Into<String>) -> Self {
+    pub(super) fn note(mut self, note: impl Into<String>) -> Self {
         self.note = note.into();
         self
     }
 
-    pub fn estimated(mut self) -> Self {
+    pub(super) fn estimated(mut self) -> Self {
         self.estimated = true;
         self
     }
 
-    pub fn extra(mut self, key: &str, value: Value) -> Self {
+    pub(super) fn extra(mut self, key: &str, value: Value) -> Self {
         self.extra.insert(key.to_owned(), value);
         self
     }
 
     /// `Some(true)` passes, `Some(false)` misses, `None` has no judged target.
-    pub fn pass(&self) -> Option<bool> {
+    pub(super) fn pass(&self) -> Option<bool> {
         let t = self.target.as_ref().filter(|t| t.judged)?;
         Some(t.passes(self.value?))
     }
@@ -128,7 +128,7 @@ impl Entry {
     /// The JSON form: `name`, `value`, `unit`, then whatever applies of `target`, `pass`,
     /// `target_ratio`, `fraction_of_limit` / `limit`, `equivalent_sweeps`, `estimated`,
     /// `note`, and the extras.
-    pub fn to_json(&self) -> Value {
+    pub(super) fn to_json(&self) -> Value {
         let mut m = Map::new();
         m.insert("name".into(), json!(self.name));
         m.insert("value".into(), self.value.map_or(Value::Null, |v| json!(v)));
@@ -168,7 +168,7 @@ impl Entry {
 
 /// The entries as the JSON list of `report.json`: one object per entry, `name`, `value`
 /// and `unit` first, the other fields after them in name order.
-pub fn to_json(entries: &[Entry]) -> String {
+pub(super) fn to_json(entries: &[Entry]) -> String {
     let first = ["name", "value", "unit"];
     let mut out = String::from("[\n");
     for (k, e) in entries.iter().enumerate() {
@@ -189,7 +189,7 @@ pub fn to_json(entries: &[Entry]) -> String {
 }
 
 /// Three significant digits; rates (units ending in `/s`) with k, M, G.
-pub fn fmt_value(v: f64, unit: &str) -> String {
+pub(super) fn fmt_value(v: f64, unit: &str) -> String {
     if !v.is_finite() {
         return v.to_string();
     }
@@ -247,7 +247,7 @@ fn row_cells(e: &Entry) -> Vec<String> {
 }
 
 /// A markdown table, padded so that it also reads as plain text.
-pub fn markdown_table(header: &[&str], rows: &[Vec<String>]) -> String {
+pub(super) fn markdown_table(header: &[&str], rows: &[Vec<String>]) -> String {
     let cols = header.len();
     let mut width: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
     for r in rows {
@@ -274,19 +274,19 @@ pub fn markdown_table(header: &[&str], rows: &[Vec<String>]) -> String {
 }
 
 /// The main table: every entry but the per-phase shares.
-pub fn entries_table(entries: &[Entry]) -> String {
+pub(super) fn entries_table(entries: &[Entry]) -> String {
     let header = ["name", "value", "unit", "target", "pass", "by", "vs limit", "note"];
     let rows: Vec<Vec<String>> = entries.iter().filter(|e| !is_share(e)).map(row_cells).collect();
     markdown_table(&header, &rows)
 }
 
 /// Share entries are named `spark_share_<method>_<count>_<phase>`.
-pub fn is_share(e: &Entry) -> bool {
+pub(super) fn is_share(e: &Entry) -> bool {
     e.name.starts_with("spark_share_")
 }
 
 /// The shares as one table: a row per phase, a column per (method, count).
-pub fn shares_table(entries: &[Entry], columns: &[(String, String)]) -> Option<String> {
+pub(super) fn shares_table(entries: &[Entry], columns: &[(String, String)]) -> Option<String> {
     let shares: Vec<&Entry> = entries.iter().filter(|e| is_share(e)).collect();
     if shares.is_empty() {
         return None;

@@ -1,5 +1,5 @@
 //! What the binary's end-to-end tests share: temporary folders and running `fireflake`.
-#![allow(dead_code)] // each test file uses its own subset
+#![allow(dead_code, reason = "each test file uses its own subset of these helpers")]
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -7,11 +7,11 @@ use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// A folder under the system's temporary directory, removed when dropped.
-pub struct TempDir(PathBuf);
+pub(crate) struct TempDir(PathBuf);
 
 impl TempDir {
     /// A fresh, empty folder named after `tag`, the process and a counter.
-    pub fn new(tag: &str) -> Self {
+    pub(crate) fn new(tag: &str) -> Self {
         static N: AtomicUsize = AtomicUsize::new(0);
         let n = N.fetch_add(1, Ordering::Relaxed);
         let p = std::env::temp_dir().join(format!("fireflake-test-{tag}-{}-{n}", std::process::id()));
@@ -20,11 +20,11 @@ impl TempDir {
         Self(p)
     }
 
-    pub fn path(&self) -> &Path {
+    pub(crate) fn path(&self) -> &Path {
         &self.0
     }
 
-    pub fn join(&self, p: &str) -> PathBuf {
+    pub(crate) fn join(&self, p: &str) -> PathBuf {
         self.0.join(p)
     }
 }
@@ -36,7 +36,7 @@ impl Drop for TempDir {
 }
 
 /// Runs the `fireflake` binary with `args` in `cwd`.
-pub fn fireflake(args: &[&str], cwd: &Path) -> Output {
+pub(crate) fn fireflake(args: &[&str], cwd: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_fireflake"))
         .args(args)
         .current_dir(cwd)
@@ -44,17 +44,17 @@ pub fn fireflake(args: &[&str], cwd: &Path) -> Output {
         .expect("the binary runs")
 }
 
-pub fn stderr(o: &Output) -> String {
+pub(crate) fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-pub fn stdout(o: &Output) -> String {
+pub(crate) fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
 /// The command succeeded and did not panic.
 #[track_caller]
-pub fn assert_ok(o: &Output) {
+pub(crate) fn assert_ok(o: &Output) {
     assert!(o.status.success(), "exit {:?}\nstderr:\n{}", o.status.code(), stderr(o));
     assert!(!stderr(o).contains("panicked"), "{}", stderr(o));
 }
