@@ -14,6 +14,23 @@ const STEPS: &[Step] = &[
     (&["cargo", "test", "--workspace"], &[]),
     (&["cargo", "doc", "--workspace", "--no-deps"], &[("RUSTDOCFLAGS", "-D warnings")]),
     (&["cargo", "bench", "--workspace", "--no-run"], &[]),
+    // Each library crate alone, as a single-crate user builds it: `cargo test
+    // --workspace` unifies features and would hide a build that only works with them.
+    (&["cargo", "check", "-p", "ff-grid", "--no-default-features"], &[]),
+    (&["cargo", "check", "-p", "ff-grid", "--all-features", "--all-targets"], &[]),
+    (&["cargo", "check", "-p", "ff-fluid", "--no-default-features"], &[]),
+    (&["cargo", "check", "-p", "ff-fluid", "--all-features", "--all-targets"], &[]),
+    (&["cargo", "check", "-p", "ff-forces", "--no-default-features"], &[]),
+    (&["cargo", "check", "-p", "ff-forces", "--all-features", "--all-targets"], &[]),
+    (&["cargo", "check", "-p", "ff-chaos", "--no-default-features"], &[]),
+    (&["cargo", "check", "-p", "ff-chaos", "--all-features", "--all-targets"], &[]),
+    (&["cargo", "check", "-p", "ff-emit", "--no-default-features"], &[]),
+    (&["cargo", "check", "-p", "ff-emit", "--all-features", "--all-targets"], &[]),
+    (&["cargo", "check", "-p", "ff-sim", "--no-default-features"], &[]),
+    (&["cargo", "check", "-p", "ff-sim", "--all-features", "--all-targets"], &[]),
+    // Without `parallel`, the same golden hashes: sequential results are the same bits.
+    (&["cargo", "test", "-p", "ff-fluid", "--no-default-features", "--test", "fluid"], &[]),
+    (&["cargo", "test", "-p", "fireflake-tests", "--no-default-features", "--test", "determinism"], &[]),
 ];
 
 pub(crate) fn run() -> Result<()> {

@@ -37,7 +37,7 @@
 //! What is deliberately absent: the forces, the position update and any speed limit (the
 //! caller's step does those, before and after this term); a global or thread-local
 //! generator; other noise distributions; and a 3D variant beyond what the
-//! [`Vector`](ff_grid::Vector) alias provides.
+//! [`Vector`] alias provides.
 //!
 //! # Example
 //!

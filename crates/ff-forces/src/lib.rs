@@ -105,7 +105,7 @@ pub use builtin::{
 pub use ff_grid::par::{self, for_each_item};
 pub use ff_grid::{self, Curl, Field, GridShape, Lattice, MacGrid, Problem, Real, StepContext, Vector};
 pub use force::{FluidView, ForceContext, MassModel, SparkForce, SparkStateMut, sphere_volume};
-pub use neighbour::{MAX_CELLS_PER_AXIS, NO_NEIGHBOUR, NeighbourGrid};
+pub use neighbour::{NO_NEIGHBOUR, NeighbourGrid};
 pub use set::{ForceSet, ForceTiming, ForceTimings};
 pub use spark::{NewSpark, ReorderScratch, SparkColumnsMut, SparkKind, SparkSet, StateColumn, StateColumns};
 pub use wind::{MAX_WIND_SPEED, MAX_WIND_STRENGTH, Wind};

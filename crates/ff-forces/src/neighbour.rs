@@ -12,7 +12,7 @@ use ff_grid::par::{CHUNK, for_each_chunk, for_each_chunk_strided, for_each_item,
 pub const NO_NEIGHBOUR: u32 = u32::MAX;
 
 /// Most cells along one axis of a [`NeighbourGrid`].
-pub const MAX_CELLS_PER_AXIS: usize = 4096;
+pub(crate) const MAX_CELLS_PER_AXIS: usize = 4096;
 
 /// Relative margin by which a cell is wider than the search radius when the radius
 /// bounds the cell size, so that a query's 3 x 3 block then covers the whole radius.
@@ -55,7 +55,7 @@ const ZERO_KEYS: u64 = 1 << 32;
 /// for about two sparks each at the density a typical spark sees (the mean density over
 /// the domain times a crowding factor, estimated from a strided sample of the sparks
 /// binned into 64 x 64 coarse cells), but no smaller than `radius / 16` and no larger
-/// than the radius (with a relative margin of 1e-3). The number of cells is capped at [`MAX_CELLS_PER_AXIS`]
+/// than the radius (with a relative margin of 1e-3). The number of cells is capped at 4096
 /// per axis and at `4 n` in total (cells then grow), so that a tiny radius cannot
 /// allocate without bound.
 ///

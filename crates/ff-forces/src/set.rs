@@ -53,7 +53,7 @@ pub struct ForceTimings {
 ///    force, in order.
 ///
 /// Every per-spark pass is split into fixed chunks of [`CHUNK`](ff_grid::par::CHUNK) sparks over
-/// rayon (sequential below [`PAR_THRESHOLD`](ff_grid::par::PAR_THRESHOLD)) and each result
+/// rayon (sequential below two chunks) and each result
 /// depends only on its own spark's inputs, so the output is bit-identical on any number
 /// of threads. Once the buffers have grown to the spark count, a step allocates nothing.
 #[derive(Default)]

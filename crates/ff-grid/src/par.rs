@@ -8,7 +8,7 @@
 //! `parallel` feature or without it.
 //!
 //! With the `parallel` feature (on by default) chunks run on the current rayon pool once
-//! there are at least [`PAR_THRESHOLD`] items and the pool has more than one thread;
+//! there are at least two chunks of items and the pool has more than one thread;
 //! otherwise, and always without the feature, they run in order on the calling thread.
 //!
 //! ```
@@ -38,7 +38,7 @@ pub const CHUNK: usize = 4096;
 
 /// Below this many items a pass runs on the calling thread: handing the work to other
 /// threads costs more than it saves.
-pub const PAR_THRESHOLD: usize = 2 * CHUNK;
+pub(crate) const PAR_THRESHOLD: usize = 2 * CHUNK;
 
 /// Columns that split together at an item index: a mutable slice, or a tuple of up to
 /// four of them (all of the same length).
