@@ -62,8 +62,9 @@ pub struct SparkColumnsMut<'a> {
     pub kind: &'a mut [SparkKind],
 }
 
-/// A per-spark `f32` column that a force declares ([`SparkForce::state_columns`]
-/// (crate::SparkForce::state_columns)): its name and the value a new spark starts with.
+/// A per-spark `f32` column that a force declares
+/// ([`SparkForce::state_columns`](crate::SparkForce::state_columns)): its name and the
+/// value a new spark starts with.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateColumn {
     /// The column's name, as exports and checkpoints spell it (`ember_temperature`).

@@ -18,7 +18,9 @@ use crate::math::Real;
 /// let base = StepContext::new(GridShape::new(64, 32)?, 0.1, 42);
 /// let ctx = base.at(10);
 /// assert_eq!((ctx.index, ctx.seed, ctx.shape.nx()), (10, 42, 64));
-/// assert!((ctx.time() - 1.0).abs() < 1e-12);
+/// // `dt` is an `f32`, so the time is ten of its exact value, a little over 1.0.
+/// assert_eq!(ctx.time(), 10.0 * f64::from(0.1_f32));
+/// assert!((ctx.time() - 1.0).abs() < 1e-6);
 /// # Ok::<(), ff_grid::GridError>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]

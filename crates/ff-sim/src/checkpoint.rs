@@ -159,7 +159,7 @@ fn damaged(what: impl std::fmt::Display) -> CheckpointError {
 }
 
 impl Simulation {
-    /// The fingerprint of the scene this simulation runs ([`Scene::fingerprint`]).
+    /// The fingerprint of the scene this simulation runs ([`Scene::fingerprint`](crate::Scene::fingerprint)).
     #[must_use]
     pub fn scene_fingerprint(&self) -> u64 {
         self.scene().fingerprint()
