@@ -22,10 +22,11 @@
 //! # Design
 //!
 //! - **Counter-based random streams.** Every spark's draws at every step come from its
-//!   own xoshiro128++ generator, seeded by mixing `(scene seed, spark id, step)`
-//!   ([`spark_rng`]). No generator is shared or advanced across sparks, so
-//!   [`ChaoticAdvection::apply`] runs in parallel with rayon and is bit-identical at any
-//!   thread count, in any spark order, and with any set of other sparks alive.
+//!   own xoshiro128++ generator, seeded by mixing `(scene seed, spark id, step)` with the
+//!   workspace's one SplitMix64 mixer ([`ff_grid::seed`]; [`spark_rng`]). No generator
+//!   is shared or advanced across sparks, so [`ChaoticAdvection::apply`] runs in
+//!   parallel with rayon and is bit-identical at any thread count, in any spark order,
+//!   and with any set of other sparks alive.
 //! - **Irwin-Hall, not Box-Muller.** The paper specifies the Irwin-Hall sum, and it is
 //!   bounded: `|g| <= sqrt(3 zeta)` exactly, so one draw can never fling a spark across
 //!   the domain. The sum has `zeta` terms, not the `zeta + 1` the paper's index range
@@ -37,7 +38,14 @@
 //! What is deliberately absent: the forces, the position update and any speed limit (the
 //! caller's step does those, before and after this term); a global or thread-local
 //! generator; other noise distributions; and a 3D variant beyond what the
-//! [`Vector`](ff_grid::Vector) alias provides.
+//! [`Vector`] alias provides.
+//!
+//! # Features
+//!
+//! - `parallel` (default): run the per-spark pass on the rayon thread pool, over
+//!   ff-grid's fixed chunks (the same bits as without).
+//! - `serde`: `Serialize`/`Deserialize` for [`ChaosConfig`] (unknown keys rejected,
+//!   missing keys take their defaults).
 //!
 //! # Example
 //!

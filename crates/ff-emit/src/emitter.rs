@@ -224,6 +224,39 @@ impl Emitter {
     ///
     /// When `velocity` is not on this emitter's grid, or `temperature` is not a
     /// cell-centre field of it (a wiring error, not a run-time condition).
+    ///
+    /// # Examples
+    ///
+    /// A whole grid heating up makes every cell a candidate; the budget and the live cap
+    /// bound what is born:
+    ///
+    /// ```
+    /// use ff_emit::{Emitter, EmitterConfig, Field, GridShape, Lattice, MacGrid, StepContext};
+    ///
+    /// let shape = GridShape::new(32, 32)?;
+    /// let config = EmitterConfig { probability: 1.0, budget_per_step: 10, ..EmitterConfig::default() };
+    /// let mut emitter = Emitter::new(shape, config)?;
+    /// let still = MacGrid::zeros(shape);
+    /// let hot = |t: f32| Field::filled(shape, Lattice::Centre, t);
+    /// let ctx = StepContext::new(shape, 0.1, 7); // grid, dt, seed
+    /// let mut out = Vec::new();
+    ///
+    /// // The first call only records the energy.
+    /// assert_eq!(emitter.emit(&ctx.at(0), &still, &hot(3.0), 0, &mut out).emitted, 0);
+    ///
+    /// // T from 3 to 4: dE/dt = 10 > k_e and E_t = 4 > k_t in all 1024 cells.
+    /// let stats = emitter.emit(&ctx.at(1), &still, &hot(4.0), 0, &mut out);
+    /// assert_eq!((stats.candidates, stats.accepted), (1024, 1024));
+    /// assert_eq!((stats.emitted, stats.dropped_budget), (10, 1014));
+    /// assert_eq!(out.iter().map(|s| s.id).collect::<Vec<_>>(), (0..10).collect::<Vec<_>>());
+    ///
+    /// // Three sparks short of the live cap, only three are born.
+    /// out.clear();
+    /// let stats = emitter.emit(&ctx.at(2), &still, &hot(5.0), config.max_live - 3, &mut out);
+    /// assert_eq!((stats.emitted, stats.dropped_cap), (3, 7));
+    /// assert_eq!(emitter.next_id(), 13);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn emit(
         &mut self,
         ctx: &StepContext,

@@ -37,8 +37,8 @@
 //! velocity plus a small random part, a radius uniform in a range, and the initial
 //! lifetime `eta` of eq. 11.
 //!
-//! Randomness is one Xoshiro256++ stream per step, keyed by a SplitMix64 mix of the
-//! scene seed and the step number, drawn in a fixed row-major order: the same inputs give
+//! Randomness is one Xoshiro256++ stream per step, keyed by a SplitMix64 mix
+//! ([`ff_grid::seed`]) of the scene seed and the step number, drawn in a fixed row-major order: the same inputs give
 //! the same sparks on every machine, whatever the thread count. Ids come from a counter
 //! in the [`Emitter`]: unique, increasing, never reused; [`Emitter::allocate_id`] hands
 //! one out for a spark placed by hand. [`Emitter::previous_energy`],
@@ -58,6 +58,13 @@
 //! * Several sparks from one cell in a step: a cell spawns at most one.
 //! * Parallelism: the pass is a few operations per cell, far below the cost of the
 //!   fluid step that produced its input.
+//!
+//! # Features
+//!
+//! - `serde`: `Serialize`/`Deserialize` for [`EmitterConfig`] (unknown keys rejected,
+//!   missing keys take their defaults) and [`EmitStats`].
+//!
+//! There is no `parallel` feature: emission always runs on the calling thread (above).
 //!
 //! # Example
 //!

@@ -2,7 +2,7 @@
 //! step's `u.npy`, `v.npy`, `T.npy`, then prints the last step's stats as one JSON line.
 //!
 //! ```text
-//! cargo run --release -p ff-fluid --example flame -- --size 256 --steps 200 --out DIR
+//! cargo run --release -p ff-fluid --features serde --example flame -- --size 256 --steps 200 --out DIR
 //! ```
 //!
 //! Every argument is optional (defaults: `--size 256 --steps 200 --out out/flame`).

@@ -6,8 +6,10 @@
 //! [`FluidSim::step`] follows Stam's splitting (Kim 2023, eqs. 1-2): sources, forces
 //! (buoyancy `alpha (T - T_amb) y_hat` and vorticity confinement), semi-Lagrangian
 //! advection of `u`, `v` and `T` with an RK2 back-trace (MacCormack optional), exponential
-//! cooling, optional implicit viscosity, projection. Walls left, right and bottom, an open
-//! top, optional solid cells.
+//! cooling, optional implicit viscosity, projection. Each face of the box is a wall or
+//! open ([`Boundary`]; the paper's default: walls left, right and bottom, an open top);
+//! optional solid cells; an optional steady wind the gas relaxes toward
+//! ([`FluidSim::set_wind`], which needs the faces it blows through open).
 //!
 //! The key decision is the projection. It is solved to a *relative residual*
 //! (`max|b - A p| <= tol max|b|`, default `1e-6`), not for a fixed number of sweeps, so a
@@ -25,7 +27,9 @@
 //!
 //! Advection traces back in cell units: the velocity at a lattice point is the exact mean
 //! of the faces around it, and the midpoint and foot samples run in blocks of points whose
-//! index and weight arithmetic vectorises.
+//! index and weight arithmetic vectorises. Those samples go through ff-grid's one
+//! bilinear sampler ([`ff_grid::sample::Sampler`]), the same arithmetic as
+//! [`Field::sample`], so the flame and the sparks interpolate alike.
 //!
 //! Every kernel writes each value from inputs nobody else writes, and every reduction sums
 //! fixed blocks of rows in order, so the same configuration gives bit-identical fields on
@@ -33,6 +37,13 @@
 //!
 //! What is deliberately absent: a generic scalar type, adaptive grids, and any allocation
 //! inside a step once the simulation is built.
+//!
+//! # Features
+//!
+//! - `parallel` (default): run the flame's kernels on the rayon thread pool (the same
+//!   bits as without).
+//! - `serde`: `Serialize`/`Deserialize` for [`FluidConfig`] and the step statistics
+//!   (unknown keys rejected, missing keys take their defaults), for scene files.
 //!
 //! # Example
 //!

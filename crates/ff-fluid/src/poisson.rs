@@ -9,10 +9,11 @@
 //! with `m_c = 1` at unknowns and `d_c` the number of neighbours that are not walls or
 //! solids. It is `h^2` times the negative Laplacian: Neumann at walls and solids
 //! (the neighbour is left out of `d_c`), Dirichlet `x = 0` at pinned cells (counted in
-//! `d_c`, their value is zero) and on the open top *face* (the ghost above the top row
-//! mirrors `-x_c`, which adds 2 to `d_c`: second-order accurate). The matrix is symmetric positive
-//! definite because every connected region of fluid reaches a Dirichlet cell: regions
-//! closed off from the top get one *pinned* cell (see [`PoissonProblem::new`]).
+//! `d_c`, their value is zero) and on every open *face* of the box (the ghost beyond an
+//! open face mirrors `-x_c`, which adds 2 to `d_c`: second-order accurate; by default only
+//! the top is open, [`Boundary`]). The matrix is symmetric positive definite because every
+//! connected region of fluid reaches a Dirichlet cell: regions closed off from every open
+//! face get one *pinned* cell (see [`PoissonProblem::new`]).
 
 use crate::config::{Boundary, Face};
 use crate::par::{blocks, blocks2, dot_row, for_rows, max_abs_row, max_rows};

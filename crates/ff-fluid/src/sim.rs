@@ -81,9 +81,11 @@ struct MacCormackScratch {
 
 /// A 2D Stable Fluids flame: velocity on a MAC grid, temperature at cell centres.
 ///
-/// One [`step`](FluidSim::step) is: sources, forces (Boussinesq buoyancy, vorticity
-/// confinement), advection of `u`, `v`, `T`, cooling, optional implicit viscosity,
-/// projection. Walls left, right and bottom; open top; optional solid cells.
+/// One [`step`](FluidSim::step) is: sources, forces (Boussinesq buoyancy, an optional
+/// steady wind ([`FluidSim::set_wind`]), vorticity confinement), advection of `u`, `v`,
+/// `T`, cooling, optional implicit viscosity, projection. Each face of the box is a wall
+/// or open ([`FluidConfig::boundary`]; by default walls left, right and bottom and an
+/// open top); optional solid cells.
 pub struct FluidSim {
     config: FluidConfig,
     shape: GridShape,
@@ -337,6 +339,28 @@ impl FluidSim {
     ///
     /// Runs on a worker of the current rayon pool ([`ff_grid::par::in_pool`]), so that its
     /// many short parallel kernels hand work to the other threads cheaply.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use ff_fluid::{FluidConfig, FluidSim};
+    ///
+    /// let config = FluidConfig { nx: 32, ny: 32, ..FluidConfig::default() };
+    /// let mut a = FluidSim::new(config.clone(), 3)?;
+    /// let mut b = FluidSim::new(config, 3)?;
+    /// for _ in 0..10 {
+    ///     let stats = a.step();
+    ///     // Every pressure solve met its relative tolerance.
+    ///     assert!(stats.converged && stats.residual <= 1e-6 && stats.substeps >= 1);
+    ///     b.step();
+    /// }
+    /// assert_eq!(a.steps(), 10);
+    /// assert!((a.time() - 1.0).abs() < 1e-6); // ten steps of dt = 0.1
+    /// // The same configuration and seed give the same bits.
+    /// assert_eq!(a.velocity(), b.velocity());
+    /// assert_eq!(a.temperature(), b.temperature());
+    /// # Ok::<(), ff_fluid::FluidError>(())
+    /// ```
     pub fn step(&mut self) -> StepStats {
         ff_grid::par::in_pool(|| self.step_in_pool())
     }
@@ -419,7 +443,6 @@ impl FluidSim {
         }
     }
 
-    /// Boussinesq buoyancy on the `v` faces, from the temperature averaged to the face.
     /// Relaxes every face velocity toward the wind along its direction (see
     /// [`FluidSim::set_wind`]); the cross component at a face is the bilinear sample of
     /// the other lattice there, read from the velocity before this pass.
@@ -453,6 +476,7 @@ impl FluidSim {
         }
     }
 
+    /// Boussinesq buoyancy on the `v` faces, from the temperature averaged to the face.
     fn apply_buoyancy(&mut self, dt: Real) {
         let (alpha, amb) = (self.config.buoyancy, self.config.ambient_temperature);
         if alpha == 0.0 {
@@ -575,7 +599,8 @@ impl FluidSim {
         });
     }
 
-    /// Zero normal velocity at the left, right and bottom walls and on solid faces.
+    /// Zero normal velocity on the faces of the box that are walls
+    /// ([`FluidConfig::boundary`]) and on solid faces.
     fn enforce_boundaries(&mut self) {
         let (nx, ny) = (self.shape.nx(), self.shape.ny());
         let b = self.config.boundary;
@@ -746,11 +771,10 @@ impl FluidSim {
     }
 }
 
-/// `u -= grad p` on every face between two non-solid cells; faces touching a solid get 0.
-/// Subtracts the gradient of `p` from every face between two non-solid cells, and from
-/// the faces of the box that are open. Beyond an open face the ghost mirrors the cell
-/// inside (`-p`), so the pressure is zero exactly on that face (as in the operator); a
-/// wall face is left alone (its velocity is zero).
+/// `u -= grad p` on every face between two non-solid cells and on the faces of the box
+/// that are open; a face touching a solid gets 0. Beyond an open face the ghost mirrors
+/// the cell inside (`-p`), so the pressure is zero exactly on that face (as in the
+/// operator); a wall face is left alone (its velocity is zero).
 fn subtract_gradient(vel: &mut MacGrid, p: &[f64], problem: &PoissonProblem, solid: &[bool]) {
     let (nx, ny) = (problem.nx(), problem.ny());
     let s = problem.stride();

@@ -143,6 +143,88 @@ pub struct SparkStateMut<'a> {
 ///   gather (`T_i`, `u_i`, `w_i`, `1/m_i`) and the neighbour search.
 /// - Keep outputs finite for finite inputs; the built-in forces skip a spark whose
 ///   contribution would not be finite.
+///
+/// # Examples
+///
+/// A constant push, twice in one [`ForceSet`](crate::ForceSet): the set sums what each
+/// force adds.
+///
+/// ```
+/// use ff_forces::{Field, FluidView, ForceContext, ForceSet, GridShape, Lattice, MacGrid};
+/// use ff_forces::{NewSpark, SparkForce, SparkSet, StepContext, Vector};
+///
+/// /// A steady push of `accel` (domain units/s^2 on a unit mass).
+/// struct Push {
+///     accel: Vector,
+/// }
+///
+/// impl SparkForce for Push {
+///     fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+///         for (a, inv_m) in accel.iter_mut().zip(ctx.inv_mass) {
+///             *a += self.accel * *inv_m; // add, never overwrite
+///         }
+///     }
+/// }
+///
+/// // Still, cold air on a 32 x 32 grid, and one spark in it.
+/// let shape = GridShape::new(32, 32)?;
+/// let velocity = MacGrid::zeros(shape);
+/// let temperature = Field::zeros(shape, Lattice::Centre);
+/// let fluid = FluidView { velocity: &velocity, temperature: &temperature, t_max: 5.0 };
+/// let mut sparks = SparkSet::new();
+/// let position = Vector::splat(0.5);
+/// sparks.push(NewSpark { id: 0, position, velocity: Vector::ZERO, radius: 0.004, eta: 1.0 });
+///
+/// let mut forces = ForceSet::new()
+///     .with(Push { accel: Vector::new(0.2, 0.0) })
+///     .with(Push { accel: Vector::new(0.0, 1.0) });
+/// let accel = forces.compute(&StepContext::new(shape, 0.1, 0), fluid, &mut sparks);
+/// assert_eq!(accel, &[Vector::new(0.2, 1.0)]);
+/// // The default name is the type's, without its module path.
+/// assert_eq!(forces.forces()[0].name(), "Push");
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+///
+/// A force that keeps per-spark state declares a named column
+/// ([`SparkForce::state_columns`]) and updates it in [`SparkForce::update_state`]; the
+/// column then travels with the sparks ([`SparkSet::column`]):
+///
+/// ```
+/// use ff_forces::{Field, FluidView, ForceContext, ForceSet, GridShape, Lattice, MacGrid};
+/// use ff_forces::{NewSpark, SparkForce, SparkSet, SparkStateMut, StateColumn, StepContext, Vector};
+///
+/// /// Counts the steps each spark has been through; adds no acceleration.
+/// struct StepCounter;
+///
+/// const COLUMNS: [StateColumn; 1] = [StateColumn { name: "steps_seen", initial: 0.0 }];
+///
+/// impl SparkForce for StepCounter {
+///     fn state_columns(&self) -> &[StateColumn] {
+///         &COLUMNS
+///     }
+///     fn update_state(&self, _ctx: &ForceContext<'_>, state: &mut SparkStateMut<'_>) {
+///         if let Some(n) = state.columns.get_mut("steps_seen") {
+///             n.iter_mut().for_each(|n| *n += 1.0);
+///         }
+///     }
+///     fn add_accelerations(&self, _ctx: &ForceContext<'_>, _accel: &mut [Vector]) {}
+/// }
+///
+/// let shape = GridShape::new(32, 32)?;
+/// let (velocity, temperature) = (MacGrid::zeros(shape), Field::zeros(shape, Lattice::Centre));
+/// let fluid = FluidView { velocity: &velocity, temperature: &temperature, t_max: 5.0 };
+/// let mut sparks = SparkSet::new();
+/// let mut forces = ForceSet::new().with(StepCounter);
+/// forces.prepare(&mut sparks); // adds the declared column
+/// let spark = |id| NewSpark { id, position: Vector::splat(0.5), velocity: Vector::ZERO, radius: 0.004, eta: 1.0 };
+/// sparks.push(spark(0));
+/// let ctx = StepContext::new(shape, 0.1, 0);
+/// forces.compute(&ctx.at(0), fluid, &mut sparks);
+/// sparks.push(spark(1)); // starts at the column's initial value
+/// forces.compute(&ctx.at(1), fluid, &mut sparks);
+/// assert_eq!(sparks.column("steps_seen"), Some(&[2.0, 1.0][..]));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub trait SparkForce: Send + Sync {
     /// A short name for timings and logs; the type's name without its module path by
     /// default.

@@ -8,14 +8,22 @@
 //! to a slice. A [`ForceSet`] stores forces as `Box<dyn SparkForce>` and makes exactly one
 //! virtual call per force per step; the per-spark loop lives inside the force, where the
 //! compiler can inline and vectorise it. Everything a force reads comes in one
-//! [`ForceContext`]; the optional methods (a name, a neighbour radius, per-spark state)
-//! have defaults, and `()` is the force that does nothing.
+//! [`ForceContext`]; the optional methods (a name, a neighbour radius, validation,
+//! per-spark state) have defaults, and `()` is the force that does nothing.
 //!
 //! **Structure of arrays.** A [`SparkSet`] keeps one column per attribute, so that a
 //! force reads only the bytes it needs and a parallel pass splits each column into
-//! contiguous chunks. Memory: [`SparkSet::BYTES_PER_SPARK`] = 41 bytes per live spark,
-//! plus [`ForceSet::SCRATCH_BYTES_PER_SPARK`] = 52 bytes of per-step scratch in the
-//! force set.
+//! contiguous chunks. Memory: [`SparkSet::BYTES_PER_SPARK`] = 41 bytes per live spark
+//! (4 more per named column, below), plus [`ForceSet::SCRATCH_BYTES_PER_SPARK`] = 52 bytes
+//! of per-step scratch in the force set.
+//!
+//! **Force-owned state in named columns.** A force that keeps something per spark (an
+//! ember's own temperature) declares named `f32` columns
+//! ([`SparkForce::state_columns`]) and updates them in [`SparkForce::update_state`]. The
+//! set adds them to the sparks ([`ForceSet::prepare`]); they are kept through pushing,
+//! culling, compaction and sorting like the built-in columns, readable by name
+//! ([`SparkSet::column`]), and the simulation's checkpoints and the tool's CSV and PLY
+//! exports carry them.
 //!
 //! **Gather once.** Before any force runs, the set samples the flame once per spark:
 //! the normalised temperature `T_i` (stored in the sparks), the air velocity `u_i`
@@ -30,6 +38,11 @@
 //! rayon ([`for_each_item`]) and writes only its own spark's result: there is no float
 //! reduction across sparks, so a step gives identical bits on 1 or 64 threads.
 //!
+//! The built-in forces are the paper's (eqs. 4-7, 10-12: [`Airflow`], [`Drag`], [`Lift`],
+//! [`Buoyancy`], [`VaryingBuoyancy`], [`SparkVorticity`]) and two beyond it: [`Wind`], a
+//! steady wind that a simulation also hands to the flame's gas, and [`EmberCooling`],
+//! each spark's own temperature in the named column [`EMBER_TEMPERATURE`].
+//!
 //! What is deliberately absent: per-spark trait objects or callbacks (a virtual call per
 //! spark per force would dominate the step), any O(n^2) pass over pairs of sparks, a
 //! stored vorticity field (the curl comes from the same bilinear stencil as the
@@ -37,8 +50,11 @@
 //!
 //! # Features
 //!
+//! - `parallel` (default): run the per-spark passes, the neighbour search and the
+//!   compaction on the rayon thread pool (the same bits as without).
 //! - `serde`: `Serialize`/`Deserialize` for the built-in forces' coefficients (unknown
-//!   keys rejected, missing keys take their defaults), [`MassModel`] and [`SparkKind`].
+//!   keys rejected, missing keys take their defaults), [`Wind`], [`MassModel`] and
+//!   [`SparkKind`].
 //!
 //! # Example: a custom force
 //!

@@ -111,7 +111,8 @@ impl ForceSet {
     }
 
     /// Every problem of every force's parameters, each under the force's
-    /// [`SparkForce::name`] (`drag.k_drag`).
+    /// [`SparkForce::name`] (`Drag.k_drag` for the built-in drag, whose name is its
+    /// type's; a scene reports the same problem as `forces.drag.k_drag`).
     pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut out = Vec::new();
         for f in &self.forces {

@@ -20,6 +20,29 @@
 //! The scalar and vector types are aliases in [`math`] ([`Real`], [`Vector`], [`Curl`]),
 //! the one place a 3D variant would change; the code around them stays concrete and fast.
 //!
+//! # What every crate shares
+//!
+//! Besides the grids, this crate holds the few pieces every other crate uses, so that
+//! each exists once:
+//!
+//! - [`sample::Sampler`]: the one bilinear sampler, behind [`Field::sample`] and the
+//!   fluid's advection kernels (the same arithmetic, so the same bits).
+//! - [`StepContext`]: what every stage of a step is told (grid, `dt`, seed, step index).
+//! - [`seed`]: the one seed mixer (SplitMix64), from which every random stream of the
+//!   workspace is keyed.
+//! - [`Problem`]: the one validation problem (a dotted path and a message); every
+//!   configuration's `validate()` returns `Result<(), Vec<Problem>>`.
+//! - [`par`]: the one chunked loop ([`par::for_each_chunk`], [`par::map_chunks`],
+//!   [`par::for_each_item`] over fixed chunks of [`par::CHUNK`] items), so a per-item pass
+//!   gives the same bits at any thread count, and [`par::in_pool`].
+//!
+//! # Features
+//!
+//! - `parallel` (default): run the per-item passes of [`par`] and [`par::in_pool`] on the
+//!   rayon thread pool. Without it every pass runs on the calling thread; results are the
+//!   same bits either way.
+//! - `serde`: `Serialize`/`Deserialize` for [`Problem`].
+//!
 //! # Example
 //!
 //! ```

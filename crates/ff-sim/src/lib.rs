@@ -13,7 +13,11 @@
 //! the same [`Scene`] and seed isolates the method.
 //!
 //! A [`Scene`] holds every setting (serde: unknown keys rejected, missing keys take the
-//! paper's values) and validates once, naming every problem with its field path.
+//! paper's values) and validates once ([`Scene::validate`]), naming every problem with its
+//! field path ([`Problem`]). Two optional parts go beyond the paper: a steady [`Wind`]
+//! (`Scene::wind`), which acts on the sparks as a force and on the flame's gas (for it to
+//! blow through the box, open the faces it crosses, `fluid.boundary`), and
+//! `forces.ember_cooling`, each spark's own temperature in a named per-spark column.
 //! [`Simulation::step`] then fails only if the simulation diverges ([`Diverged`]).
 //! User forces join through [`SimulationBuilder::force`]: they implement
 //! [`ff_forces::SparkForce`] and run after the preset's forces, one batch call per step.
@@ -31,6 +35,14 @@
 //!
 //! What is deliberately absent: two-way coupling (the flame never feels the sparks, as in
 //! the paper), and any I/O; files are the command-line tool's job.
+//!
+//! # Features
+//!
+//! - `parallel` (default): run every pass of a step on the rayon thread pool (the same
+//!   bits as without).
+//! - `serde` (default): `Serialize`/`Deserialize` for [`Scene`] (the scene file format),
+//!   the step reports and the metrics; and the `checkpoint` module
+//!   (`Simulation::checkpoint`), whose scene fingerprint hashes the serialised scene.
 //!
 //! # Example
 //!

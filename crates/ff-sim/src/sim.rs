@@ -307,7 +307,43 @@ impl std::fmt::Debug for Simulation {
 }
 
 impl Simulation {
-    /// A builder for `scene`.
+    /// A builder for `scene`: the scene's preset forces ([`preset_forces`]), then any user
+    /// forces ([`SimulationBuilder::force`]); [`SimulationBuilder::build`] validates the
+    /// scene and every force.
+    ///
+    /// # Examples
+    ///
+    /// One spark placed by hand, pushed sideways by a user force under the `kim2017`
+    /// preset (no chaos term, so the push is all that moves it across the still air):
+    ///
+    /// ```
+    /// use ff_forces::ForceContext;
+    /// use ff_sim::{Method, Scene, Simulation, SparkForce, Vector};
+    ///
+    /// struct Push;
+    ///
+    /// impl SparkForce for Push {
+    ///     fn add_accelerations(&self, _ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+    ///         for a in accel.iter_mut() {
+    ///             a.x += 1.0;
+    ///         }
+    ///     }
+    /// }
+    ///
+    /// let mut scene = Scene { method: Method::Kim2017, ..Scene::default() };
+    /// (scene.fluid.nx, scene.fluid.ny) = (32, 32);
+    /// let mut sim = Simulation::builder(scene).force(Push).emission(false).build()?;
+    /// let names: Vec<&str> = sim.forces().forces().iter().map(|f| f.name()).collect();
+    /// assert_eq!(names, ["Airflow", "Drag", "Lift", "Buoyancy", "Push"]);
+    ///
+    /// let id = sim.spawn(Vector::new(0.2, 0.5), Vector::ZERO, 0.004);
+    /// for _ in 0..3 {
+    ///     sim.step()?;
+    /// }
+    /// assert_eq!((sim.sparks().ids(), sim.emitted_total()), (&[id][..], 0));
+    /// assert!(sim.sparks().positions()[0].x > 0.2 + 0.01);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     #[must_use]
     pub fn builder(scene: Scene) -> SimulationBuilder {
         SimulationBuilder { scene, extra: Vec::new(), emission: true }

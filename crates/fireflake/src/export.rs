@@ -60,9 +60,9 @@ pub fn sparks_csv(s: &SparkSet) -> String {
 }
 
 /// The sparks as a binary little-endian PLY point cloud (Houdini, Blender): `float x y z`
-/// (z = 0), `vx vy temperature eta radius age`, `uint id` (ids beyond `u32::MAX`, which a
-/// run does not reach, are stored as `u32::MAX`) and `uchar kind` (0 near-flame,
-/// 1 dispersed).
+/// (z = 0), `vx vy temperature eta radius age`, one `float` per named column (in the
+/// order they were added), `uint id` (ids beyond `u32::MAX`, which a run does not reach,
+/// are stored as `u32::MAX`) and `uchar kind` (0 near-flame, 1 dispersed).
 #[must_use]
 pub fn sparks_ply(s: &SparkSet, comment: &str) -> Vec<u8> {
     let n = s.len();

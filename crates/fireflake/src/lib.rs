@@ -14,9 +14,19 @@
 //! timings only in `run.json`. A file is written whole or not at all, and a file this
 //! tool did not write is never overwritten or removed ([`output`]).
 //!
+//! A scene file is the library's `ff_sim::Scene` as TOML: this crate adds only the
+//! reading (the `version` check, errors located by line and column) and the built-in
+//! scenes. The `[wind]` table is `ff_sim::Scene::wind` (the force `ff_forces::Wind`,
+//! which the library applies to the sparks and to the flame's gas); the tool has no
+//! scene type or wind of its own.
+//!
 //! What is deliberately absent: a scripting layer or plugin loading. A custom force
-//! joins through `ff_sim::SimulationBuilder::force` in Rust, as the `[wind]` table's
-//! wind does (`ff_forces::Wind`, the `[wind]` table of a scene).
+//! joins through `ff_sim::SimulationBuilder::force` in Rust.
+//!
+//! # Features
+//!
+//! None of its own: it turns on `serde` of every library crate, and `parallel` of each
+//! that has it.
 //!
 //! # Example
 //!
