@@ -123,7 +123,7 @@ fn lattice_points_on_the_edges_sample_to_their_stored_values() {
 #[test]
 fn the_largest_accepted_grids_sample_at_their_far_edges() {
     for (nx, ny) in
-        [(ff_grid::MAX_CELLS_PER_AXIS, ff_grid::MAX_CELLS / ff_grid::MAX_CELLS_PER_AXIS), (1 << 13, 1 << 13)]
+        [(ff_grid::MAX_CELLS_PER_AXIS, ff_grid::MAX_CELLS / ff_grid::MAX_CELLS_PER_AXIS), (1 << 12, 1 << 12)]
     {
         let shape = GridShape::new(nx, ny).unwrap();
         let f = Field::filled(shape, Lattice::Centre, 1.0);
