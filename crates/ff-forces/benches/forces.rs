@@ -12,16 +12,16 @@ use ff_grid::{Field, GridShape, Lattice, MacGrid, StepContext};
 
 const N: usize = 100_000;
 
-/// splitmix64 mapped to [0, 1).
-struct Rng(u64);
+/// Test data: uniform on [0, 1) from the workspace's one SplitMix64.
+struct Rng(ff_grid::seed::SplitMix64);
 
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(ff_grid::seed::SplitMix64::new(seed))
+    }
+
     fn next(&mut self) -> f32 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+        self.0.next_unit()
     }
 }
 
@@ -40,7 +40,7 @@ impl Flame {
             Vector::new(-q.y, q.x) + Vector::new(0.0, 0.5) * (1.0 - 4.0 * q.x * q.x)
         });
         let temperature = Field::from_fn(shape, Lattice::Centre, |p| 5.0 * (1.0 - p.y));
-        let mut rng = Rng(42);
+        let mut rng = Rng::new(42);
         let mut sparks = SparkSet::with_capacity(N);
         for id in 0..N as u64 {
             sparks.push(NewSpark {
@@ -148,7 +148,7 @@ fn forces(c: &mut Criterion) {
 /// order (the worst case for the sort: positions arrive unsorted).
 fn neighbours_1m(c: &mut Criterion) {
     let shape = GridShape::new(256, 256).expect("valid grid");
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     let positions: Vec<Vector> = (0..1_000_000).map(|_| Vector::new(rng.next(), 0.65 * rng.next())).collect();
     let radius = 2.0 * shape.h();
     let mut grid = NeighbourGrid::new();

@@ -22,22 +22,17 @@ fn allocations_on_this_thread() -> u64 {
     fireflake_tests::alloc::counters().allocations
 }
 
-/// splitmix64, mapped to floats.
-struct Rng(u64);
+/// Test data from the workspace's one SplitMix64, mapped to floats.
+struct Rng(ff_grid::seed::SplitMix64);
 
 impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+    fn new(seed: u64) -> Self {
+        Self(ff_grid::seed::SplitMix64::new(seed))
     }
 
     /// Uniform in [lo, hi).
     fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        let u = (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
-        lo + (hi - lo) * u
+        lo + (hi - lo) * self.0.next_unit()
     }
 
     fn vector(&mut self, lo: f32, hi: f32) -> Vector {
@@ -310,7 +305,7 @@ proptest! {
     #[test]
     fn forces_keep_finite_input_finite(seed in any::<u64>(), physical in any::<bool>(),
                                        dt in log_uniform(1e-4, 1.0)) {
-        let mut rng = Rng(seed);
+        let mut rng = Rng::new(seed);
         let shape = GridShape::new(8, 8).unwrap();
         let flame = Flame::random(shape, &mut rng, 50.0);
         let mut sparks = random_sparks(&mut rng, 64, -1.0, 2.0, 50.0);
@@ -442,7 +437,7 @@ fn with_context<R>(flame: &Flame, sparks: &SparkSet, f: impl FnOnce(&ForceContex
 fn forces_add_and_never_overwrite() {
     let shape = GridShape::new(32, 32).unwrap();
     let flame = Flame::plume(shape);
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     let mut sparks = random_sparks(&mut rng, 500, 0.0, 1.0, 1.0);
     // Give the sparks their T_i.
     let _ = ForceSet::new().compute(
@@ -524,7 +519,7 @@ fn update_state_runs_for_every_force_before_any_acceleration() {
     }
     let shape = GridShape::new(16, 16).unwrap();
     let flame = Flame::plume(shape);
-    let mut sparks = random_sparks(&mut Rng(1), 10, 0.0, 1.0, 1.0);
+    let mut sparks = random_sparks(&mut Rng::new(1), 10, 0.0, 1.0, 1.0);
     let mut set = ForceSet::new().with(ReadsEta).with(SetsEta);
     let a = set.compute(&StepContext::new(*flame.view().shape(), 0.1, 0).at(0), flame.view(), &mut sparks);
     assert!(a.iter().all(|a| a.x == 7.0 && a.y == 0.0));
@@ -569,7 +564,7 @@ fn varying_buoyancy_updates_eta_as_a_rate() {
 fn physical_mass_divides_every_force() {
     let shape = GridShape::new(32, 32).unwrap();
     let flame = Flame::plume(shape);
-    let mut sparks = random_sparks(&mut Rng(3), 300, 0.0, 1.0, 1.0);
+    let mut sparks = random_sparks(&mut Rng::new(3), 300, 0.0, 1.0, 1.0);
     let mass = MassModel::Physical { density: 2.0e5 };
     // Forces linear in 1/m (all but drag, whose exact step is not) scale exactly.
     let linear: [fn() -> ForceSet; 4] = [
@@ -605,7 +600,7 @@ fn physical_mass_divides_every_force() {
 fn compute_is_bit_identical_on_1_and_2_threads() {
     let shape = GridShape::new(256, 256).unwrap();
     let flame = Flame::plume(shape);
-    let sparks = random_sparks(&mut Rng(2023), 20_000, 0.0, 1.0, 1.0);
+    let sparks = random_sparks(&mut Rng::new(2023), 20_000, 0.0, 1.0, 1.0);
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
@@ -643,7 +638,7 @@ fn warm_compute_allocates_nothing() {
     // Below the parallel threshold, everything runs on this thread and is counted.
     let shape = GridShape::new(64, 64).unwrap();
     let flame = Flame::plume(shape);
-    let mut sparks = random_sparks(&mut Rng(9), 2000, 0.0, 1.0, 1.0);
+    let mut sparks = random_sparks(&mut Rng::new(9), 2000, 0.0, 1.0, 1.0);
     let mut set = all_forces();
     for step in 0..2 {
         let _ =
@@ -734,7 +729,7 @@ proptest! {
         seed in any::<u64>(),
     ) {
         let shape = GridShape::new(32, 32).unwrap();
-        let mut rng = Rng(seed);
+        let mut rng = Rng::new(seed);
         let mut positions: Vec<Vector> =
             (0..n_dense).map(|_| centre + rng.vector(-spread, spread)).collect();
         positions.extend((0..n_sparse).map(|_| centre + rng.vector(-2.0 * radius, 2.0 * radius)));
@@ -759,7 +754,7 @@ fn neighbour_grid_matches_brute_force_when_dense() {
     // and lattice ties.
     let shape = GridShape::new(256, 256).unwrap();
     let radius = 16.0 * shape.h();
-    let mut rng = Rng(5);
+    let mut rng = Rng::new(5);
     let mut positions: Vec<Vector> =
         (0..20_000).map(|_| Vector::new(rng.range(0.4, 0.42), rng.range(0.0, 0.02))).collect();
     positions.extend((0..2000).map(|_| Vector::new(rng.range(0.3, 0.52), rng.range(-0.05, 0.1))));
@@ -783,7 +778,7 @@ fn neighbour_grid_matches_brute_force_when_sparse() {
     // Few sparks and a large radius: cells sized by the density, far wider than
     // radius / 16, and queries whose rings reach the edges of the grid.
     let shape = GridShape::new(64, 48).unwrap();
-    let mut rng = Rng(17);
+    let mut rng = Rng::new(17);
     let mut grid = NeighbourGrid::new();
     let mut out = Vec::new();
     for n in [1, 2, 3, 7, 40, 150] {
@@ -800,7 +795,7 @@ fn neighbour_grid_matches_brute_force_when_sparse() {
 #[test]
 fn neighbour_grid_is_the_same_on_any_thread_count() {
     let shape = GridShape::new(256, 256).unwrap();
-    let mut rng = Rng(3);
+    let mut rng = Rng::new(3);
     // Dense and sparse parts, so that bands and chunks differ in size.
     let mut positions: Vec<Vector> = (0..60_000).map(|_| rng.vector(0.0, 1.0)).collect();
     positions.extend((0..40_000).map(|_| rng.vector(0.3, 0.35)));
@@ -823,7 +818,7 @@ fn neighbour_grid_is_the_same_on_any_thread_count() {
 #[test]
 fn neighbour_grid_matches_brute_force_at_scale() {
     let shape = GridShape::new(256, 256).unwrap();
-    let mut rng = Rng(11);
+    let mut rng = Rng::new(11);
     let mut positions: Vec<Vector> = (0..6000).map(|_| rng.vector(0.0, 1.0)).collect();
     // Dense clusters near cell boundaries at the search radius.
     let h = shape.h();
@@ -856,7 +851,7 @@ proptest! {
         n in 0usize..200,
         seed in any::<u64>(),
     ) {
-        let mut rng = Rng(seed);
+        let mut rng = Rng::new(seed);
         let mut sparks = random_sparks(&mut rng, n, 0.0, 1.0, 1.0);
         {
             let c = sparks.columns_mut();
@@ -875,7 +870,7 @@ proptest! {
         // A random permutation (Fisher-Yates).
         let mut order: Vec<u32> = (0..n as u32).collect();
         for i in (1..n).rev() {
-            order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+            order.swap(i, (rng.0.next_u64() % (i as u64 + 1)) as usize);
         }
         sparks.reorder(&order, &mut ReorderScratch::new());
         for (k, &from) in order.iter().enumerate() {
@@ -883,7 +878,7 @@ proptest! {
             prop_assert_eq!(row(&sparks, k), original(sparks.ids()[k]));
         }
 
-        let keep: Vec<bool> = (0..n).map(|_| !rng.next_u64().is_multiple_of(3)).collect();
+        let keep: Vec<bool> = (0..n).map(|_| !rng.0.next_u64().is_multiple_of(3)).collect();
         let kept_ids: Vec<u64> = sparks.ids().iter().zip(&keep).filter(|(_, k)| **k)
             .map(|(id, _)| *id).collect();
         let removed = sparks.retain_mask(&keep);

@@ -82,16 +82,16 @@ fn stencil(c: &mut Criterion) {
     g.finish();
 }
 
-/// splitmix64 mapped to [0, 1).
-struct Rng(u64);
+/// Test data: uniform on [0, 1) from the workspace's one SplitMix64.
+struct Rng(ff_grid::seed::SplitMix64);
 
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(ff_grid::seed::SplitMix64::new(seed))
+    }
+
     fn next(&mut self) -> f32 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+        self.0.next_unit()
     }
 }
 
@@ -104,7 +104,7 @@ fn gather(c: &mut Criterion) {
     let u = Field::from_fn(shape, Lattice::FaceX, |p| (3.0 * p.y).sin());
     let v = Field::from_fn(shape, Lattice::FaceY, |p| (2.0 * p.x).cos());
     let t = Field::from_fn(shape, Lattice::Centre, |p| 5.0 * (1.0 - p.y));
-    let mut rng = Rng(11);
+    let mut rng = Rng::new(11);
     let random: Vec<Vector> = (0..SAMPLES).map(|_| Vector::new(rng.next(), rng.next())).collect();
     let mut sorted = random.clone();
     sorted.sort_by_key(|&p| {

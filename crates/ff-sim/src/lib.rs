@@ -89,7 +89,6 @@ pub use checkpoint::{CHECKPOINT_FORMAT, CheckpointError};
 pub use ff_forces::{
     self, EmberCooling, FluidView, ForceContext, SparkForce, SparkSet, SparkStateMut, StateColumn, Wind,
 };
-pub use {ff_chaos, ff_emit, ff_fluid};
 pub use ff_grid::{self, Field, GridShape, MacGrid, Problem, Real, StepContext, Vector};
 pub use metrics::{
     COOL_SPREAD_TEMPERATURE, COOL_SPREAD_TILES, MIN_NEIGHBOURS, NEIGHBOURHOOD_CELLS, REVERSAL_DEADBAND,
@@ -100,3 +99,4 @@ pub use sim::{
     Diverged, PhaseTimes, Removed, SORT_EVERY, SimError, Simulation, SimulationBuilder, StepReport,
     preset_forces,
 };
+pub use {ff_chaos, ff_emit, ff_fluid};

@@ -748,3 +748,31 @@ impl Simulation {
 fn secs(d: Duration) -> f64 {
     d.as_secs_f64()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `total` is the sum of every phase `accumulate` adds, `sort` included.
+    #[test]
+    fn phase_total_counts_every_phase_accumulate_adds() {
+        let one = PhaseTimes {
+            fluid: 1.0,
+            emission: 2.0,
+            sort: 4.0,
+            gather: 8.0,
+            neighbours: 16.0,
+            forces: 32.0,
+            chaos: 64.0,
+            integrate: 128.0,
+            cull: 256.0,
+        };
+        assert_eq!(one.total(), 511.0);
+        let mut sum = PhaseTimes::default();
+        sum.accumulate(&one);
+        sum.accumulate(&one);
+        assert_eq!(sum, PhaseTimes { sort: 8.0, ..sum });
+        assert_eq!(sum.total(), 2.0 * one.total());
+        assert_eq!(PhaseTimes { sort: 0.5, ..PhaseTimes::default() }.total(), 0.5);
+    }
+}
