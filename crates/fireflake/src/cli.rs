@@ -43,6 +43,18 @@ from). Same scene and seed give the same frames and exports, at any --threads.";
 /// ([`ff_grid::MAX_CELLS`] is 4096^2).
 pub const MAX_SIZE_FLAG: i64 = 4096;
 
+/// The most `--threads`: far above any machine this runs on; the bound keeps a typo from
+/// spawning thousands of threads.
+pub const MAX_THREADS: i64 = 1024;
+
+/// The largest `--scale` (pixels per grid cell); frames are also bounded by
+/// [`MAX_FRAME_PIXELS`].
+pub const MAX_SCALE: i64 = 8;
+
+/// The most steps `fireflake trace` follows a spark for, and the most warm-up steps
+/// before its release.
+pub const MAX_TRACE_STEPS: i64 = 100_000;
+
 /// `fireflake`.
 #[derive(Debug, Parser)]
 #[command(name = "fireflake", version, about = ABOUT, long_about = LONG_ABOUT, after_help = EXIT_CODES)]
@@ -51,7 +63,7 @@ pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
     /// Worker threads for the simulation and rendering (default: one per core).
-    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=1024))]
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=MAX_THREADS))]
     pub threads: Option<u16>,
     /// Print nothing but errors.
     #[arg(long, short, global = true)]
@@ -156,7 +168,7 @@ pub struct RenderArgs {
     #[arg(long, value_enum, default_value_t = ColorBy::Glow, value_name = "MODE")]
     pub color_by: ColorBy,
     /// Pixels per grid cell.
-    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=8))]
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=MAX_SCALE))]
     pub scale: u32,
     /// Motion-blur streak as a fraction of one step's motion (0 = points).
     #[arg(long, default_value_t = 0.5, value_name = "F", value_parser = unit_interval)]
@@ -261,10 +273,10 @@ pub struct TraceArgs {
     #[arg(long, value_parser = parse_method, value_name = "M")]
     method: Option<Method>,
     /// Most steps to follow the spark.
-    #[arg(long, help_heading = "Trace", default_value_t = 200, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    #[arg(long, help_heading = "Trace", default_value_t = 200, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=MAX_TRACE_STEPS as u64))]
     steps: u64,
     /// Steps of flame before the release, so there is buoyant gas to rise in.
-    #[arg(long, help_heading = "Trace", default_value_t = 40, value_name = "N", value_parser = clap::value_parser!(u64).range(0..=100_000))]
+    #[arg(long, help_heading = "Trace", default_value_t = 40, value_name = "N", value_parser = clap::value_parser!(u64).range(0..=MAX_TRACE_STEPS as u64))]
     warmup: u64,
     #[command(flatten)]
     out: OutArgs,
