@@ -38,6 +38,7 @@ pub const CHUNK: usize = 4096;
 
 /// Below this many items a pass runs on the calling thread: handing the work to other
 /// threads costs more than it saves.
+#[cfg(feature = "parallel")]
 pub(crate) const PAR_THRESHOLD: usize = 2 * CHUNK;
 
 /// Columns that split together at an item index: a mutable slice, or a tuple of up to
@@ -120,19 +121,10 @@ pub fn runs_parallel(n: usize) -> bool {
 /// Calls `f(k, chunk)` for every chunk `k` of [`CHUNK`] items of `cols` (the last one
 /// shorter), in parallel when [`runs_parallel`].
 pub fn for_each_chunk<C: Columns>(cols: C, f: impl Fn(usize, C) + Sync + Send) {
-    if runs_parallel(cols.len()) {
-        split(cols, 0, &f);
-    } else {
-        let mut rest = cols;
-        let mut k = 0;
-        while !rest.is_empty() {
-            let take = rest.len().min(CHUNK);
-            let (head, tail) = rest.split_at(take);
-            f(k, head);
-            rest = tail;
-            k += 1;
-        }
-    }
+    // One zero-sized slot per chunk: the strided walk without data beside the columns
+    // (a `Vec` of `()` never allocates).
+    let mut none = vec![(); n_chunks(cols.len())];
+    for_each_chunk_strided(cols, &mut none, 1, |k, c, _| f(k, c));
 }
 
 /// Calls `f(i, &mut out[i])` for every item, over chunks as [`for_each_chunk`] does.
@@ -216,27 +208,8 @@ pub fn join<RA: Send, RB: Send>(a: impl FnOnce() -> RA + Send, b: impl FnOnce() 
     }
 }
 
-/// Runs `f` over the chunks of `cols`, the first being chunk `first`, by halving at
-/// chunk boundaries with `rayon::join`.
-#[cfg(feature = "parallel")]
-fn split<C: Columns>(cols: C, first: usize, f: &(impl Fn(usize, C) + Sync)) {
-    let chunks = n_chunks(cols.len());
-    if chunks <= 1 {
-        if !cols.is_empty() {
-            f(first, cols);
-        }
-        return;
-    }
-    let half = chunks / 2;
-    let (a, b) = cols.split_at(half * CHUNK);
-    rayon::join(|| split(a, first, f), || split(b, first + half, f));
-}
-
-#[cfg(not(feature = "parallel"))]
-fn split<C: Columns>(_cols: C, _first: usize, _f: &(impl Fn(usize, C) + Sync)) {
-    unreachable!("runs_parallel is false without the `parallel` feature")
-}
-
+/// Runs `f` over the chunks of `cols` (the first being chunk `first`) each with its
+/// `per_chunk` slots, by halving at chunk boundaries with `rayon::join`.
 #[cfg(feature = "parallel")]
 fn split_with<C: Columns, P: Send>(
     cols: C,
