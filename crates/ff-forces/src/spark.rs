@@ -627,6 +627,41 @@ mod tests {
         assert_aligned(&s);
     }
 
+    /// Named columns travel with their sparks through pushes, removals (sequential and
+    /// parallel) and reordering: the value stays the one written for that spark's id.
+    #[test]
+    fn named_columns_stay_with_their_sparks() {
+        let n = 3 * ff_grid::par::CHUNK + 17;
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut s = set(n as u64 / 2);
+            s.add_column("charge", -1.0);
+            s.add_column("charge", 5.0); // a second declaration keeps the first
+            for id in n as u64 / 2..n as u64 {
+                s.push(spark(id));
+            }
+            assert_eq!(s.column_initial("charge"), Some(-1.0));
+            assert!(s.column("charge").unwrap().iter().all(|&c| c == -1.0));
+            let ids = s.ids().to_vec();
+            for (c, id) in s.column_mut("charge").unwrap().iter_mut().zip(ids) {
+                *c = id as Real * 0.5;
+            }
+            let keep: Vec<bool> = (0..n).map(|i| (i * 7919) % 13 > 3).collect();
+            pool.install(|| s.retain_mask(&keep));
+            let order: Vec<u32> = (0..s.len() as u32).rev().collect();
+            s.reorder(&order, &mut ReorderScratch::new());
+            s.push(spark(n as u64));
+            let charge = s.column("charge").unwrap();
+            assert_eq!(charge.len(), s.len());
+            for (i, &id) in s.ids().iter().enumerate() {
+                let expect = if id == n as u64 { -1.0 } else { id as Real * 0.5 };
+                assert_eq!(charge[i], expect, "spark {id}, {threads} threads");
+                assert_eq!(s.positions()[i], Vector::new(id as Real, -(id as Real)));
+            }
+            assert_eq!(s.bytes_per_spark(), SparkSet::BYTES_PER_SPARK + 4);
+        }
+    }
+
     #[test]
     #[should_panic(expected = "not a permutation")]
     fn reorder_rejects_duplicates() {
