@@ -445,3 +445,48 @@ pub fn encode_png(img: &RgbImage, best: bool) -> Vec<u8> {
         .expect("encoding into memory does not fail");
     buf
 }
+
+#[cfg(test)]
+mod tests {
+    use ff_forces::{EMBER_TEMPERATURE, NewSpark};
+    use ff_grid::{Lattice, Vector};
+
+    use super::*;
+
+    /// One spark in cold gas, drawn under `glow`: without an ember column it glows by the
+    /// gas temperature (0); with one, by the ember's own, so a hot ember is brighter and
+    /// whiter than a cold one, and an unset (NaN) ember falls back to the gas.
+    #[test]
+    fn glow_draws_the_embers_own_temperature() {
+        let shape = GridShape::new(32, 32).unwrap();
+        let cold = Field::zeros(shape, Lattice::Centre);
+        let draw = |ember: Option<Real>| {
+            let mut s = SparkSet::new();
+            s.push(NewSpark {
+                id: 0,
+                position: Vector::splat(0.5),
+                velocity: Vector::ZERO,
+                radius: 0.02,
+                eta: 1.0,
+            });
+            s.columns_mut().age[0] = 1.0;
+            if let Some(t) = ember {
+                s.add_column(EMBER_TEMPERATURE, t);
+            }
+            let input = FrameInput { temperature: &cold, sparks: &s, t_max: 5.0, dt: 0.1, max_age: 8.0 };
+            let img = Renderer::new(shape, RenderSettings::default()).render(&input);
+            // The spark's brightest pixel (the rest of the frame is the night background).
+            let peak = img.pixels().map(|p| p.0).max_by_key(|c| c.iter().map(|&x| u32::from(x)).sum::<u32>());
+            peak.unwrap_or_default()
+        };
+        let total = |c: [u8; 3]| c.iter().map(|&x| u32::from(x)).sum::<u32>();
+        let (gas, cold_ember, hot_ember, unset) =
+            (draw(None), draw(Some(0.0)), draw(Some(1.0)), draw(Some(Real::NAN)));
+        assert!(total(gas) > 0, "the spark is drawn");
+        assert_eq!(cold_ember, gas, "an ember at the gas temperature looks like no ember column");
+        assert_eq!(unset, gas, "an unset ember falls back to the gas temperature");
+        // Brighter, and whiter: green and blue gain more than red.
+        assert!(total(hot_ember) > 3 * total(cold_ember) / 2, "hot {hot_ember:?} vs cold {cold_ember:?}");
+        assert!(hot_ember[1] > 2 * cold_ember[1], "hot {hot_ember:?} vs cold {cold_ember:?}");
+    }
+}
