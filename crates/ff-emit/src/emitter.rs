@@ -265,6 +265,7 @@ impl Emitter {
         n_live: usize,
         out: &mut Vec<Spawn>,
     ) -> EmitStats {
+        debug_assert_eq!(ctx.shape, self.shape, "emit: the step's grid is not the emitter's");
         let (dt, step, seed) = (ctx.dt, ctx.index, ctx.seed);
         assert!(
             *velocity.shape() == self.shape,

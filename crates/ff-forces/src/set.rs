@@ -116,9 +116,7 @@ impl ForceSet {
     pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut out = Vec::new();
         for f in &self.forces {
-            if let Err(problems) = f.validate() {
-                out.extend(problems.into_iter().map(|p| p.under(f.name())));
-            }
+            ff_grid::problem::nest(&mut out, f.name(), f.validate());
         }
         ff_grid::problem::into_result(out)
     }

@@ -67,6 +67,23 @@ pub fn into_result(problems: Vec<Problem>) -> Result<(), Vec<Problem>> {
     if problems.is_empty() { Ok(()) } else { Err(problems) }
 }
 
+/// Adds the problems of a part of a configuration to `out`, each [`Problem::under`] the
+/// part's key: how a parent validates its nested parts.
+///
+/// ```
+/// use ff_grid::problem::{Problem, nest};
+///
+/// let mut out = Vec::new();
+/// nest(&mut out, "drag", Err(vec![Problem::new("k_drag", "is negative")]));
+/// nest(&mut out, "lift", Ok(()));
+/// assert_eq!(out, [Problem::new("drag.k_drag", "is negative")]);
+/// ```
+pub fn nest(out: &mut Vec<Problem>, key: &str, part: Result<(), Vec<Problem>>) {
+    if let Err(problems) = part {
+        out.extend(problems.into_iter().map(|p| p.under(key)));
+    }
+}
+
 /// Problems joined by `; `, for an error message.
 #[must_use]
 pub fn join(problems: &[Problem]) -> String {

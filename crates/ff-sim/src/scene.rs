@@ -6,7 +6,7 @@ use ff_fluid::FluidConfig;
 use ff_forces::{
     Airflow, Buoyancy, Drag, EmberCooling, Lift, SparkForce, SparkVorticity, VaryingBuoyancy, Wind,
 };
-use ff_grid::problem::{Problem, check_non_negative, check_positive, check_range, into_result};
+use ff_grid::problem::{Problem, check_non_negative, check_positive, check_range, into_result, nest};
 use ff_grid::{MAX_COEFFICIENT, Real};
 
 /// The scene format version this build reads and writes.
@@ -186,13 +186,6 @@ impl Default for Scene {
             chaos: ChaosConfig::default(),
             wind: None,
         }
-    }
-}
-
-/// Nests the problems of a part of a scene under its key.
-fn nest(out: &mut Vec<Problem>, key: &str, r: Result<(), Vec<Problem>>) {
-    if let Err(problems) = r {
-        out.extend(problems.into_iter().map(|p| p.under(key)));
     }
 }
 
