@@ -230,6 +230,8 @@ macro_rules! by_lattice {
             Lattice::FaceX => $kernel::<LATTICE_FACE_X>($($arg),*),
             Lattice::FaceY => $kernel::<LATTICE_FACE_Y>($($arg),*),
             Lattice::Node => $kernel::<LATTICE_NODE>($($arg),*),
+            // The z faces of a 2D grid hold no values: nothing to advect.
+            Lattice::FaceZ => {}
         }
     };
 }

@@ -1,6 +1,6 @@
 //! Grid shape, lattices and fields stored on them, with bilinear sampling.
 
-use crate::math::{Real, Vector};
+use crate::math::{Real, Vector, Vector3};
 use crate::sample::Sampler;
 
 /// The largest number of cells along one axis that a [`GridShape`] accepts.
@@ -19,12 +19,14 @@ pub const MAX_CELLS: usize = 1 << 24;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GridError {
     /// A grid axis was zero, or too large.
-    #[error("grid size {nx} x {ny} is invalid: each axis must be in 2..={max} and nx*ny <= {max_cells}", max = MAX_CELLS_PER_AXIS, max_cells = MAX_CELLS)]
+    #[error("grid size {} is invalid: each axis must be in 2..={max} and {} <= {max_cells}", size_text(*nx, *ny, *nz), if *nz == 1 { "nx*ny" } else { "nx*ny*nz" }, max = MAX_CELLS_PER_AXIS, max_cells = MAX_CELLS)]
     BadSize {
         /// Cells along x.
         nx: usize,
         /// Cells along y.
         ny: usize,
+        /// Cells along z (1 for a 2D grid).
+        nz: usize,
     },
     /// Data handed to a field did not have the lattice's length.
     #[error("field data has {got} values, the {lattice:?} lattice of this grid needs {expected}")]
@@ -38,14 +40,23 @@ pub enum GridError {
     },
 }
 
-/// The size of a 2D grid: `nx x ny` square cells of side `h = 1 / nx`.
+fn size_text(nx: usize, ny: usize, nz: usize) -> String {
+    if nz == 1 { format!("{nx} x {ny}") } else { format!("{nx} x {ny} x {nz}") }
+}
+
+/// The size of a grid: `nx x ny` square cells (2D) or `nx x ny x nz` cubes (3D) of side
+/// `h = 1 / nx`.
 ///
-/// The domain is `[0, 1] x [0, ny * h]`: its width is always 1.0 domain unit, whatever the
-/// resolution, so that coefficients given in domain units mean the same at any `nx`.
+/// The domain is `[0, 1] x [0, ny * h]` (x `[0, nz * h]` in 3D): its width is always 1.0
+/// domain unit, whatever the resolution, so that coefficients given in domain units mean
+/// the same at any `nx`. `y` is up in both dimensions. A 2D grid has `nz() == 1` and
+/// [`GridShape::is_3d`] false; a 3D grid has at least 2 cells along every axis, so the
+/// two can never be confused.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GridShape {
     nx: usize,
     ny: usize,
+    nz: usize,
     h: Real,
     inv_h: Real,
 }
@@ -58,9 +69,51 @@ impl GridShape {
         let axis_ok = |n: usize| (2..=MAX_CELLS_PER_AXIS).contains(&n);
         let total_ok = nx.checked_mul(ny).is_some_and(|c| c <= MAX_CELLS);
         if !(axis_ok(nx) && axis_ok(ny) && total_ok) {
-            return Err(GridError::BadSize { nx, ny });
+            return Err(GridError::BadSize { nx, ny, nz: 1 });
         }
-        Ok(Self { nx, ny, h: 1.0 / nx as Real, inv_h: nx as Real })
+        Ok(Self { nx, ny, nz: 1, h: 1.0 / nx as Real, inv_h: nx as Real })
+    }
+
+    /// A 3D grid of `nx x ny x nz` cubes. Every axis must be in `2..=`[`MAX_CELLS_PER_AXIS`]
+    /// and `nx * ny * nz` at most [`MAX_CELLS`]; checked before any allocation, without
+    /// overflow.
+    ///
+    /// ```
+    /// let s = ff_grid::GridShape::new_3d(32, 48, 16)?;
+    /// assert!(s.is_3d());
+    /// assert_eq!((s.n_cells(), s.h()), (32 * 48 * 16, 1.0 / 32.0));
+    /// assert!(ff_grid::GridShape::new_3d(32, 48, 1).is_err()); // 2D is `GridShape::new`
+    /// # Ok::<(), ff_grid::GridError>(())
+    /// ```
+    pub fn new_3d(nx: usize, ny: usize, nz: usize) -> Result<Self, GridError> {
+        let axis_ok = |n: usize| (2..=MAX_CELLS_PER_AXIS).contains(&n);
+        let total_ok =
+            nx.checked_mul(ny).and_then(|c| c.checked_mul(nz)).is_some_and(|c| c <= MAX_CELLS);
+        if !(axis_ok(nx) && axis_ok(ny) && axis_ok(nz) && total_ok) {
+            return Err(GridError::BadSize { nx, ny, nz });
+        }
+        Ok(Self { nx, ny, nz, h: 1.0 / nx as Real, inv_h: nx as Real })
+    }
+
+    /// Cells along z: 1 for a 2D grid.
+    #[inline]
+    #[must_use]
+    pub fn nz(&self) -> usize {
+        self.nz
+    }
+
+    /// Whether this is a 3D grid (made by [`GridShape::new_3d`]).
+    #[inline]
+    #[must_use]
+    pub fn is_3d(&self) -> bool {
+        self.nz > 1
+    }
+
+    /// The number of spatial dimensions, 2 or 3.
+    #[inline]
+    #[must_use]
+    pub fn dim(&self) -> usize {
+        if self.is_3d() { 3 } else { 2 }
     }
 
     /// Cells along x.
@@ -91,14 +144,49 @@ impl GridShape {
         self.inv_h
     }
 
-    /// Total number of cells.
+    /// Total number of cells (`nx * ny`, times `nz` in 3D).
     #[inline]
     #[must_use]
     pub fn n_cells(&self) -> usize {
-        self.nx * self.ny
+        self.nx * self.ny * self.nz
     }
 
-    /// Domain size in domain units: `(1.0, ny * h)`.
+    /// Domain size in domain units: `(1.0, ny * h, nz * h)` in 3D; `z = 0` in 2D.
+    #[inline]
+    #[must_use]
+    pub fn extent3(&self) -> Vector3 {
+        let z = if self.is_3d() { self.nz as Real * self.h } else { 0.0 };
+        Vector3::new(self.nx as Real * self.h, self.ny as Real * self.h, z)
+    }
+
+    /// Whether `p` lies inside the closed domain box (3D grids). `false` for non-finite `p`.
+    #[inline]
+    #[must_use]
+    pub fn contains3(&self, p: Vector3) -> bool {
+        let e = self.extent3();
+        p.x >= 0.0 && p.y >= 0.0 && p.z >= 0.0 && p.x <= e.x && p.y <= e.y && p.z <= e.z
+    }
+
+    /// The cell holding `p` in a 3D grid, clamped into the grid (NaN coordinates map to 0).
+    #[inline]
+    #[must_use]
+    pub fn cell_of3(&self, p: Vector3) -> (usize, usize, usize) {
+        let inv_h = self.inv_h;
+        let i = ((p.x * inv_h) as usize).min(self.nx - 1);
+        let j = ((p.y * inv_h) as usize).min(self.ny - 1);
+        let k = ((p.z * inv_h) as usize).min(self.nz - 1);
+        (i, j, k)
+    }
+
+    /// World position of the centre of cell `(i, j, k)`.
+    #[inline]
+    #[must_use]
+    pub fn cell_centre3(&self, i: usize, j: usize, k: usize) -> Vector3 {
+        let h = self.h;
+        Vector3::new((i as Real + 0.5) * h, (j as Real + 0.5) * h, (k as Real + 0.5) * h)
+    }
+
+    /// Domain size in the x-y plane: `(1.0, ny * h)`.
     #[inline]
     #[must_use]
     pub fn extent(&self) -> Vector {
@@ -133,14 +221,19 @@ impl GridShape {
 }
 
 /// Where the values of a field sit within each cell of a [`GridShape`].
+///
+/// Counts below are for a 2D grid; a 3D grid adds a factor `nz` (`nz + 1` for
+/// [`Lattice::FaceZ`] and [`Lattice::Node`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Lattice {
     /// Cell centres: `nx x ny` values (temperature, pressure, divergence).
     Centre,
-    /// Vertical faces, the x velocity `u`: `(nx + 1) x ny` values.
+    /// Faces normal to x, the x velocity `u`: `(nx + 1) x ny` values.
     FaceX,
-    /// Horizontal faces, the y velocity `v`: `nx x (ny + 1)` values.
+    /// Faces normal to y, the y velocity `v`: `nx x (ny + 1)` values.
     FaceY,
+    /// Faces normal to z, the z velocity `w`: `nx x ny x (nz + 1)` values in 3D, none in 2D.
+    FaceZ,
     /// Cell corners: `(nx + 1) x (ny + 1)` values (vorticity of a MAC field).
     Node,
 }
@@ -155,7 +248,35 @@ impl Lattice {
             Lattice::Centre => (nx, ny),
             Lattice::FaceX => (nx + 1, ny),
             Lattice::FaceY => (nx, ny + 1),
+            Lattice::FaceZ => (nx, ny),
             Lattice::Node => (nx + 1, ny + 1),
+        }
+    }
+
+    /// Stored values along x, y and z for this lattice on `shape`. In 2D the depth is 1
+    /// (0 for [`Lattice::FaceZ`], which has no values there).
+    #[inline]
+    #[must_use]
+    pub fn dims3(self, shape: &GridShape) -> (usize, usize, usize) {
+        let (w, h) = self.dims(shape);
+        let nz = shape.nz();
+        let d = match (shape.is_3d(), self) {
+            (false, Lattice::FaceZ) => 0,
+            (false, _) => 1,
+            (true, Lattice::FaceZ | Lattice::Node) => nz + 1,
+            (true, _) => nz,
+        };
+        (w, h, d)
+    }
+
+    /// Position of value `(0, 0, 0)` along z in cell units (0.5 except for z faces and
+    /// corners).
+    #[inline]
+    #[must_use]
+    pub fn offset_z(self) -> Real {
+        match self {
+            Lattice::FaceZ | Lattice::Node => 0.0,
+            _ => 0.5,
         }
     }
 
@@ -167,19 +288,21 @@ impl Lattice {
             Lattice::Centre => (0.5, 0.5),
             Lattice::FaceX => (0.0, 0.5),
             Lattice::FaceY => (0.5, 0.0),
+            Lattice::FaceZ => (0.5, 0.5),
             Lattice::Node => (0.0, 0.0),
         }
     }
 }
 
 /// Values on one [`Lattice`] of a grid: `f32`, row-major, row 0 at the bottom (`y` up),
-/// index `j * width + i`.
+/// index `j * width + i` in 2D and `(k * height + j) * width + i` in 3D (z slowest).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Field {
     lattice: Lattice,
     shape: GridShape,
     width: usize,
     height: usize,
+    depth: usize,
     data: Vec<Real>,
 }
 
@@ -193,27 +316,49 @@ impl Field {
     /// A field with every value set to `value`.
     #[must_use]
     pub fn filled(shape: GridShape, lattice: Lattice, value: Real) -> Self {
-        let (width, height) = lattice.dims(&shape);
-        Self { lattice, shape, width, height, data: vec![value; width * height] }
+        let (width, height, depth) = lattice.dims3(&shape);
+        Self { lattice, shape, width, height, depth, data: vec![value; width * height * depth] }
     }
 
-    /// A field from row-major data (row 0 at the bottom).
+    /// A field from row-major data (row 0 at the bottom; in 3D, slice 0 first).
     pub fn from_vec(shape: GridShape, lattice: Lattice, data: Vec<Real>) -> Result<Self, GridError> {
-        let (width, height) = lattice.dims(&shape);
-        if data.len() != width * height {
-            return Err(GridError::BadLength { lattice, expected: width * height, got: data.len() });
+        let (width, height, depth) = lattice.dims3(&shape);
+        if data.len() != width * height * depth {
+            return Err(GridError::BadLength { lattice, expected: width * height * depth, got: data.len() });
         }
-        Ok(Self { lattice, shape, width, height, data })
+        Ok(Self { lattice, shape, width, height, depth, data })
     }
 
-    /// A field whose value at each lattice point is `f(world position)`.
+    /// A field whose value at each lattice point is `f(world position)` in the x-y plane
+    /// (in 3D, every z slice gets the same values: the field is extruded along z).
     #[must_use]
     pub fn from_fn(shape: GridShape, lattice: Lattice, mut f: impl FnMut(Vector) -> Real) -> Self {
         let mut field = Self::zeros(shape, lattice);
+        let plane = field.width * field.height;
         for j in 0..field.height {
             for i in 0..field.width {
                 let p = field.position(i, j);
                 field.data[j * field.width + i] = f(p);
+            }
+        }
+        for k in 1..field.depth {
+            field.data.copy_within(0..plane, k * plane);
+        }
+        field
+    }
+
+    /// A field whose value at each lattice point of a 3D grid is `f(world position)`.
+    /// On a 2D grid `f` is called with `z = h / 2` (the plane of the cell centres).
+    #[must_use]
+    pub fn from_fn3(shape: GridShape, lattice: Lattice, mut f: impl FnMut(Vector3) -> Real) -> Self {
+        let mut field = Self::zeros(shape, lattice);
+        for k in 0..field.depth {
+            for j in 0..field.height {
+                for i in 0..field.width {
+                    let p = field.position3(i, j, k);
+                    let idx = field.idx3(i, j, k);
+                    field.data[idx] = f(p);
+                }
             }
         }
         field
@@ -247,6 +392,13 @@ impl Field {
         self.height
     }
 
+    /// Values along z (slices): 1 in 2D (0 for the empty [`Lattice::FaceZ`] of a 2D grid).
+    #[inline]
+    #[must_use]
+    pub fn depth(&self) -> usize {
+        self.depth
+    }
+
     /// Row-major values, row 0 at the bottom.
     #[inline]
     #[must_use]
@@ -260,12 +412,20 @@ impl Field {
         &mut self.data
     }
 
-    /// Index of value `(i, j)` in [`Field::as_slice`].
+    /// Index of value `(i, j)` in [`Field::as_slice`] (slice 0 of a 3D field).
     #[inline]
     #[must_use]
     pub fn idx(&self, i: usize, j: usize) -> usize {
         debug_assert!(i < self.width && j < self.height);
         j * self.width + i
+    }
+
+    /// Index of value `(i, j, k)` in [`Field::as_slice`].
+    #[inline]
+    #[must_use]
+    pub fn idx3(&self, i: usize, j: usize, k: usize) -> usize {
+        debug_assert!(i < self.width && j < self.height && k < self.depth);
+        (k * self.height + j) * self.width + i
     }
 
     /// Value `(i, j)`. Panics when out of range.
@@ -281,6 +441,19 @@ impl Field {
         self.data[j * self.width + i] = value;
     }
 
+    /// Value `(i, j, k)`. Panics when out of range.
+    #[inline]
+    #[must_use]
+    pub fn get3(&self, i: usize, j: usize, k: usize) -> Real {
+        self.data[(k * self.height + j) * self.width + i]
+    }
+
+    /// Sets value `(i, j, k)`. Panics when out of range.
+    #[inline]
+    pub fn set3(&mut self, i: usize, j: usize, k: usize, value: Real) {
+        self.data[(k * self.height + j) * self.width + i] = value;
+    }
+
     /// Sets every value.
     pub fn fill(&mut self, value: Real) {
         self.data.fill(value);
@@ -289,20 +462,30 @@ impl Field {
     /// Copies the values of `other`, which must be on the same lattice and grid.
     pub fn copy_from(&mut self, other: &Field) {
         assert_eq!(
-            (self.lattice, self.width, self.height),
-            (other.lattice, other.width, other.height),
+            (self.lattice, self.width, self.height, self.depth),
+            (other.lattice, other.width, other.height, other.depth),
             "copy_from between different lattices"
         );
         self.data.copy_from_slice(&other.data);
     }
 
-    /// World position of value `(i, j)`.
+    /// World position of value `(i, j)` in the x-y plane.
     #[inline]
     #[must_use]
     pub fn position(&self, i: usize, j: usize) -> Vector {
         let (ox, oy) = self.lattice.offset();
         let h = self.shape.h();
         Vector::new((i as Real + ox) * h, (j as Real + oy) * h)
+    }
+
+    /// World position of value `(i, j, k)`.
+    #[inline]
+    #[must_use]
+    pub fn position3(&self, i: usize, j: usize, k: usize) -> Vector3 {
+        let (ox, oy) = self.lattice.offset();
+        let oz = self.lattice.offset_z();
+        let h = self.shape.h();
+        Vector3::new((i as Real + ox) * h, (j as Real + oy) * h, (k as Real + oz) * h)
     }
 
     /// Largest absolute value (0 for an empty or all-zero field; NaN is skipped).
@@ -317,14 +500,14 @@ impl Field {
         self.data.iter().fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)))
     }
 
-    /// The [`Sampler`] of this field (bilinear reads in lattice units).
+    /// The [`Sampler`] of this field (bilinear or trilinear reads in lattice units).
     #[inline]
     #[must_use]
     pub fn sampler(&self) -> Sampler<'_> {
         Sampler::new(self)
     }
 
-    /// Bilinear sample at world position `p`.
+    /// Bilinear sample at world position `p` (slice 0 of a 3D field).
     ///
     /// Positions outside the domain clamp to the edge of the lattice (the value at the
     /// nearest lattice point beyond which no data exists). Infinite coordinates clamp the
@@ -335,6 +518,18 @@ impl Field {
     pub fn sample(&self, p: Vector) -> Real {
         let inv_h = self.shape.inv_h();
         self.sampler().sample(p.x * inv_h, p.y * inv_h)
+    }
+
+    /// Trilinear sample of a 3D field at world position `p`, clamped as
+    /// [`Field::sample`]. On a 2D field it is the bilinear sample at `(p.x, p.y)`.
+    #[inline]
+    #[must_use]
+    pub fn sample3(&self, p: Vector3) -> Real {
+        let inv_h = self.shape.inv_h();
+        if !self.shape.is_3d() {
+            return self.sampler().sample(p.x * inv_h, p.y * inv_h);
+        }
+        self.sampler().sample3(p.x * inv_h, p.y * inv_h, p.z * inv_h)
     }
 
     /// Bilinear sample and the gradient of the bilinear interpolant at `p`, in world
@@ -354,6 +549,36 @@ impl Field {
         let gx = (dx0 + (dx1 - dx0) * s.fy) * inv_h;
         let gy = (b - a) * inv_h;
         (a + (b - a) * s.fy, Vector::new(gx, gy))
+    }
+
+    /// Trilinear sample of a 3D field and the gradient of the trilinear interpolant at
+    /// `p`, in world units. Exact for fields linear in `x`, `y` and `z`; clamping as in
+    /// [`Field::sample3`]. Only for 3D fields.
+    #[inline]
+    #[must_use]
+    pub fn sample_with_gradient3(&self, p: Vector3) -> (Real, Vector3) {
+        debug_assert!(self.shape.is_3d(), "sample_with_gradient3 on a 2D field");
+        let inv_h = self.shape.inv_h();
+        let sampler = self.sampler();
+        let s = sampler.stencil3(p.x * inv_h, p.y * inv_h, p.z * inv_h);
+        let c = sampler.corners3(&s);
+        let (fx, fy, fz) = (s.fx, s.fy, s.fz);
+        // Along x on the four edges (y, z) = 00, 10, 01, 11.
+        let e = |a: Real, b: Real| a + (b - a) * fx;
+        let (e00, e10, e01, e11) = (e(c[0], c[1]), e(c[2], c[3]), e(c[4], c[5]), e(c[6], c[7]));
+        let (d00, d10, d01, d11) = (c[1] - c[0], c[3] - c[2], c[5] - c[4], c[7] - c[6]);
+        // Along y on the two faces z = 0, 1.
+        let f0 = e00 + (e10 - e00) * fy;
+        let f1 = e01 + (e11 - e01) * fy;
+        let gx0 = d00 + (d10 - d00) * fy;
+        let gx1 = d01 + (d11 - d01) * fy;
+        let gy0 = e10 - e00;
+        let gy1 = e11 - e01;
+        let value = f0 + (f1 - f0) * fz;
+        let gx = (gx0 + (gx1 - gx0) * fz) * inv_h;
+        let gy = (gy0 + (gy1 - gy0) * fz) * inv_h;
+        let gz = (f1 - f0) * inv_h;
+        (value, Vector3::new(gx, gy, gz))
     }
 
     /// Gradient of the bilinear interpolant at `p` (see [`Field::sample_with_gradient`]).

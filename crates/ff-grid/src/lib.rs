@@ -66,6 +66,7 @@
 //! ```
 
 mod context;
+mod dim;
 mod field;
 mod mac;
 pub mod math;
@@ -76,7 +77,8 @@ pub mod sample;
 pub mod seed;
 
 pub use context::StepContext;
+pub use dim::{D2, D3, Dim, SpaceVector};
 pub use field::{Field, GridError, GridShape, Lattice, MAX_CELLS, MAX_CELLS_PER_AXIS};
 pub use mac::MacGrid;
-pub use math::{Curl, Real, Vector};
+pub use math::{Curl, Real, Vector, Vector3};
 pub use problem::{MAX_COEFFICIENT, Problem};

@@ -1,20 +1,24 @@
 //! Scalar and vector types of the whole workspace, and what differs by dimension.
 //!
-//! Every crate writes its code against [`Real`] and [`Vector`], so that a 3D variant can
-//! later swap these aliases (and the few items below that truly depend on the dimension)
-//! without touching the numerics around them.
+//! The 2D kernels are written against [`Real`] and [`Vector`], the 3D kernels against
+//! [`Vector3`]; code written once for both dimensions is generic over
+//! [`Dim`](crate::Dim) and uses `D::Vector` and `D::Curl`.
 
 /// The floating-point type of every stored field and spark attribute.
 pub type Real = f32;
 
-/// A position, velocity or acceleration in the simulation plane.
+/// A position, velocity or acceleration in the 2D simulation plane.
 pub type Vector = glam::Vec2;
 
-/// The curl of a velocity field. In 2D the curl is the scalar `w_z`; in 3D it would be a
-/// vector. This alias is the one place that difference lives.
+/// A position, velocity or acceleration in 3D.
+pub type Vector3 = glam::Vec3;
+
+/// The curl of a 2D velocity field: the scalar `w_z`. In 3D the curl is a [`Vector3`]
+/// (`D::Curl` in code written for both dimensions).
 pub type Curl = Real;
 
-/// Number of spatial dimensions.
+/// Number of spatial dimensions of the 2D kernels ([`Dim::DIM`](crate::Dim::DIM) in
+/// generic code).
 pub const DIM: usize = 2;
 
 /// The unit vector pointing up (against gravity), `y_hat` in the paper's equations.

@@ -2,8 +2,9 @@
 //!
 //! A field of `width x height` values is stored as a C-ordered `float32` array of shape
 //! `(height, width)`: `numpy.load("T.npy")[j, i]` is cell `(i, j)`, row 0 at the bottom
-//! (use `origin="lower"` with matplotlib's `imshow`). Reading also accepts `float64`
-//! (`<f8`) arrays, converted to `f32`.
+//! (use `origin="lower"` with matplotlib's `imshow`). A 3D field is a `(depth, height,
+//! width)` array, z slowest: `numpy.load("T.npy")[k, j, i]` is cell `(i, j, k)`. Reading
+//! also accepts `float64` (`<f8`) arrays, converted to `f32`.
 
 use std::io::{Read, Write};
 
@@ -28,13 +29,16 @@ pub enum NpyError {
     Grid(#[from] GridError),
 }
 
-/// A 2D array read from a `.npy` file: `height` rows of `width` values, row-major.
+/// A 2D or 3D array read from a `.npy` file: `depth` slices of `height` rows of `width`
+/// values, row-major (`depth` is `None` for a 2D array).
 #[derive(Debug, Clone, PartialEq)]
 pub struct NpyArray {
     /// Values along the last axis.
     pub width: usize,
-    /// Values along the first axis.
+    /// Values along the second-to-last axis.
     pub height: usize,
+    /// Values along the first axis of a 3D array; `None` for a 2D array.
+    pub depth: Option<usize>,
     /// Row-major values.
     pub data: Vec<Real>,
 }
@@ -43,24 +47,32 @@ impl NpyArray {
     /// Interprets the array as a field on `lattice` of `shape`; fails when the array's
     /// shape is not the lattice's.
     pub fn into_field(self, shape: GridShape, lattice: Lattice) -> Result<Field, NpyError> {
-        let (w, h) = lattice.dims(&shape);
-        if (self.width, self.height) != (w, h) {
+        let (w, h, d) = lattice.dims3(&shape);
+        let expected = shape.is_3d().then_some(d);
+        if (self.width, self.height, self.depth) != (w, h, expected) {
+            let text = |d: Option<usize>, h: usize, w: usize| match d {
+                Some(d) => format!("({d}, {h}, {w})"),
+                None => format!("({h}, {w})"),
+            };
             return Err(NpyError::Format(format!(
-                "array shape ({}, {}) does not match the {lattice:?} lattice shape ({h}, {w})",
-                self.height, self.width
+                "array shape {} does not match the {lattice:?} lattice shape {}",
+                text(self.depth, self.height, self.width),
+                text(expected, h, w)
             )));
         }
         Ok(Field::from_vec(shape, lattice, self.data)?)
     }
 }
 
-/// Writes `field` as a `(height, width)` `float32` `.npy` array.
+/// Writes `field` as a `(height, width)` `float32` `.npy` array, or `(depth, height,
+/// width)` for a field of a 3D grid.
 pub fn write_npy<W: Write>(mut w: W, field: &Field) -> Result<(), NpyError> {
-    let dict = format!(
-        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {}), }}",
-        field.height(),
-        field.width()
-    );
+    let dims = if field.shape().is_3d() {
+        format!("({}, {}, {})", field.depth(), field.height(), field.width())
+    } else {
+        format!("({}, {})", field.height(), field.width())
+    };
+    let dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {dims}, }}");
     // magic (6) + version (2) + header length (2) + dict + padding + '\n', a multiple of 64.
     let unpadded = 10 + dict.len() + 1;
     let pad = (64 - unpadded % 64) % 64;
@@ -82,7 +94,7 @@ pub fn write_npy<W: Write>(mut w: W, field: &Field) -> Result<(), NpyError> {
     Ok(())
 }
 
-/// Reads a 2D `float32` or `float64` little-endian, C-ordered `.npy` array.
+/// Reads a 2D or 3D `float32` or `float64` little-endian, C-ordered `.npy` array.
 pub fn read_npy<R: Read>(mut r: R) -> Result<NpyArray, NpyError> {
     let mut pre = [0u8; 8];
     r.read_exact(&mut pre)?;
@@ -129,11 +141,14 @@ pub fn read_npy<R: Read>(mut r: R) -> Result<NpyArray, NpyError> {
         .filter(|s| !s.is_empty())
         .map(|s| s.parse::<usize>().map_err(|_| NpyError::Format(format!("bad shape {shape}"))))
         .collect::<Result<_, _>>()?;
-    let [height, width] = dims[..] else {
-        return Err(NpyError::Format(format!("shape {shape} is not 2D")));
+    let (depth, height, width) = match dims[..] {
+        [height, width] => (None, height, width),
+        [depth, height, width] => (Some(depth), height, width),
+        _ => return Err(NpyError::Format(format!("shape {shape} is not 2D or 3D"))),
     };
     let count = width
         .checked_mul(height)
+        .and_then(|c| c.checked_mul(depth.unwrap_or(1)))
         .filter(|&c| c <= crate::field::MAX_CELLS * 2)
         .ok_or_else(|| NpyError::Format(format!("shape {shape} is too large")))?;
     let mut raw = vec![0u8; count * elem];
@@ -145,7 +160,7 @@ pub fn read_npy<R: Read>(mut r: R) -> Result<NpyArray, NpyError> {
             .map(|b| f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f32)
             .collect()
     };
-    Ok(NpyArray { width, height, data })
+    Ok(NpyArray { width, height, depth, data })
 }
 
 /// The text of `'key': value` in a numpy header dict (a tuple value kept whole).
@@ -178,6 +193,21 @@ mod tests {
         let back = read_npy(&buf[..]).unwrap();
         assert_eq!((back.width, back.height), (6, 3));
         assert_eq!(back.into_field(shape, Lattice::FaceX).unwrap(), f);
+    }
+
+    #[test]
+    fn a_3d_field_is_written_z_slowest_and_round_trips() {
+        let shape = GridShape::new_3d(5, 3, 4).unwrap();
+        let f = Field::from_fn3(shape, Lattice::FaceZ, |p| p.x * 100.0 + p.y * 10.0 + p.z);
+        let mut buf = Vec::new();
+        write_npy(&mut buf, &f).unwrap();
+        let text = String::from_utf8_lossy(&buf[..128]).into_owned();
+        assert!(text.contains("'shape': (5, 3, 5)"), "{text}");
+        let back = read_npy(&buf[..]).unwrap();
+        assert_eq!(back.depth, Some(5));
+        assert_eq!(back.data[f.idx3(1, 2, 3)], f.get3(1, 2, 3));
+        assert!(back.clone().into_field(shape, Lattice::Centre).is_err());
+        assert_eq!(back.into_field(shape, Lattice::FaceZ).unwrap(), f);
     }
 
     #[test]
