@@ -94,7 +94,7 @@ pub use metrics::{
     COOL_SPREAD_TEMPERATURE, COOL_SPREAD_TILES, MIN_NEIGHBOURS, NEIGHBOURHOOD_CELLS, REVERSAL_DEADBAND,
     RunMetrics, StepMetrics,
 };
-pub use scene::{ForceParams, Method, SCENE_VERSION, Scene, SparkParams};
+pub use scene::{Camera, ForceParams, Method, SCENE_VERSION, Scene, SparkParams};
 pub use sim::{
     Diverged, PhaseTimes, Removed, SORT_EVERY, SimError, Simulation, SimulationBuilder, StepReport,
     preset_forces,

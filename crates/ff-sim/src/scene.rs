@@ -118,6 +118,71 @@ pub struct ForceParams {
     pub ember_cooling: Option<EmberCooling>,
 }
 
+/// The perspective camera of 3D frames (2D frames are drawn flat and ignore it).
+///
+/// Absent from a scene, [`Camera::framing`] places one that sees the whole domain from
+/// the front, a little above the flame's middle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
+pub struct Camera {
+    /// Eye position `[x, y, z]`, domain units (y up).
+    pub position: [Real; 3],
+    /// The point looked at, domain units.
+    pub target: [Real; 3],
+    /// Vertical field of view, degrees, in `(0, 170]`.
+    #[cfg_attr(feature = "serde", serde(default = "default_fov"))]
+    pub fov: Real,
+}
+
+#[cfg(feature = "serde")]
+fn default_fov() -> Real {
+    Camera::DEFAULT_FOV
+}
+
+impl Camera {
+    /// The default vertical field of view, degrees.
+    pub const DEFAULT_FOV: Real = 40.0;
+
+    /// A camera that frames a domain of size `extent` (`[x, y, z]`, domain units): on the
+    /// front axis (`-z`), looking at the box's centre, far enough back that the whole box
+    /// fits the vertical field of view [`Camera::DEFAULT_FOV`] with a margin.
+    ///
+    /// ```
+    /// let cam = ff_sim::Camera::framing([1.0, 1.5, 1.0]);
+    /// assert_eq!(cam.target, [0.5, 0.75, 0.5]);
+    /// assert!(cam.position[2] < 0.0);
+    /// ```
+    #[must_use]
+    pub fn framing(extent: [Real; 3]) -> Self {
+        let [ex, ey, ez] = extent;
+        let target = [0.5 * ex, 0.5 * ey, 0.5 * ez];
+        let half = (Self::DEFAULT_FOV.to_radians() * 0.5).tan();
+        // The taller of the box's height and (for a wide frame) its width, with 10% margin.
+        let reach = 0.55 * ey.max(ex);
+        let distance = reach / half + 0.5 * ez;
+        Self { position: [target[0], target[1], target[2] - distance], target, fov: Self::DEFAULT_FOV }
+    }
+
+    /// Every problem of the camera, each naming its field.
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut out = Vec::new();
+        for (name, v) in [("position", self.position), ("target", self.target)] {
+            if v.iter().any(|x| !x.is_finite() || x.abs() > 1e6) {
+                out.push(Problem::new(name, format!("must be three finite numbers within 1e6, got {v:?}")));
+            }
+        }
+        if self.position == self.target {
+            out.push(Problem::new("target", "must differ from position (the camera looks from position at target)"));
+        }
+        check_range(&mut out, "fov", self.fov, 1e-3, 170.0);
+        into_result(out)
+    }
+}
+
 /// Every setting of a run. `Default` is the paper's rising flame: 256 x 256, `dt = 0.1`,
 /// the `paper` method.
 ///
@@ -169,6 +234,9 @@ pub struct Scene {
     /// A steady wind on the sparks and the gas (absent: still air).
     #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
     pub wind: Option<Wind>,
+    /// The camera of 3D frames (absent: [`Camera::framing`] of the domain).
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
+    pub camera: Option<Camera>,
 }
 
 impl Default for Scene {
@@ -185,6 +253,7 @@ impl Default for Scene {
             forces: ForceParams::default(),
             chaos: ChaosConfig::default(),
             wind: None,
+            camera: None,
         }
     }
 }
@@ -264,6 +333,9 @@ impl Scene {
         nest(&mut out, "forces", self.forces.validate());
         if let Some(w) = &self.wind {
             nest(&mut out, "wind", w.validate());
+        }
+        if let Some(c) = &self.camera {
+            nest(&mut out, "camera", c.validate());
         }
         into_result(out)
     }
