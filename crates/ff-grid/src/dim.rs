@@ -3,16 +3,17 @@
 //! Grids carry their dimension as data ([`GridShape::is_3d`]): a field is an array either
 //! way, and each grid kernel picks its 2D or 3D stencil once per pass. Sparks are
 //! different: they are millions of small vectors, touched many times per step, so their
-//! store and every law that reads them is generic over `D: Dim`, with `D::Vector` a
-//! `Vec2` or a `Vec3`. The 2D code keeps its 8-byte vectors and its exact arithmetic; the
-//! 3D code is the same source, monomorphised. What truly depends on the dimension (the
-//! curl's type, the cross products, the MAC sampling) is in this trait, once.
+//! store and every law that reads them is generic over `D: Dim`, where the dimension *is*
+//! the vector type: [`D2`] is `glam::Vec2`, [`D3`] is `glam::Vec3`. The 2D code keeps its
+//! 8-byte vectors and its exact arithmetic; the 3D code is the same source,
+//! monomorphised. What truly depends on the dimension (the curl's type, the cross
+//! products, the MAC sampling) is in this trait, once.
 //!
 //! ```
 //! use ff_grid::{D2, D3, Dim, SpaceVector};
 //!
 //! // A law written once: a push along `UP`, scaled by the speed, for both dimensions.
-//! fn push<D: Dim>(v: D::Vector) -> D::Vector {
+//! fn push<D: Dim>(v: D) -> D {
 //!     D::UP * v.length()
 //! }
 //! assert_eq!(push::<D2>(glam::Vec2::new(3.0, 4.0)), glam::Vec2::new(0.0, 5.0));
@@ -26,7 +27,7 @@ use crate::field::{Field, GridShape};
 use crate::mac::MacGrid;
 use crate::math::{self, Real, Vector, Vector3};
 
-/// A 2D or 3D vector of [`Real`]: what [`Dim::Vector`] is. Implemented for `glam::Vec2`
+/// A 2D or 3D vector of [`Real`]: the operations every [`Dim`] has. Implemented for `glam::Vec2`
 /// and `glam::Vec3`; every method is glam's own, so generic code gives the same bits as
 /// code written against the concrete type.
 pub trait SpaceVector:
@@ -144,24 +145,22 @@ space_vector!(glam::Vec3, 3, [x, y, z]);
 
 mod sealed {
     pub trait Sealed {}
-    impl Sealed for super::D2 {}
-    impl Sealed for super::D3 {}
+    impl Sealed for glam::Vec2 {}
+    impl Sealed for glam::Vec3 {}
 }
 
-/// A spatial dimension: [`D2`] or [`D3`]. Sealed: the two implementations are all there is.
-pub trait Dim:
-    sealed::Sealed + Copy + Default + Debug + PartialEq + Eq + std::hash::Hash + Send + Sync + 'static
-{
-    /// Number of spatial dimensions.
-    const DIM: usize;
+/// A spatial dimension, named by its vector type: [`D2`] (`glam::Vec2`) or [`D3`]
+/// (`glam::Vec3`). Sealed: the two implementations are all there is.
+///
+/// Naming a dimension by its vector type lets the compiler infer it from the data: a
+/// spark pushed with a `Vec3` position makes a 3D spark set, with no annotation.
+pub trait Dim: sealed::Sealed + SpaceVector {
     /// `"2d"` or `"3d"`, as scenes and reports name it.
     const NAME: &'static str;
-    /// A position, velocity or acceleration.
-    type Vector: SpaceVector;
     /// The curl of a velocity field: a scalar `w_z` in 2D, a vector in 3D.
     type Curl: Copy + Default + Debug + PartialEq + Send + Sync + 'static;
     /// Up (against gravity), `y_hat` in both dimensions.
-    const UP: Self::Vector;
+    const UP: Self;
 
     /// Whether `shape` is a grid of this dimension.
     #[inline]
@@ -170,45 +169,41 @@ pub trait Dim:
         shape.dim() == Self::DIM
     }
     /// The domain's size in domain units.
-    fn extent(shape: &GridShape) -> Self::Vector;
+    fn extent(shape: &GridShape) -> Self;
     /// Whether `p` lies inside the closed domain. `false` for non-finite `p`.
-    fn contains(shape: &GridShape, p: Self::Vector) -> bool;
+    fn contains(shape: &GridShape, p: Self) -> bool;
     /// The linear index (`(k ny + j) nx + i`) of the cell holding `p`, clamped into the
     /// grid (NaN coordinates map to 0).
-    fn cell_index(shape: &GridShape, p: Self::Vector) -> usize;
+    fn cell_index(shape: &GridShape, p: Self) -> usize;
     /// The centre of the cell with linear index `cell`.
-    fn cell_centre(shape: &GridShape, cell: usize) -> Self::Vector;
+    fn cell_centre(shape: &GridShape, cell: usize) -> Self;
     /// Bilinear (2D) or trilinear (3D) sample of `field` at `p`.
-    fn sample(field: &Field, p: Self::Vector) -> Real;
+    fn sample(field: &Field, p: Self) -> Real;
     /// The MAC velocity at `p`.
-    fn velocity(mac: &MacGrid, p: Self::Vector) -> Self::Vector;
+    fn velocity(mac: &MacGrid, p: Self) -> Self;
     /// The MAC velocity and its curl at `p`, from the gradients of the interpolants.
-    fn velocity_and_curl(mac: &MacGrid, p: Self::Vector) -> (Self::Vector, Self::Curl);
+    fn velocity_and_curl(mac: &MacGrid, p: Self) -> (Self, Self::Curl);
     /// The curl `a x b` of two vectors (the scalar `a_x b_y - a_y b_x` in 2D).
-    fn cross(a: Self::Vector, b: Self::Vector) -> Self::Curl;
+    fn cross(a: Self, b: Self) -> Self::Curl;
     /// `d x w` of a vector with a curl: `w_z (d_y, -d_x)` in 2D.
-    fn cross_curl(d: Self::Vector, w: Self::Curl) -> Self::Vector;
+    fn cross_curl(d: Self, w: Self::Curl) -> Self;
     /// `|w|`.
     fn curl_length(w: Self::Curl) -> Real;
     /// `n x (w / |w|)`: perpendicular to `n` and to `w`; zero when `|w|` is 0 or NaN.
     /// In 2D `sign(w_z) (n_y, -n_x)`.
-    fn cross_unit_curl(n: Self::Vector, w: Self::Curl) -> Self::Vector;
+    fn cross_unit_curl(n: Self, w: Self::Curl) -> Self;
     /// A curl as three components (`(0, 0, w_z)` in 2D).
     fn curl_to_vec3(w: Self::Curl) -> Vector3;
 }
 
 /// Two dimensions: `Vec2` vectors, scalar curl, bilinear sampling.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
-pub struct D2;
+pub type D2 = glam::Vec2;
 
 /// Three dimensions: `Vec3` vectors and curls, trilinear sampling.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
-pub struct D3;
+pub type D3 = glam::Vec3;
 
 impl Dim for D2 {
-    const DIM: usize = 2;
     const NAME: &'static str = "2d";
-    type Vector = Vector;
     type Curl = Real;
     const UP: Vector = math::UP;
 
@@ -267,9 +262,7 @@ impl Dim for D2 {
 }
 
 impl Dim for D3 {
-    const DIM: usize = 3;
     const NAME: &'static str = "3d";
-    type Vector = Vector3;
     type Curl = Vector3;
     const UP: Vector3 = Vector3::Y;
 
