@@ -11,9 +11,9 @@
 //! ```
 //!
 //! to it, where `T_i` is the spark's normalised temperature, `delta` is 50, 5 or 0 by the
-//! spark's speed and acceleration ([`ChaosConfig::delta`]), and `g_i` is a 2D offset of
-//! two bounded Gaussian draws divided by the grid width minus one (eq. 14, so `g_i` is in
-//! domain units). Each draw is an Irwin-Hall sum of `zeta = 4` uniforms (eqs. 15-16,
+//! spark's speed and acceleration ([`ChaosConfig::delta`]), and `g_i` is an offset of
+//! two (in 3D three) independent bounded Gaussian draws, in axis order, divided by the
+//! grid width minus one (eq. 14, so `g_i` is in domain units). Each draw is an Irwin-Hall sum of `zeta = 4` uniforms (eqs. 15-16,
 //! [`IrwinHall`]). A spark whose term outweighs the velocity it had is flagged as
 //! *dispersed* (`|s_i| > |v_i|`, the rule of the paper's Fig. 4). Cool sparks thus keep
 //! a share of their own motion and fast ones jitter, which is what makes the flakes
@@ -37,8 +37,9 @@
 //!
 //! What is deliberately absent: the forces, the position update and any speed limit (the
 //! caller's step does those, before and after this term); a global or thread-local
-//! generator; other noise distributions; and a 3D variant beyond what the
-//! [`Vector`] alias provides.
+//! generator; other noise distributions. Both dimensions are the same code, generic over
+//! [`Dim`] (`ChaosSparks<D2>` or `ChaosSparks<D3>`); a 3D spark's first two draws are the
+//! 2D spark's.
 //!
 //! # Features
 //!
@@ -94,7 +95,7 @@ mod stream;
 
 pub use config::ChaosConfig;
 pub use error::ChaosError;
-pub use ff_grid::{self, GridShape, Problem, Real, StepContext, Vector};
+pub use ff_grid::{self, D2, D3, Dim, GridShape, Problem, Real, StepContext, Vector, Vector3};
 pub use irwin_hall::{IrwinHall, MAX_ZETA};
 pub use solver::{ChaosSparks, ChaoticAdvection, chaos_term};
 pub use stream::spark_rng;

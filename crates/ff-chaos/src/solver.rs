@@ -1,6 +1,6 @@
 //! The chaotic-advection term of eq. 13 (Kim 2023), applied to a batch of sparks.
 
-use ff_grid::{Real, StepContext, Vector};
+use ff_grid::{D2, Dim, Real, StepContext};
 
 use crate::{ChaosConfig, ChaosError, IrwinHall};
 
@@ -13,23 +13,23 @@ use crate::{ChaosConfig, ChaosError, IrwinHall};
 /// get a term against its motion. A NaN `T` propagates. Pure and allocation-free.
 #[inline]
 #[must_use]
-pub fn chaos_term(phi: Real, temperature: Real, velocity: Vector, delta: Real, g: Vector) -> Vector {
+pub fn chaos_term<D: Dim>(phi: Real, temperature: Real, velocity: D, delta: Real, g: D) -> D {
     let t = temperature.clamp(0.0, 1.0);
-    (phi * (1.0 - t)) * velocity + delta * g
+    velocity * (phi * (1.0 - t)) + g * delta
 }
 
 /// The spark attributes [`ChaoticAdvection::apply`] reads and writes, as parallel slices
 /// indexed by spark (structure of arrays). All five must have the same length.
 #[derive(Debug)]
-pub struct ChaosSparks<'a> {
+pub struct ChaosSparks<'a, D: Dim = D2> {
     /// A stable id per spark, the key of its random stream (see [`spark_rng`](crate::spark_rng)).
     pub ids: &'a [u64],
     /// Normalised temperature `T_i` of eq. 13 (Kim 2023), nominally in `[0, 1]`.
     pub temperature: &'a [Real],
     /// This step's acceleration `a_i`, whose magnitude selects `delta` (eq. 13).
-    pub accel: &'a [Vector],
+    pub accel: &'a [D],
     /// Velocity `v_i`, already updated by this step's forces; `s_i` is added in place.
-    pub velocity: &'a mut [Vector],
+    pub velocity: &'a mut [D],
     /// Set to whether the spark was dispersed this step: `|s_i| > |v_i|`.
     pub dispersed: &'a mut [bool],
 }
@@ -113,16 +113,15 @@ impl ChaoticAdvection {
     /// (the domain is one unit wide) and each component is bounded by
     /// `g_add / (n_grid - 1)`.
     #[must_use]
-    pub fn offset(&self, ctx: &StepContext, spark_id: u64) -> Vector {
+    pub fn offset<D: Dim>(&self, ctx: &StepContext, spark_id: u64) -> D {
         self.offset_keyed(&StepKey::of(ctx), spark_id)
     }
 
     #[inline]
-    fn offset_keyed(&self, key: &StepKey, spark_id: u64) -> Vector {
+    fn offset_keyed<D: Dim>(&self, key: &StepKey, spark_id: u64) -> D {
         let mut rng = crate::stream::spark_rng_from_key(key.seed_key, spark_id, key.step);
-        let x = self.dist.sample(&mut rng);
-        let y = self.dist.sample(&mut rng);
-        Vector::new(x, y) * key.inv
+        // x, then y (then z): the draws in axis order.
+        D::from_fn(|_| self.dist.sample(&mut rng)) * key.inv
     }
 
     /// The term `s_i` of eq. 13 (Kim 2023) for one spark, exactly as
@@ -132,28 +131,28 @@ impl ChaoticAdvection {
     /// bounded, `0 * g` is zero anyway, so this changes no value (at most the sign of a
     /// zero component).
     #[must_use]
-    pub fn spark_term(
+    pub fn spark_term<D: Dim>(
         &self,
         ctx: &StepContext,
         spark_id: u64,
         temperature: Real,
-        accel: Vector,
-        velocity: Vector,
-    ) -> Vector {
+        accel: D,
+        velocity: D,
+    ) -> D {
         self.term_keyed(&StepKey::of(ctx), spark_id, temperature, accel, velocity)
     }
 
     #[inline]
-    fn term_keyed(
+    fn term_keyed<D: Dim>(
         &self,
         key: &StepKey,
         spark_id: u64,
         temperature: Real,
-        accel: Vector,
-        velocity: Vector,
-    ) -> Vector {
+        accel: D,
+        velocity: D,
+    ) -> D {
         let delta = self.config.delta(velocity.length(), accel.length());
-        let g = if delta == 0.0 { Vector::ZERO } else { self.offset_keyed(key, spark_id) };
+        let g = if delta == 0.0 { D::ZERO } else { self.offset_keyed(key, spark_id) };
         chaos_term(self.config.phi, temperature, velocity, delta, g)
     }
 
@@ -169,7 +168,7 @@ impl ChaoticAdvection {
     /// # Panics
     ///
     /// If the five slices of `sparks` differ in length.
-    pub fn apply(&self, ctx: &StepContext, sparks: ChaosSparks<'_>) {
+    pub fn apply<D: Dim>(&self, ctx: &StepContext, sparks: ChaosSparks<'_, D>) {
         let ChaosSparks { ids, temperature, accel, velocity, dispersed } = sparks;
         let n = ids.len();
         assert!(
@@ -206,6 +205,7 @@ fn inv_spacing(n_grid: usize) -> Real {
 mod tests {
     use super::*;
     use crate::spark_rng;
+    use ff_grid::Vector;
 
     fn solver() -> ChaoticAdvection {
         ChaoticAdvection::new(ChaosConfig::default()).unwrap()
@@ -249,7 +249,7 @@ mod tests {
         let mut rng = spark_rng(42, 11, 5);
         let gx = c.distribution().sample(&mut rng);
         let gy = c.distribution().sample(&mut rng);
-        assert_eq!(c.offset(&cx(5, 65), 11), Vector::new(gx, gy) / 64.0);
+        assert_eq!(c.offset::<Vector>(&cx(5, 65), 11), Vector::new(gx, gy) / 64.0);
         assert_ne!(gx, gy);
     }
 
@@ -258,12 +258,12 @@ mod tests {
         let c = solver();
         let (v, a) = (Vector::new(0.3, 0.4), Vector::new(0.0, 1.0));
         let s = c.spark_term(&cx(8, 128), 3, 0.2, a, v);
-        let expect = chaos_term(0.25, 0.2, v, 50.0, c.offset(&cx(8, 128), 3));
+        let expect = chaos_term(0.25, 0.2, v, 50.0, c.offset::<Vector>(&cx(8, 128), 3));
         assert_eq!(s, expect);
         // Slow spark, strong acceleration: delta_slow.
         let v = Vector::new(0.01, 0.0);
         let s = c.spark_term(&cx(8, 128), 3, 0.2, a, v);
-        assert_eq!(s, chaos_term(0.25, 0.2, v, 5.0, c.offset(&cx(8, 128), 3)));
+        assert_eq!(s, chaos_term(0.25, 0.2, v, 5.0, c.offset::<Vector>(&cx(8, 128), 3)));
         // Slow and unaccelerated: no randomness at all.
         let s = c.spark_term(&cx(8, 128), 3, 0.2, Vector::ZERO, v);
         assert_eq!(s, 0.25 * 0.8 * v);
@@ -304,7 +304,13 @@ mod tests {
     fn apply_on_nothing_is_fine() {
         solver().apply(
             &cx(0, 2),
-            ChaosSparks { ids: &[], temperature: &[], accel: &[], velocity: &mut [], dispersed: &mut [] },
+            ChaosSparks::<Vector> {
+                ids: &[],
+                temperature: &[],
+                accel: &[],
+                velocity: &mut [],
+                dispersed: &mut [],
+            },
         );
     }
 

@@ -1,6 +1,6 @@
 //! The emitter: energy per cell, the candidate test of eq. 9, and the bounded spawn.
 
-use ff_grid::{Field, GridShape, Lattice, MacGrid, Problem, Real, StepContext, Vector};
+use ff_grid::{D2, Dim, Field, GridShape, Lattice, MacGrid, Problem, Real, StepContext};
 
 use crate::config::EmitterConfig;
 use crate::rng;
@@ -33,14 +33,14 @@ pub enum EmitError {
 
 /// A spark to be born: what the emitter decides, for the spark store to take over.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Spawn {
+pub struct Spawn<D: Dim = D2> {
     /// Unique id, never reused, increasing in the order spawns are made.
     pub id: u64,
     /// Position in domain units, inside the domain and inside the candidate cell.
-    pub position: Vector,
+    pub position: D,
     /// Initial velocity: the gas velocity at `position` plus a random part of magnitude
     /// at most [`EmitterConfig::velocity_jitter`], in domain units per second.
-    pub velocity: Vector,
+    pub velocity: D,
     /// Radius in domain units, uniform on
     /// `[radius_min, radius_max]` of [`EmitterConfig`].
     pub radius: Real,
@@ -239,7 +239,7 @@ impl Emitter {
     /// let still = MacGrid::zeros(shape);
     /// let hot = |t: f32| Field::filled(shape, Lattice::Centre, t);
     /// let ctx = StepContext::new(shape, 0.1, 7); // grid, dt, seed
-    /// let mut out = Vec::new();
+    /// let mut out: Vec<ff_emit::Spawn> = Vec::new();
     ///
     /// // The first call only records the energy.
     /// assert_eq!(emitter.emit(&ctx.at(0), &still, &hot(3.0), 0, &mut out).emitted, 0);
@@ -257,14 +257,15 @@ impl Emitter {
     /// assert_eq!(emitter.next_id(), 13);
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
-    pub fn emit(
+    pub fn emit<D: Dim>(
         &mut self,
         ctx: &StepContext,
         velocity: &MacGrid,
         temperature: &Field,
         n_live: usize,
-        out: &mut Vec<Spawn>,
+        out: &mut Vec<Spawn<D>>,
     ) -> EmitStats {
+        assert!(D::matches(&self.shape), "emit: {} spawns asked of a {}D grid", D::NAME, self.shape.dim());
         debug_assert_eq!(ctx.shape, self.shape, "emit: the step's grid is not the emitter's");
         let (dt, step, seed) = (ctx.dt, ctx.index, ctx.seed);
         assert!(
@@ -343,28 +344,27 @@ impl Emitter {
             self.accepted.sort_unstable();
         }
 
-        let nx = self.shape.nx();
         let h = self.shape.h();
-        let extent = self.shape.extent();
+        let extent = D::extent(&self.shape);
         // Keep spawns strictly inside, so no consumer's "left the domain" test fires on
         // a spark at birth.
         let margin = h * 1e-4;
-        let lo = Vector::splat(margin);
-        let hi = extent - Vector::splat(margin);
+        let lo = D::splat(margin);
+        let hi = extent - D::splat(margin);
         out.reserve(allowed);
         for &idx in &self.accepted {
             let idx = idx as usize;
-            let (i, j) = (idx % nx, idx / nx);
-            let centre = self.shape.cell_centre(i, j);
-            let jitter = Vector::new(rng::centred(&mut rng), rng::centred(&mut rng));
-            let position = (centre + jitter * (cfg.position_jitter * h)).clamp(lo, hi);
-            let mut gas = velocity.sample(position);
+            let centre = D::cell_centre(&self.shape, idx);
+            // The jitter fills the cell square (cube in 3D): one draw per axis, in order.
+            let jitter = D::from_fn(|_| rng::centred(&mut rng));
+            let position = (centre + jitter * (cfg.position_jitter * h)).max(lo).min(hi);
+            let mut gas = D::velocity(velocity, position);
             if !gas.is_finite() {
                 // A NaN on a neighbouring face: fall back to this cell's own (finite,
                 // since its energy is) centre velocity.
-                gas = centre_velocity(velocity, i, j);
+                gas = D::from_vec3(centre_velocity(velocity, idx));
             }
-            let kick = rng::in_disc(&mut rng, cfg.velocity_jitter);
+            let kick = rng::kick::<D>(&mut rng, cfg.velocity_jitter);
             let span = cfg.radius_max - cfg.radius_min;
             let radius = (cfg.radius_min + span * rng::unit(&mut rng)).clamp(cfg.radius_min, cfg.radius_max);
             let id = self.next_id;
@@ -379,6 +379,15 @@ impl Emitter {
     fn compute_energy(&mut self, velocity: &MacGrid, temperature: &Field) {
         let cfg = self.config;
         let nx = self.shape.nx();
+        if self.shape.is_3d() {
+            let t = temperature.as_slice();
+            let e = self.energy.as_mut_slice();
+            for (c, cell) in e.iter_mut().enumerate() {
+                let u = centre_velocity(velocity, c);
+                *cell = cfg.c_t * t[c] + 0.5 * cfg.rho * (u.x * u.x + u.y * u.y + u.z * u.z);
+            }
+            return;
+        }
         let u = velocity.u.as_slice();
         let v = velocity.v.as_slice();
         let t = temperature.as_slice();
@@ -400,11 +409,24 @@ impl Emitter {
 // Cell indices are stored as `u32` in the candidate list.
 const _: () = assert!(ff_grid::MAX_CELLS <= u32::MAX as usize);
 
-/// Velocity at the centre of cell `(i, j)`: the mean of its two faces on each axis.
-fn centre_velocity(velocity: &MacGrid, i: usize, j: usize) -> Vector {
-    Vector::new(
-        0.5 * (velocity.u.get(i, j) + velocity.u.get(i + 1, j)),
-        0.5 * (velocity.v.get(i, j) + velocity.v.get(i, j + 1)),
+/// Velocity at the centre of the cell with linear index `cell`: the mean of its two faces
+/// on each axis (`z = 0` in 2D).
+fn centre_velocity(velocity: &MacGrid, cell: usize) -> ff_grid::Vector3 {
+    let s = velocity.shape();
+    let (nx, ny) = (s.nx(), s.ny());
+    let (i, j, k) = (cell % nx, (cell / nx) % ny, cell / (nx * ny));
+    let (u, v, w) = (&velocity.u, &velocity.v, &velocity.w);
+    if !s.is_3d() {
+        return ff_grid::Vector3::new(
+            0.5 * (u.get(i, j) + u.get(i + 1, j)),
+            0.5 * (v.get(i, j) + v.get(i, j + 1)),
+            0.0,
+        );
+    }
+    ff_grid::Vector3::new(
+        0.5 * (u.get3(i, j, k) + u.get3(i + 1, j, k)),
+        0.5 * (v.get3(i, j, k) + v.get3(i, j + 1, k)),
+        0.5 * (w.get3(i, j, k) + w.get3(i, j, k + 1)),
     )
 }
 
@@ -412,6 +434,7 @@ fn centre_velocity(velocity: &MacGrid, i: usize, j: usize) -> Vector {
 mod tests {
     use super::*;
     use crate::config::MAX_LIVE;
+    use ff_grid::Vector;
 
     fn shape() -> GridShape {
         GridShape::new(8, 6).unwrap()
@@ -433,7 +456,7 @@ mod tests {
         let mut em = Emitter::new(s, cfg).unwrap();
         let vel = MacGrid::from_fn(s, |p| Vector::new(3.0 * p.x, -2.0 * p.y + 1.0));
         let temp = Field::from_fn(s, Lattice::Centre, |p| 4.0 * p.x + p.y);
-        let mut out = Vec::new();
+        let mut out: Vec<Spawn> = Vec::new();
         assert!(em.previous_energy().is_none());
         em.emit(&StepContext::new(*em.shape(), 0.1, 0).at(0), &vel, &temp, 0, &mut out);
         let e = em.previous_energy().expect("recorded after the first call");
@@ -461,7 +484,7 @@ mod tests {
         let s = shape();
         let mut em = Emitter::new(s, all_in()).unwrap();
         let vel = MacGrid::zeros(s);
-        let mut out = Vec::new();
+        let mut out: Vec<Spawn> = Vec::new();
         let st = em.emit(&StepContext::new(*em.shape(), 0.1, 1).at(0), &vel, &heating(s, 5.0), 0, &mut out);
         assert_eq!(st, EmitStats::default());
         assert!(out.is_empty());
@@ -476,7 +499,7 @@ mod tests {
         let vel = MacGrid::zeros(s);
         for dt in [0.0, -0.1, Real::NAN, Real::INFINITY, Real::NEG_INFINITY] {
             let mut em = Emitter::new(s, all_in()).unwrap();
-            let mut out = Vec::new();
+            let mut out: Vec<Spawn> = Vec::new();
             em.emit(&StepContext::new(*em.shape(), 0.1, 1).at(0), &vel, &heating(s, 5.0), 0, &mut out);
             let st =
                 em.emit(&StepContext::new(*em.shape(), dt, 1).at(1), &vel, &heating(s, 9.0), 0, &mut out);
@@ -495,7 +518,7 @@ mod tests {
         let s = shape();
         let vel = MacGrid::zeros(s);
         let mut em = Emitter::new(s, all_in()).unwrap();
-        let mut out = Vec::new();
+        let mut out: Vec<Spawn> = Vec::new();
         let mut t0 = heating(s, 3.0);
         t0.set(2, 2, Real::NAN);
         let mut t1 = heating(s, 8.0);
@@ -518,7 +541,7 @@ mod tests {
         let s = shape();
         let mut vel = MacGrid::zeros(s);
         let mut em = Emitter::new(s, EmitterConfig { velocity_jitter: 0.0, ..all_in() }).unwrap();
-        let mut out = Vec::new();
+        let mut out: Vec<Spawn> = Vec::new();
         em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
         // NaN on the top face of cell (3, 2) poisons cells (3, 2) and (3, 3), and the
         // bilinear samples of their neighbours.
@@ -533,7 +556,7 @@ mod tests {
         let s = shape();
         let vel = MacGrid::zeros(s);
         let mut em = Emitter::new(s, all_in()).unwrap();
-        let mut out = Vec::new();
+        let mut out: Vec<Spawn> = Vec::new();
         em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
         let saved = em.previous_energy().cloned();
         let saved_id = em.next_id();
@@ -546,7 +569,7 @@ mod tests {
         let mut a = Emitter::new(s, all_in()).unwrap();
         a.restore_state(saved, saved_id).unwrap();
         let mut b = Emitter::new(s, all_in()).unwrap();
-        let mut ob = Vec::new();
+        let mut ob: Vec<Spawn> = Vec::new();
         b.emit(&StepContext::new(*b.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut ob);
         let mut oa = Vec::new();
         a.emit(&StepContext::new(*a.shape(), 0.1, 4).at(1), &vel, &heating(s, 8.0), 0, &mut oa);
@@ -592,7 +615,7 @@ mod tests {
         let s = shape();
         let vel = MacGrid::zeros(s);
         let mut em = Emitter::new(s, EmitterConfig { budget_per_step: 5, ..all_in() }).unwrap();
-        let mut out = Vec::with_capacity(64);
+        let mut out: Vec<Spawn> = Vec::with_capacity(64);
         em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
         em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(1), &vel, &heating(s, 4.0), 0, &mut out);
         let cap = em.accepted.capacity();
@@ -619,7 +642,7 @@ mod tests {
         let vel = MacGrid::zeros(s);
         let cfg = EmitterConfig { probability: 0.5, budget_per_step: 10, max_live: 100, ..all_in() };
         let mut em = Emitter::new(s, cfg).unwrap();
-        let mut out = Vec::new();
+        let mut out: Vec<Spawn> = Vec::new();
         em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
         for (k, n_live) in [(1, 0), (2, 95), (3, 100), (4, 1000)] {
             out.clear();
@@ -644,7 +667,7 @@ mod tests {
         let s = shape();
         let vel = MacGrid::zeros(s);
         let mut em = Emitter::new(s, all_in()).unwrap();
-        let mut out = Vec::new();
+        let mut out: Vec<Spawn> = Vec::new();
         em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(0), &vel, &heating(s, 3.0), 0, &mut out);
         em.restore_state(em.previous_energy().cloned(), u64::MAX - 3).unwrap();
         let st = em.emit(&StepContext::new(*em.shape(), 0.1, 4).at(1), &vel, &heating(s, 8.0), 0, &mut out);

@@ -84,7 +84,7 @@
 //! };
 //! let velocity = MacGrid::from_fn(shape, |_| Vector::new(0.0, 0.5));
 //! let ctx = StepContext::new(shape, 0.1, 42); // grid, dt, seed
-//! let mut spawns = Vec::new();
+//! let mut spawns: Vec<ff_emit::Spawn> = Vec::new();
 //!
 //! // The first step only records the energy field.
 //! let first = emitter.emit(&ctx.at(0), &velocity, &disc(0.15), 0, &mut spawns);
@@ -113,4 +113,6 @@ mod rng;
 
 pub use config::{EmitterConfig, MAX_LIVE};
 pub use emitter::{EmitError, EmitStats, Emitter, Spawn};
-pub use ff_grid::{self, Field, GridShape, Lattice, MacGrid, Problem, Real, StepContext, Vector};
+pub use ff_grid::{
+    self, D2, D3, Dim, Field, GridShape, Lattice, MacGrid, Problem, Real, StepContext, Vector, Vector3,
+};

@@ -1,7 +1,7 @@
 //! The per-step random stream and the few draws emission needs.
 
 use ff_grid::seed::splitmix64;
-use ff_grid::{Real, Vector};
+use ff_grid::{Dim, Real, Vector, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -58,6 +58,23 @@ pub(crate) fn in_disc(rng: &mut StepRng, r: Real) -> Vector {
     let mag = r * unit(rng).sqrt();
     let (s, c) = angle.sin_cos();
     Vector::new(mag * c, mag * s)
+}
+
+/// A point uniform in the ball of radius `r` (three draws: height, angle, radius).
+#[inline]
+pub(crate) fn in_ball(rng: &mut StepRng, r: Real) -> Vector3 {
+    let z = 2.0 * unit(rng) - 1.0;
+    let angle = unit(rng) * std::f32::consts::TAU;
+    let mag = r * unit(rng).cbrt();
+    let ring = (1.0 - z * z).max(0.0).sqrt();
+    let (s, c) = angle.sin_cos();
+    Vector3::new(ring * c, ring * s, z) * mag
+}
+
+/// The random part of a spawn velocity: uniform in the disc (2D) or ball (3D) of radius `r`.
+#[inline]
+pub(crate) fn kick<D: Dim>(rng: &mut StepRng, r: Real) -> D {
+    if D::DIM == 2 { D::from_vec3(in_disc(rng, r).extend(0.0)) } else { D::from_vec3(in_ball(rng, r)) }
 }
 
 #[cfg(test)]

@@ -33,7 +33,7 @@ fn step(
     seed: u64,
     n_live: usize,
 ) -> (EmitStats, Vec<Spawn>) {
-    let mut out = Vec::new();
+    let mut out: Vec<Spawn> = Vec::new();
     let st = em.emit(&StepContext::new(*em.shape(), DT, seed).at(k), vel, temp, n_live, &mut out);
     assert_eq!(st.emitted, out.len());
     assert_eq!(st.accepted, st.emitted + st.dropped_budget + st.dropped_cap, "{st:?}");
@@ -220,7 +220,7 @@ fn budget_and_cap_hold_over_a_long_run() {
     // Simulated store: (id, step of death); lifetimes of 3..=12 steps.
     let mut live: VecDeque<(u64, u64)> = VecDeque::new();
     let (mut total, mut hit_cap, mut hit_budget) = (0, false, false);
-    let mut out = Vec::new();
+    let mut out: Vec<Spawn> = Vec::new();
     for k in 0..300u64 {
         live.retain(|&(_, death)| death > k);
         let n_live = live.len();
@@ -276,7 +276,7 @@ fn run_front(seed: u64, k0: u64) -> Vec<Spawn> {
     let vel = MacGrid::from_fn(s, |p| Vector::new((5.0 * p.y).sin(), 0.8));
     let mut em = Emitter::new(s, cfg).unwrap();
     let c = Vector::new(0.5, 0.3);
-    let mut out = Vec::new();
+    let mut out: Vec<Spawn> = Vec::new();
     em.emit(&StepContext::new(*em.shape(), DT, seed).at(k0), &vel, &disc(s, c, 0.1), 0, &mut out);
     em.emit(&StepContext::new(*em.shape(), DT, seed).at(k0 + 1), &vel, &disc(s, c, 0.25), 0, &mut out);
     out
@@ -428,7 +428,7 @@ proptest! {
         let (m0, m1) = (mac(&sc.u0, &sc.v0), mac(&sc.u1, &sc.v1));
         let cfg = sc.cfg;
         let mut em = Emitter::new(s, cfg).unwrap();
-        let mut out = Vec::new();
+        let mut out: Vec<Spawn> = Vec::new();
         em.emit(&StepContext::new(*em.shape(), sc.dt, sc.seed).at(0), &m0, &t0, sc.n_live, &mut out);
         prop_assert!(out.is_empty());
         let first_id = em.next_id();

@@ -6,9 +6,8 @@
 //! flame speeds of 0.1-1 domain units per second and spark radii of 0.002-0.006, under
 //! the default unit mass.
 
-use ff_grid::math::{UP, cross, cross_curl};
 use ff_grid::problem::{check_coefficient, check_non_negative, check_positive, check_range, into_result};
-use ff_grid::{Curl, GridShape, MAX_COEFFICIENT, Problem, Real, Vector};
+use ff_grid::{D2, Dim, GridShape, MAX_COEFFICIENT, Problem, Real};
 
 use crate::force::{ForceContext, SparkForce, SparkStateMut, sphere_volume};
 use crate::neighbour::NO_NEIGHBOUR;
@@ -23,7 +22,7 @@ pub const MAX_PAIR_RADIUS_CELLS: Real = 64.0;
 /// Adds `a` unless it is not finite (a degenerate input then contributes nothing rather
 /// than poisoning the sum).
 #[inline]
-fn add_finite(acc: &mut Vector, a: Vector) {
+fn add_finite<D: Dim>(acc: &mut D, a: D) {
     if a.is_finite() {
         *acc += a;
     }
@@ -57,19 +56,27 @@ impl Airflow {
     /// The law for one spark: air velocity `u` at the spark, inverse mass `inv_mass`.
     #[inline]
     #[must_use]
-    pub fn acceleration(&self, u: Vector, inv_mass: Real) -> Vector {
+    pub fn acceleration<D: Dim>(&self, u: D, inv_mass: Real) -> D {
         u * (self.k_air * inv_mass)
     }
 }
 
-impl SparkForce for Airflow {
-    fn validate(&self) -> Result<(), Vec<Problem>> {
+impl Airflow {
+    /// Every problem of this force's parameters, each naming its field (the same as
+    /// [`SparkForce::validate`], without naming a dimension).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut p = Vec::new();
         check_coefficient(&mut p, "k_air", self.k_air);
         into_result(p)
     }
+}
 
-    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+impl<D: Dim> SparkForce<D> for Airflow {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        Airflow::validate(self)
+    }
+
+    fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
         for_each_item(accel, |i, a| {
             add_finite(a, self.acceleration(ctx.air_velocity[i], ctx.inv_mass[i]));
         });
@@ -117,9 +124,9 @@ impl Drag {
     /// velocity `d = v - u`, radius, inverse mass.
     #[inline]
     #[must_use]
-    pub fn acceleration(&self, d: Vector, radius: Real, inv_mass: Real, dt: Real) -> Vector {
+    pub fn acceleration<D: Dim>(&self, d: D, radius: Real, inv_mass: Real, dt: Real) -> D {
         if !(dt > 0.0 && dt.is_finite()) {
-            return Vector::ZERO;
+            return D::ZERO;
         }
         // `max` maps a NaN coefficient to 0.
         let c = (self.k_drag * radius * radius * inv_mass).max(0.0);
@@ -130,14 +137,22 @@ impl Drag {
     }
 }
 
-impl SparkForce for Drag {
-    fn validate(&self) -> Result<(), Vec<Problem>> {
+impl Drag {
+    /// Every problem of this force's parameters, each naming its field (the same as
+    /// [`SparkForce::validate`], without naming a dimension).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut p = Vec::new();
         check_non_negative(&mut p, "k_drag", self.k_drag);
         into_result(p)
     }
+}
 
-    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+impl<D: Dim> SparkForce<D> for Drag {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        Drag::validate(self)
+    }
+
+    fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
         let (v, r) = (ctx.sparks.velocities(), ctx.sparks.radii());
         for_each_item(accel, |i, a| {
             let d = v[i] - ctx.air_velocity[i];
@@ -176,19 +191,27 @@ impl Lift {
     /// temperature `t`, inverse mass.
     #[inline]
     #[must_use]
-    pub fn acceleration(&self, d: Vector, w: Curl, radius: Real, t: Real, inv_mass: Real) -> Vector {
-        cross_curl(d, w) * (-self.k_lift * sphere_volume(radius) * t * inv_mass)
+    pub fn acceleration<D: Dim>(&self, d: D, w: D::Curl, radius: Real, t: Real, inv_mass: Real) -> D {
+        D::cross_curl(d, w) * (-self.k_lift * sphere_volume(radius) * t * inv_mass)
     }
 }
 
-impl SparkForce for Lift {
-    fn validate(&self) -> Result<(), Vec<Problem>> {
+impl Lift {
+    /// Every problem of this force's parameters, each naming its field (the same as
+    /// [`SparkForce::validate`], without naming a dimension).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut p = Vec::new();
         check_coefficient(&mut p, "k_lift", self.k_lift);
         into_result(p)
     }
+}
 
-    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+impl<D: Dim> SparkForce<D> for Lift {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        Lift::validate(self)
+    }
+
+    fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
         let (v, r, t) = (ctx.sparks.velocities(), ctx.sparks.radii(), ctx.sparks.temperatures());
         for_each_item(accel, |i, a| {
             let d = v[i] - ctx.air_velocity[i];
@@ -222,19 +245,27 @@ impl Buoyancy {
     /// The law for one spark: normalised temperature `t`, inverse mass.
     #[inline]
     #[must_use]
-    pub fn acceleration(&self, t: Real, inv_mass: Real) -> Vector {
-        UP * (self.k_buoy * t * inv_mass)
+    pub fn acceleration<D: Dim>(&self, t: Real, inv_mass: Real) -> D {
+        D::UP * (self.k_buoy * t * inv_mass)
     }
 }
 
-impl SparkForce for Buoyancy {
-    fn validate(&self) -> Result<(), Vec<Problem>> {
+impl Buoyancy {
+    /// Every problem of this force's parameters, each naming its field (the same as
+    /// [`SparkForce::validate`], without naming a dimension).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut p = Vec::new();
         check_coefficient(&mut p, "k_buoy", self.k_buoy);
         into_result(p)
     }
+}
 
-    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+impl<D: Dim> SparkForce<D> for Buoyancy {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        Buoyancy::validate(self)
+    }
+
+    fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
         let t = ctx.sparks.temperatures();
         for_each_item(accel, |i, a| add_finite(a, self.acceleration(t[i], ctx.inv_mass[i])));
     }
@@ -287,8 +318,8 @@ impl VaryingBuoyancy {
     /// The law for one spark: normalised temperature `t`, lifetime `eta`, inverse mass.
     #[inline]
     #[must_use]
-    pub fn acceleration(&self, t: Real, eta: Real, inv_mass: Real) -> Vector {
-        UP * (self.k_buoy * t * eta * inv_mass)
+    pub fn acceleration<D: Dim>(&self, t: Real, eta: Real, inv_mass: Real) -> D {
+        D::UP * (self.k_buoy * t * eta * inv_mass)
     }
 
     /// Eq. 11 for one spark over `dt`: the new lifetime from the current one and the
@@ -304,21 +335,29 @@ impl VaryingBuoyancy {
     }
 }
 
-impl SparkForce for VaryingBuoyancy {
-    fn validate(&self) -> Result<(), Vec<Problem>> {
+impl VaryingBuoyancy {
+    /// Every problem of this force's parameters, each naming its field (the same as
+    /// [`SparkForce::validate`], without naming a dimension).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut p = Vec::new();
         check_coefficient(&mut p, "k_buoy", self.k_buoy);
         check_non_negative(&mut p, "eps_life", self.eps_life);
         check_non_negative(&mut p, "eta_max", self.eta_max);
         into_result(p)
     }
+}
 
-    fn update_state(&self, ctx: &ForceContext<'_>, state: &mut SparkStateMut<'_>) {
+impl<D: Dim> SparkForce<D> for VaryingBuoyancy {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        VaryingBuoyancy::validate(self)
+    }
+
+    fn update_state(&self, ctx: &ForceContext<'_, D>, state: &mut SparkStateMut<'_>) {
         let v = ctx.sparks.velocities();
         for_each_item(state.eta, |i, e| *e = self.updated_eta(*e, v[i].length(), ctx.step.dt));
     }
 
-    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+    fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
         let (t, eta) = (ctx.sparks.temperatures(), ctx.sparks.etas());
         for_each_item(accel, |i, a| {
             add_finite(a, self.acceleration(t[i], eta[i], ctx.inv_mass[i]));
@@ -328,11 +367,11 @@ impl SparkForce for VaryingBuoyancy {
 
 /// One spark of a pair, as [`SparkVorticity::acceleration`] reads it.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PairMember {
+pub struct PairMember<D: Dim = D2> {
     /// Position `p`, domain units.
-    pub position: Vector,
+    pub position: D,
     /// Velocity `v`, domain units per second.
-    pub velocity: Vector,
+    pub velocity: D,
     /// `1 / m`.
     pub inv_mass: Real,
 }
@@ -342,7 +381,8 @@ pub struct PairMember {
 /// `a = eps_vort (N x w/|w|) rho_i eta_i T_i / m_i = eps_vort sign(w) (N_y, -N_x) rho_i eta_i T_i / m_i`,
 /// with `c = (m_i p_i + m_j p_j) / (m_i + m_j)` the pair's centre of mass,
 /// `N = normalize(c - p_i)` and `w = ((p_j - p_i) x (v_j - v_i)) / |p_j - p_i|^2` the
-/// pair's rotation (the 2D curl estimate at the pair's centre).
+/// pair's rotation (the curl estimate at the pair's centre: a vector in 3D, whose unit
+/// direction enters `N x w/|w|`; in 2D its sign).
 ///
 /// The force is perpendicular to `N` and at most `eps_vort rho_i eta_i T_i / m_i`: it
 /// makes nearby sparks swirl about one another in the sense they already rotate. As `c`
@@ -380,23 +420,24 @@ impl SparkVorticity {
     /// did).
     #[inline]
     #[must_use]
-    pub fn acceleration(&self, me: PairMember, other: PairMember, eta: Real, t: Real) -> Vector {
+    pub fn acceleration<D: Dim>(&self, me: PairMember<D>, other: PairMember<D>, eta: Real, t: Real) -> D {
         let dp = other.position - me.position;
         // Only the sign of w matters; |dp|^2 > 0 does not change it.
-        let rot = cross(dp, other.velocity - me.velocity);
-        if rot == 0.0 || rot.is_nan() || dp == Vector::ZERO {
-            return Vector::ZERO;
+        let rot = D::cross(dp, other.velocity - me.velocity);
+        let rot_len = D::curl_length(rot);
+        if rot_len == 0.0 || rot_len.is_nan() || dp == D::ZERO {
+            return D::ZERO;
         }
         // c - p_i = (p_j - p_i) m_j / (m_i + m_j) = (p_j - p_i) inv_i / (inv_i + inv_j).
         let total = me.inv_mass + other.inv_mass;
         if total.is_nan() || total <= 0.0 {
-            return Vector::ZERO;
+            return D::ZERO;
         }
         let n = (dp * (me.inv_mass / total)).normalize_or_zero();
-        if n == Vector::ZERO {
-            return Vector::ZERO;
+        if n == D::ZERO {
+            return D::ZERO;
         }
-        let perp = Vector::new(n.y, -n.x) * rot.signum();
+        let perp = D::cross_unit_curl(n, rot);
         perp * (self.eps_vort * self.rho * eta * t * me.inv_mass)
     }
 
@@ -408,20 +449,28 @@ impl SparkVorticity {
     }
 }
 
-impl SparkForce for SparkVorticity {
-    fn validate(&self) -> Result<(), Vec<Problem>> {
+impl SparkVorticity {
+    /// Every problem of this force's parameters, each naming its field (the same as
+    /// [`SparkForce::validate`], without naming a dimension).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut p = Vec::new();
         check_coefficient(&mut p, "eps_vort", self.eps_vort);
         check_range(&mut p, "radius_cells", self.radius_cells, 0.0, MAX_PAIR_RADIUS_CELLS);
         check_non_negative(&mut p, "rho", self.rho);
         into_result(p)
     }
+}
+
+impl<D: Dim> SparkForce<D> for SparkVorticity {
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        SparkVorticity::validate(self)
+    }
 
     fn neighbour_radius(&self, shape: &GridShape) -> Option<Real> {
         self.radius(shape)
     }
 
-    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
+    fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
         let Some(radius) = self.radius(ctx.shape()) else {
             return;
         };
@@ -464,10 +513,11 @@ pub const EMBER_TEMPERATURE: &str = "ember_temperature";
 /// so embers visibly dim as they fly away.
 ///
 /// ```
-/// use ff_forces::{EMBER_TEMPERATURE, EmberCooling, SparkForce};
+/// use ff_forces::{D3, EMBER_TEMPERATURE, EmberCooling, SparkForce};
 ///
 /// let cooling = EmberCooling::default();
-/// assert_eq!(cooling.state_columns()[0].name, EMBER_TEMPERATURE);
+/// // The same column in either dimension.
+/// assert_eq!(SparkForce::<D3>::state_columns(&cooling)[0].name, EMBER_TEMPERATURE);
 /// // Half a time constant in cold air (boost 3: four times the rate) from 1.0:
 /// let t = cooling.cooled(1.0, 0.0, 0.5 * cooling.time_constant);
 /// assert!((t - (-2.0f32).exp()).abs() < 1e-6);
@@ -509,16 +559,24 @@ impl EmberCooling {
 
 const EMBER_COLUMNS: [StateColumn; 1] = [StateColumn { name: EMBER_TEMPERATURE, initial: Real::NAN }];
 
-impl SparkForce for EmberCooling {
+impl EmberCooling {
+    /// Every problem of this force's parameters, each naming its field (the same as
+    /// [`SparkForce::validate`], without naming a dimension).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut p = Vec::new();
+        check_positive(&mut p, "time_constant", self.time_constant, MAX_COEFFICIENT);
+        check_non_negative(&mut p, "cool_air_boost", self.cool_air_boost);
+        into_result(p)
+    }
+}
+
+impl<D: Dim> SparkForce<D> for EmberCooling {
     fn name(&self) -> &str {
         "ember_cooling"
     }
 
     fn validate(&self) -> Result<(), Vec<Problem>> {
-        let mut p = Vec::new();
-        check_positive(&mut p, "time_constant", self.time_constant, MAX_COEFFICIENT);
-        check_non_negative(&mut p, "cool_air_boost", self.cool_air_boost);
-        into_result(p)
+        EmberCooling::validate(self)
     }
 
     fn state_columns(&self) -> &[StateColumn] {
@@ -527,7 +585,7 @@ impl SparkForce for EmberCooling {
 
     /// A spark whose ember temperature is not set yet (NaN: born this step) starts at the
     /// gas temperature around it; every other relaxes toward it over the step.
-    fn update_state(&self, ctx: &ForceContext<'_>, state: &mut SparkStateMut<'_>) {
+    fn update_state(&self, ctx: &ForceContext<'_, D>, state: &mut SparkStateMut<'_>) {
         let Some(ember) = state.columns.get_mut(EMBER_TEMPERATURE) else { return };
         let (gas, dt) = (ctx.sparks.temperatures(), ctx.step.dt);
         for_each_item(ember, |i, t| {
@@ -535,5 +593,5 @@ impl SparkForce for EmberCooling {
         });
     }
 
-    fn add_accelerations(&self, _ctx: &ForceContext<'_>, _accel: &mut [Vector]) {}
+    fn add_accelerations(&self, _ctx: &ForceContext<'_, D>, _accel: &mut [D]) {}
 }

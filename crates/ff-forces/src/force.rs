@@ -1,6 +1,6 @@
 //! The extension point: what a force sees, what it may change, and the trait itself.
 
-use ff_grid::{Curl, Field, GridShape, MacGrid, Problem, Real, StepContext, Vector};
+use ff_grid::{D2, Dim, Field, GridShape, MacGrid, Problem, Real, StepContext};
 
 use crate::spark::{SparkSet, StateColumn, StateColumns};
 
@@ -69,8 +69,8 @@ pub fn sphere_volume(r: Real) -> Real {
 ///
 /// Every slice has one entry per spark, indexed like the columns of `sparks`, except
 /// `nearest`, which is empty when no force asked for neighbours.
-#[derive(Debug, Clone, Copy)]
-pub struct ForceContext<'a> {
+#[derive(Debug)]
+pub struct ForceContext<'a, D: Dim = D2> {
     /// The flame.
     pub fluid: FluidView<'a>,
     /// The step: grid, time step `dt`, the scene's seed, the step's `index`.
@@ -79,11 +79,11 @@ pub struct ForceContext<'a> {
     /// [`SparkForce::update_state`] the lifetime column is the one from the start of the
     /// step (the live values are in [`SparkStateMut::eta`]); during
     /// [`SparkForce::add_accelerations`] it holds the updated lifetimes.
-    pub sparks: &'a SparkSet,
+    pub sparks: &'a SparkSet<D>,
     /// `u_i`: air velocity sampled at each spark.
-    pub air_velocity: &'a [Vector],
+    pub air_velocity: &'a [D],
     /// `w_i`: curl of the air velocity at each spark.
-    pub curl: &'a [Curl],
+    pub curl: &'a [D::Curl],
     /// `1 / m_i` per spark: all 1.0 under [`MassModel::Unit`].
     pub inv_mass: &'a [Real],
     /// Index of each spark's nearest other spark within the largest
@@ -93,7 +93,15 @@ pub struct ForceContext<'a> {
     pub nearest: &'a [u32],
 }
 
-impl ForceContext<'_> {
+impl<D: Dim> Clone for ForceContext<'_, D> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<D: Dim> Copy for ForceContext<'_, D> {}
+
+impl<D: Dim> ForceContext<'_, D> {
     /// Number of sparks.
     #[inline]
     #[must_use]
@@ -225,7 +233,7 @@ pub struct SparkStateMut<'a> {
 /// assert_eq!(sparks.column("steps_seen"), Some(&[2.0, 1.0][..]));
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-pub trait SparkForce: Send + Sync {
+pub trait SparkForce<D: Dim = D2>: Send + Sync {
     /// A short name for timings and logs; the type's name without its module path by
     /// default.
     fn name(&self) -> &str {
@@ -258,20 +266,20 @@ pub trait SparkForce: Send + Sync {
     }
 
     /// Updates per-spark state this force owns (the default does nothing).
-    fn update_state(&self, _ctx: &ForceContext<'_>, _state: &mut SparkStateMut<'_>) {}
+    fn update_state(&self, _ctx: &ForceContext<'_, D>, _state: &mut SparkStateMut<'_>) {}
 
     /// Adds this force's acceleration of every spark to `accel` (`accel.len()` is the
     /// spark count).
-    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]);
+    fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]);
 }
 
 /// The force that does nothing.
-impl SparkForce for () {
+impl<D: Dim> SparkForce<D> for () {
     fn name(&self) -> &str {
         "none"
     }
 
-    fn add_accelerations(&self, _ctx: &ForceContext<'_>, _accel: &mut [Vector]) {}
+    fn add_accelerations(&self, _ctx: &ForceContext<'_, D>, _accel: &mut [D]) {}
 }
 
 /// `a::b::Name<c::D>` -> `Name<c::D>`: the last path segment before any generics.
@@ -286,6 +294,7 @@ fn short_type_name(full: &str) -> &str {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ff_grid::Vector;
 
     struct Local;
     impl SparkForce for Local {
@@ -297,7 +306,7 @@ mod tests {
         assert_eq!(Local.name(), "Local");
         assert_eq!(short_type_name("a::b::Gen<c::D>"), "Gen<c::D>");
         assert_eq!(short_type_name("Plain"), "Plain");
-        assert_eq!(().name(), "none");
+        assert_eq!(SparkForce::<D2>::name(&()), "none");
     }
 
     #[test]

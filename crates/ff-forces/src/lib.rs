@@ -110,6 +110,7 @@
 mod builtin;
 mod force;
 mod neighbour;
+mod neighbour3;
 mod set;
 mod spark;
 mod wind;
@@ -119,7 +120,10 @@ pub use builtin::{
     SparkVorticity, VaryingBuoyancy,
 };
 pub use ff_grid::par::{self, for_each_item};
-pub use ff_grid::{self, Curl, Field, GridShape, Lattice, MacGrid, Problem, Real, StepContext, Vector};
+pub use ff_grid::{
+    self, Curl, D2, D3, Dim, Field, GridShape, Lattice, MacGrid, Problem, Real, SpaceVector, StepContext,
+    Vector, Vector3,
+};
 pub use force::{FluidView, ForceContext, MassModel, SparkForce, SparkStateMut, sphere_volume};
 pub use neighbour::{NO_NEIGHBOUR, NeighbourGrid};
 pub use set::{ForceSet, ForceTiming, ForceTimings};

@@ -4,7 +4,9 @@ use std::fmt;
 use std::ops::Range;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
-use ff_grid::{GridShape, Real, Vector};
+use ff_grid::{D2, Dim, GridShape, Real, Vector};
+
+use crate::neighbour3::SpaceGrid;
 
 use ff_grid::par::{CHUNK, for_each_chunk, for_each_chunk_strided, for_each_item, runs_parallel};
 
@@ -47,9 +49,10 @@ const RING_SLACK: f64 = 1e-5;
 const ZERO_KEYS: u64 = 1 << 32;
 
 /// A uniform grid of cells over the domain that finds, for every spark, the nearest other
-/// spark within a radius, in O(n).
+/// spark within a radius, in O(n), in 2D (`NeighbourGrid<D2>`, the default) or 3D
+/// (`NeighbourGrid<D3>`).
 ///
-/// # Algorithm
+/// # Algorithm in 2D
 ///
 /// The domain `[0, 1] x [0, ny h]` of a [`GridShape`] is cut into square-ish cells sized
 /// for about two sparks each at the density a typical spark sees (the mean density over
@@ -85,7 +88,14 @@ const ZERO_KEYS: u64 = 1 << 32;
 /// never in `n` across the domain; coincident sparks end their query as soon as they
 /// find one another.
 ///
-/// # Semantics
+/// # In 3D
+///
+/// Cells are cubes no smaller than the radius (about two sparks each at the mean
+/// density, at most 512 per axis and `4 n` in total), sparks are counting-sorted into them,
+/// and a query scans the 3 x 3 x 3 cells around its own, which then hold every spark
+/// within the radius: the answer is exactly the brute-force one there too.
+///
+/// # Semantics (both dimensions)
 ///
 /// - A neighbour `j` of `i` is any other spark with `|x_j - x_i|^2 <= radius^2` (inclusive,
 ///   computed as `(x_j - x_i).length_squared()` in `f32`). The nearest wins; among equally
@@ -98,8 +108,98 @@ const ZERO_KEYS: u64 = 1 << 32;
 ///   threads.
 ///
 /// All buffers are reused: once warm at a given spark count, a search allocates nothing.
+#[derive(Debug, Clone)]
+pub struct NeighbourGrid<D: Dim = D2> {
+    plane: PlaneGrid,
+    space: SpaceGrid,
+    _dim: std::marker::PhantomData<D>,
+}
+
+impl<D: Dim> Default for NeighbourGrid<D> {
+    fn default() -> Self {
+        Self { plane: PlaneGrid::default(), space: SpaceGrid::default(), _dim: std::marker::PhantomData }
+    }
+}
+
+impl<D: Dim> NeighbourGrid<D> {
+    /// An empty search structure; its buffers grow on first use.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Sorts `positions` into cells over `shape`'s domain, sized for `radius` and for the
+    /// sparks' density (see the type's docs).
+    ///
+    /// # Panics
+    ///
+    /// When there are `u32::MAX` positions or more (indices are stored as `u32`).
+    pub fn build(&mut self, shape: &GridShape, positions: &[D], radius: Real) {
+        if let Some(p) = D::as_2d(positions) {
+            self.plane.build(shape, p, radius);
+        } else if let Some(p) = D::as_3d(positions) {
+            self.space.build(shape, p, radius);
+        }
+    }
+
+    /// For every spark, the index of the nearest other spark within `radius`, or
+    /// [`NO_NEIGHBOUR`]; `out` is resized to `positions.len()`. Builds the grid first
+    /// (see [`NeighbourGrid::build`]).
+    ///
+    /// # Panics
+    ///
+    /// As [`NeighbourGrid::build`].
+    pub fn find_nearest(&mut self, shape: &GridShape, positions: &[D], radius: Real, out: &mut Vec<u32>) {
+        if let Some(p) = D::as_2d(positions) {
+            self.plane.find_nearest(shape, p, radius, out);
+        } else if let Some(p) = D::as_3d(positions) {
+            self.space.find_nearest(shape, p, radius, out);
+        }
+    }
+
+    /// Cells along x, y and z of the last build (z is 1 in 2D).
+    #[must_use]
+    pub fn cells(&self) -> [usize; 3] {
+        if D::DIM == 2 {
+            let (x, y) = (self.plane.cells_x, self.plane.cells_y);
+            [x, y, 1]
+        } else {
+            self.space.cells()
+        }
+    }
+
+    /// Side of a cell along each axis in domain units, for the last build: in 2D at least
+    /// `radius / 16` and at most the radius (with a small margin) unless the cell caps made
+    /// it larger; in 3D at least the radius.
+    #[must_use]
+    pub fn cell_size(&self) -> D {
+        if D::DIM == 2 {
+            let s = self.plane.inv_cell.recip();
+            D::from_fn(|a| s[a])
+        } else {
+            let s = self.space.cell_size();
+            D::from_fn(|a| s[a])
+        }
+    }
+
+    /// The radius of the last build.
+    #[must_use]
+    pub fn radius(&self) -> Real {
+        if D::DIM == 2 { self.plane.radius } else { self.space.radius() }
+    }
+
+    /// Spark indices of the last build, sorted by cell (x fastest, then y, then z),
+    /// ascending within a cell, sparks with non-finite positions last: a permutation of
+    /// `0..n`, ready for [`SparkSet::reorder`](crate::SparkSet::reorder).
+    #[must_use]
+    pub fn sorted_indices(&self) -> &[u32] {
+        if D::DIM == 2 { &self.plane.sorted } else { self.space.sorted_indices() }
+    }
+}
+
+/// The 2D search (see [`NeighbourGrid`]).
 #[derive(Debug, Clone, Default)]
-pub struct NeighbourGrid {
+pub(crate) struct PlaneGrid {
     cells_x: usize,
     cells_y: usize,
     inv_cell: Vector,
@@ -129,20 +229,14 @@ pub struct NeighbourGrid {
     sample: Vec<u32>,
 }
 
-impl NeighbourGrid {
-    /// An empty search structure; its buffers grow on first use.
-    #[must_use]
-    pub fn new() -> Self {
-        Self::default()
-    }
-
+impl PlaneGrid {
     /// Sorts `positions` into cells over `shape`'s domain, sized for `radius` and for the
     /// sparks' density (see the type's docs).
     ///
     /// # Panics
     ///
     /// When there are `u32::MAX` positions or more (indices are stored as `u32`).
-    pub fn build(&mut self, shape: &GridShape, positions: &[Vector], radius: Real) {
+    pub(crate) fn build(&mut self, shape: &GridShape, positions: &[Vector], radius: Real) {
         let n = positions.len();
         assert!(n < u32::MAX as usize, "NeighbourGrid holds fewer than u32::MAX sparks");
         self.radius = radius;
@@ -226,7 +320,7 @@ impl NeighbourGrid {
     /// # Panics
     ///
     /// As [`NeighbourGrid::build`].
-    pub fn find_nearest(
+    pub(crate) fn find_nearest(
         &mut self,
         shape: &GridShape,
         positions: &[Vector],
@@ -248,34 +342,6 @@ impl NeighbourGrid {
         let (rank, found_ref) = (&self.rank.0, &found.0);
         for_each_item(out, |i, o| *o = found_ref[rank[i].load(Relaxed) as usize].load(Relaxed));
         self.found = found;
-    }
-
-    /// Cells along x and y of the last build.
-    #[must_use]
-    pub fn cells(&self) -> (usize, usize) {
-        (self.cells_x, self.cells_y)
-    }
-
-    /// Side of a cell along x and y in domain units, for the last build: at least
-    /// `radius / 16`, and at most the radius (with a small margin) unless the cell caps
-    /// made it larger.
-    #[must_use]
-    pub fn cell_size(&self) -> Vector {
-        self.inv_cell.recip()
-    }
-
-    /// The radius of the last build.
-    #[must_use]
-    pub fn radius(&self) -> Real {
-        self.radius
-    }
-
-    /// Spark indices of the last build, sorted by cell (row-major, row 0 at the bottom),
-    /// ascending within a cell, sparks with non-finite positions last: a permutation of
-    /// `0..n`, ready for [`SparkSet::reorder`](crate::SparkSet::reorder).
-    #[must_use]
-    pub fn sorted_indices(&self) -> &[u32] {
-        &self.sorted
     }
 
     /// Answers the queries of slots `base..base + out.len()`, cell by cell.
@@ -499,7 +565,7 @@ struct Block<'a> {
 
 impl<'a> Block<'a> {
     #[inline]
-    fn new(grid: &'a NeighbourGrid, bin: usize, ci: usize, cj: usize) -> Self {
+    fn new(grid: &'a PlaneGrid, bin: usize, ci: usize, cj: usize) -> Self {
         let (cx, cy) = (grid.cells_x, grid.cells_y);
         let x0 = ci.saturating_sub(1);
         let x1 = (ci + 1).min(cx - 1);
@@ -557,7 +623,7 @@ impl RowBounds {
     }
 }
 
-/// The [`NeighbourGrid::block_key`] of a grid: every spark outside a query's 3 x 3 block
+/// The `PlaneGrid::block_key` of a grid: every spark outside a query's 3 x 3 block
 /// is at least `1 - 2^-23 max(cx, cy)` cells from it along x or y (see [`RingBounds`]).
 fn block_key(inv_cell: Vector, cx: usize, cy: usize) -> u64 {
     let cells = 1.0 - cx.max(cy) as f64 * 2f64.powi(-23);
@@ -618,7 +684,7 @@ impl RingBounds {
 /// float does, so the lexicographic minimum of `(d2, j)` is the integer minimum of the
 /// keys (branch-free).
 #[inline(always)]
-fn pair_key(d2: Real, j: u32) -> u64 {
+pub(crate) fn pair_key(d2: Real, j: u32) -> u64 {
     (u64::from(d2.to_bits()) << 32) | u64::from(j)
 }
 

@@ -4,7 +4,7 @@ use std::fmt;
 use std::mem::size_of;
 use std::time::{Duration, Instant};
 
-use ff_grid::{Curl, Problem, Real, StepContext, Vector};
+use ff_grid::{D2, Dim, Problem, Real, StepContext};
 
 use crate::force::{FluidView, ForceContext, MassModel, SparkForce, SparkStateMut};
 use crate::neighbour::NeighbourGrid;
@@ -44,7 +44,7 @@ pub struct ForceTimings {
 ///
 /// 1. **Gather**, once per spark for all forces: `T_i = clamp(T(x_i) / T_max, 0, 1)`
 ///    (NaN reads as 0) written into the sparks' temperature column; `u_i` and `w_i` from
-///    [`MacGrid::sample_with_curl`](ff_grid::MacGrid::sample_with_curl); `1 / m_i` from
+///    [`Dim::velocity_and_curl`] (bilinear in 2D, trilinear in 3D); `1 / m_i` from
 ///    the [`MassModel`].
 /// 2. **Neighbours**: one [`NeighbourGrid`] search at the largest
 ///    [`SparkForce::neighbour_radius`] any force asks for, if any does.
@@ -56,21 +56,37 @@ pub struct ForceTimings {
 /// rayon (sequential below two chunks) and each result
 /// depends only on its own spark's inputs, so the output is bit-identical on any number
 /// of threads. Once the buffers have grown to the spark count, a step allocates nothing.
-#[derive(Default)]
-pub struct ForceSet {
-    forces: Vec<Box<dyn SparkForce>>,
+pub struct ForceSet<D: Dim = D2> {
+    forces: Vec<Box<dyn SparkForce<D>>>,
     mass: MassModel,
-    air_velocity: Vec<Vector>,
-    curl: Vec<Curl>,
+    air_velocity: Vec<D>,
+    curl: Vec<D::Curl>,
     inv_mass: Vec<Real>,
-    accel: Vec<Vector>,
+    accel: Vec<D>,
     eta_state: Vec<Real>,
     nearest: Vec<u32>,
-    neighbours: NeighbourGrid,
+    neighbours: NeighbourGrid<D>,
     timings: ForceTimings,
 }
 
-impl fmt::Debug for ForceSet {
+impl<D: Dim> Default for ForceSet<D> {
+    fn default() -> Self {
+        Self {
+            forces: Vec::new(),
+            mass: MassModel::default(),
+            air_velocity: Vec::new(),
+            curl: Vec::new(),
+            inv_mass: Vec::new(),
+            accel: Vec::new(),
+            eta_state: Vec::new(),
+            nearest: Vec::new(),
+            neighbours: NeighbourGrid::default(),
+            timings: ForceTimings::default(),
+        }
+    }
+}
+
+impl<D: Dim> fmt::Debug for ForceSet<D> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("ForceSet")
             .field("forces", &self.forces.iter().map(|x| x.name()).collect::<Vec<_>>())
@@ -79,13 +95,13 @@ impl fmt::Debug for ForceSet {
     }
 }
 
-impl ForceSet {
+impl<D: Dim> ForceSet<D> {
     /// Scratch bytes per spark held between steps: `u_i` (8), `w_i` (4), `1/m_i` (4), the
     /// acceleration (8), a lifetime copy (4), the nearest neighbour (4), and the neighbour
     /// search's rank, sorted index, sorted position and per-slot result (4 + 4 + 8 + 4):
-    /// 52.
+    /// 52 in 2D; 72 in 3D, whose vectors and curls are 12 bytes.
     pub const SCRATCH_BYTES_PER_SPARK: usize =
-        3 * size_of::<Vector>() + size_of::<Curl>() + 2 * size_of::<Real>() + 4 * size_of::<u32>();
+        3 * size_of::<D>() + size_of::<D::Curl>() + 2 * size_of::<Real>() + 4 * size_of::<u32>();
 
     /// An empty set (unit mass).
     #[must_use]
@@ -95,13 +111,13 @@ impl ForceSet {
 
     /// Appends `force` (builder form of [`ForceSet::push`]).
     #[must_use]
-    pub fn with(mut self, force: impl SparkForce + 'static) -> Self {
+    pub fn with(mut self, force: impl SparkForce<D> + 'static) -> Self {
         self.push(Box::new(force));
         self
     }
 
     /// Appends `force`; it is evaluated after those already in the set.
-    pub fn push(&mut self, force: Box<dyn SparkForce>) {
+    pub fn push(&mut self, force: Box<dyn SparkForce<D>>) {
         self.timings.forces.push(ForceTiming {
             name: force.name().to_owned(),
             update_state: Duration::ZERO,
@@ -125,7 +141,7 @@ impl ForceSet {
     /// ([`SparkForce::state_columns`]) that it lacks. [`ForceSet::compute`] does this
     /// itself; a simulation calls it once when built, so the columns exist from the
     /// start (for exports and checkpoints).
-    pub fn prepare(&self, sparks: &mut SparkSet) {
+    pub fn prepare(&self, sparks: &mut SparkSet<D>) {
         for f in &self.forces {
             for c in f.state_columns() {
                 sparks.add_column(c.name, c.initial);
@@ -135,7 +151,7 @@ impl ForceSet {
 
     /// The forces, in evaluation order.
     #[must_use]
-    pub fn forces(&self) -> &[Box<dyn SparkForce>] {
+    pub fn forces(&self) -> &[Box<dyn SparkForce<D>>] {
         &self.forces
     }
 
@@ -158,7 +174,7 @@ impl ForceSet {
 
     /// The total accelerations of the last [`ForceSet::compute`] (empty before the first).
     #[must_use]
-    pub fn accelerations(&self) -> &[Vector] {
+    pub fn accelerations(&self) -> &[D] {
         &self.accel
     }
 
@@ -187,7 +203,7 @@ impl ForceSet {
     /// assert!((accel[0] - Vector::new(0.0, 0.5)).length() < 1e-6); // k_air * u
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
-    pub fn compute(&mut self, step: &StepContext, fluid: FluidView<'_>, sparks: &mut SparkSet) -> &[Vector] {
+    pub fn compute(&mut self, step: &StepContext, fluid: FluidView<'_>, sparks: &mut SparkSet<D>) -> &[D] {
         let step = *step;
         let start = Instant::now();
         self.prepare(sparks);
@@ -234,7 +250,7 @@ impl ForceSet {
         sparks.eta.copy_from_slice(eta_state);
 
         accel.clear();
-        accel.resize(n, Vector::ZERO);
+        accel.resize(n, D::ZERO);
         let ctx = ForceContext { fluid, step, sparks, air_velocity, curl, inv_mass, nearest };
         for (force, timing) in forces.iter().zip(timings.forces.iter_mut()) {
             let t0 = Instant::now();
@@ -246,20 +262,20 @@ impl ForceSet {
     }
 
     /// Step 1: `T_i` into the sparks, `u_i`, `w_i`, `1/m_i` into scratch.
-    fn gather(&mut self, fluid: FluidView<'_>, sparks: &mut SparkSet) {
+    fn gather(&mut self, fluid: FluidView<'_>, sparks: &mut SparkSet<D>) {
         let n = sparks.len();
-        self.air_velocity.resize(n, Vector::ZERO);
-        self.curl.resize(n, 0.0);
+        self.air_velocity.resize(n, D::ZERO);
+        self.curl.resize(n, D::Curl::default());
         self.inv_mass.resize(n, 1.0);
         let mass = self.mass;
         let inv_t_max = if fluid.t_max > 0.0 && fluid.t_max.is_finite() { 1.0 / fluid.t_max } else { 0.0 };
         let SparkSet { position, radius, temperature, .. } = sparks;
         let (position, radius) = (&position[..], &radius[..]);
-        let one = |i: usize, t: &mut Real, u: &mut Vector, w: &mut Curl, m: &mut Real| {
+        let one = |i: usize, t: &mut Real, u: &mut D, w: &mut D::Curl, m: &mut Real| {
             let p = position[i];
-            let ti = fluid.temperature.sample(p) * inv_t_max;
+            let ti = D::sample(fluid.temperature, p) * inv_t_max;
             *t = if ti.is_nan() { 0.0 } else { ti.clamp(0.0, 1.0) };
-            (*u, *w) = fluid.velocity.sample_with_curl(p);
+            (*u, *w) = D::velocity_and_curl(fluid.velocity, p);
             *m = mass.inv_mass(radius[i]);
         };
         let (t, u, w, m) =
@@ -277,11 +293,13 @@ impl ForceSet {
 mod tests {
     use super::*;
     use crate::spark::NewSpark;
+    use ff_grid::Vector;
     use ff_grid::{Field, GridShape, Lattice, MacGrid, StepContext};
 
     #[test]
     fn scratch_bytes_constant() {
-        assert_eq!(ForceSet::SCRATCH_BYTES_PER_SPARK, 52);
+        assert_eq!(ForceSet::<ff_grid::D2>::SCRATCH_BYTES_PER_SPARK, 52);
+        assert_eq!(ForceSet::<ff_grid::D3>::SCRATCH_BYTES_PER_SPARK, 72);
     }
 
     #[test]

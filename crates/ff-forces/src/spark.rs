@@ -2,7 +2,7 @@
 
 use std::mem::size_of;
 
-use ff_grid::{Real, Vector};
+use ff_grid::{D2, Dim, Real};
 
 /// Which population a spark belongs to (Fig. 4 of Kim 2023).
 ///
@@ -25,13 +25,13 @@ pub enum SparkKind {
 /// The normalised temperature starts at 0 (it is gathered from the grid at the next
 /// force evaluation), the age at 0 and the kind at [`SparkKind::NearFlame`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NewSpark {
+pub struct NewSpark<D: Dim = D2> {
     /// Unique, never reused identifier (the caller's contract: the set does not check it).
     pub id: u64,
     /// Position in domain units.
-    pub position: Vector,
+    pub position: D,
     /// Velocity in domain units per second.
-    pub velocity: Vector,
+    pub velocity: D,
     /// Radius in domain units.
     pub radius: Real,
     /// Initial lifetime `eta` of eq. 11 (dimensionless; 1.0 makes
@@ -43,13 +43,13 @@ pub struct NewSpark {
 /// is never changed), borrowed at once from [`SparkSet::columns_mut`]. All slices have the
 /// set's length and share its indexing.
 #[derive(Debug)]
-pub struct SparkColumnsMut<'a> {
+pub struct SparkColumnsMut<'a, D: Dim = D2> {
     /// Unique spark identifiers, read-only.
     pub ids: &'a [u64],
     /// Positions, domain units.
-    pub position: &'a mut [Vector],
+    pub position: &'a mut [D],
     /// Velocities, domain units per second.
-    pub velocity: &'a mut [Vector],
+    pub velocity: &'a mut [D],
     /// Radii, domain units.
     pub radius: &'a mut [Real],
     /// Normalised temperatures `T_i` in `[0, 1]`.
@@ -116,7 +116,7 @@ impl StateColumns<'_> {
 /// # Memory
 ///
 /// [`SparkSet::BYTES_PER_SPARK`] = 41 bytes per live spark: id (`u64`, 8), position and
-/// velocity (two `Vec2`, 8 each), radius, temperature, lifetime and age (`f32`, 4 each)
+/// velocity (two `Vec2`, 8 each; `Vec3` in 3D, 12 each, 49 bytes), radius, temperature, lifetime and age (`f32`, 4 each)
 /// and the kind (`u8`, 1). A million sparks are 41 MB plus whatever capacity the
 /// columns hold in reserve. [`ForceSet`](crate::ForceSet) keeps another
 /// [`ForceSet::SCRATCH_BYTES_PER_SPARK`](crate::ForceSet::SCRATCH_BYTES_PER_SPARK) of
@@ -142,11 +142,11 @@ impl StateColumns<'_> {
 /// assert_eq!(sparks.column("charge").unwrap(), &[1.5, 7.0]);
 /// assert_eq!(sparks.column_names().collect::<Vec<_>>(), ["charge"]);
 /// ```
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct SparkSet {
+#[derive(Debug, Clone, PartialEq)]
+pub struct SparkSet<D: Dim = D2> {
     pub(crate) id: Vec<u64>,
-    pub(crate) position: Vec<Vector>,
-    pub(crate) velocity: Vec<Vector>,
+    pub(crate) position: Vec<D>,
+    pub(crate) velocity: Vec<D>,
     pub(crate) radius: Vec<Real>,
     pub(crate) temperature: Vec<Real>,
     pub(crate) eta: Vec<Real>,
@@ -155,11 +155,17 @@ pub struct SparkSet {
     pub(crate) extra: Vec<Extra>,
 }
 
-impl SparkSet {
+impl<D: Dim> Default for SparkSet<D> {
+    fn default() -> Self {
+        Self::with_capacity(0)
+    }
+}
+
+impl<D: Dim> SparkSet<D> {
     /// Bytes of column storage per live spark: the sum of the element sizes of all eight
-    /// columns (41: 8 + 2 x 8 + 4 x 4 + 1).
+    /// columns (41 in 2D: 8 + 2 x 8 + 4 x 4 + 1; 49 in 3D, whose vectors are 12 bytes).
     pub const BYTES_PER_SPARK: usize =
-        size_of::<u64>() + 2 * size_of::<Vector>() + 4 * size_of::<Real>() + size_of::<SparkKind>();
+        size_of::<u64>() + 2 * size_of::<D>() + 4 * size_of::<Real>() + size_of::<SparkKind>();
 
     /// An empty set.
     #[must_use]
@@ -272,7 +278,7 @@ impl SparkSet {
     }
 
     /// Appends a spark: temperature 0, age 0, [`SparkKind::NearFlame`].
-    pub fn push(&mut self, spark: NewSpark) {
+    pub fn push(&mut self, spark: NewSpark<D>) {
         self.id.push(spark.id);
         self.position.push(spark.position);
         self.velocity.push(spark.velocity);
@@ -311,14 +317,14 @@ impl SparkSet {
     /// Positions, domain units.
     #[inline]
     #[must_use]
-    pub fn positions(&self) -> &[Vector] {
+    pub fn positions(&self) -> &[D] {
         &self.position
     }
 
     /// Velocities, domain units per second.
     #[inline]
     #[must_use]
-    pub fn velocities(&self) -> &[Vector] {
+    pub fn velocities(&self) -> &[D] {
         &self.velocity
     }
 
@@ -360,7 +366,7 @@ impl SparkSet {
 
     /// Every column at once: the ids read-only, all others mutably.
     #[must_use]
-    pub fn columns_mut(&mut self) -> SparkColumnsMut<'_> {
+    pub fn columns_mut(&mut self) -> SparkColumnsMut<'_, D> {
         SparkColumnsMut {
             ids: &self.id,
             position: &mut self.position,
@@ -434,7 +440,7 @@ impl SparkSet {
     ///
     /// When `order` is not a permutation of `0..self.len()` (checked before any column is
     /// touched, so a panic leaves the set as it was).
-    pub fn reorder(&mut self, order: &[u32], scratch: &mut ReorderScratch) {
+    pub fn reorder(&mut self, order: &[u32], scratch: &mut ReorderScratch<D>) {
         let n = self.len();
         assert_eq!(order.len(), n, "reorder: order length must equal the spark count");
         let seen = &mut scratch.seen;
@@ -461,16 +467,22 @@ impl SparkSet {
 
 /// Reusable buffers for [`SparkSet::reorder`], so that sorting every step allocates
 /// nothing once warm.
-#[derive(Debug, Clone, Default)]
-pub struct ReorderScratch {
+#[derive(Debug, Clone)]
+pub struct ReorderScratch<D: Dim = D2> {
     u64s: Vec<u64>,
-    vectors: Vec<Vector>,
+    vectors: Vec<D>,
     reals: Vec<Real>,
     kinds: Vec<SparkKind>,
     seen: Vec<bool>,
 }
 
-impl ReorderScratch {
+impl<D: Dim> Default for ReorderScratch<D> {
+    fn default() -> Self {
+        Self { u64s: Vec::new(), vectors: Vec::new(), reals: Vec::new(), kinds: Vec::new(), seen: Vec::new() }
+    }
+}
+
+impl<D: Dim> ReorderScratch<D> {
     /// Empty scratch; it grows to the largest set reordered with it.
     #[must_use]
     pub fn new() -> Self {
@@ -501,6 +513,7 @@ fn gather<T: Copy>(col: &mut [T], order: &[u32], buf: &mut Vec<T>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ff_grid::Vector;
 
     fn spark(id: u64) -> NewSpark {
         let f = id as Real;
@@ -548,7 +561,8 @@ mod tests {
 
     #[test]
     fn bytes_per_spark_is_the_column_sum() {
-        assert_eq!(SparkSet::BYTES_PER_SPARK, 41);
+        assert_eq!(SparkSet::<ff_grid::D2>::BYTES_PER_SPARK, 41);
+        assert_eq!(SparkSet::<ff_grid::D3>::BYTES_PER_SPARK, 49);
         assert_eq!(size_of::<SparkKind>(), 1);
     }
 
@@ -613,7 +627,7 @@ mod tests {
     fn reorder_keeps_columns_aligned() {
         let mut s = set(37);
         let order: Vec<u32> = (0..37u32).map(|k| (k * 11) % 37).collect();
-        let mut scratch = ReorderScratch::new();
+        let mut scratch = ReorderScratch::<ff_grid::D2>::new();
         s.reorder(&order, &mut scratch);
         let ids: Vec<u64> = order.iter().map(|&k| u64::from(k)).collect();
         assert_eq!(s.ids(), &ids[..]);
@@ -658,7 +672,7 @@ mod tests {
                 assert_eq!(charge[i], expect, "spark {id}, {threads} threads");
                 assert_eq!(s.positions()[i], Vector::new(id as Real, -(id as Real)));
             }
-            assert_eq!(s.bytes_per_spark(), SparkSet::BYTES_PER_SPARK + 4);
+            assert_eq!(s.bytes_per_spark(), SparkSet::<Vector>::BYTES_PER_SPARK + 4);
         }
     }
 

@@ -2,7 +2,7 @@
 //! (in the flame, through the same rate).
 
 use ff_grid::problem::{check_range, into_result};
-use ff_grid::{Problem, Real, Vector};
+use ff_grid::{Dim, Problem, Real};
 
 use crate::force::{ForceContext, SparkForce};
 
@@ -24,14 +24,14 @@ pub const MAX_WIND_STRENGTH: Real = 1000.0;
 /// torch in a crosswind leans because of the wind.
 ///
 /// ```
-/// use ff_forces::{SparkForce, Wind};
+/// use ff_forces::{D2, SparkForce, Wind};
 ///
-/// let wind = Wind { velocity: [0.3, 0.0], strength: 0.8 };
-/// assert!(wind.is_active() && wind.validate().is_ok());
+/// let wind = Wind { velocity: [0.3, 0.0, 0.0], strength: 0.8 };
+/// assert!(wind.is_active() && SparkForce::<D2>::validate(&wind).is_ok());
 /// // Per step of 0.1 s, 1 - exp(-0.08) of the gap to the wind speed closes.
 /// assert!((wind.rate(0.1) * 0.1 - (1.0 - (-0.08f32).exp())).abs() < 1e-6);
-/// let bad = Wind { velocity: [f32::NAN, 0.0], strength: -1.0 };
-/// assert_eq!(bad.validate().unwrap_err().len(), 2);
+/// let bad = Wind { velocity: [f32::NAN, 0.0, 0.0], strength: -1.0 };
+/// assert_eq!(SparkForce::<D2>::validate(&bad).unwrap_err().len(), 2);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
@@ -40,15 +40,17 @@ pub const MAX_WIND_STRENGTH: Real = 1000.0;
     serde(deny_unknown_fields, default)
 )]
 pub struct Wind {
-    /// Wind velocity `[x, y]`, domain units per second.
-    pub velocity: [Real; 2],
+    /// Wind velocity `[x, y, z]`, domain units per second (a scene file may give `[x, y]`;
+    /// a 2D scene has no z).
+    #[cfg_attr(feature = "serde", serde(with = "ff_grid::xyz"))]
+    pub velocity: [Real; 3],
     /// Relaxation rate toward the wind speed, per second (0 disables the wind).
     pub strength: Real,
 }
 
 impl Default for Wind {
     fn default() -> Self {
-        Self { velocity: [0.2, 0.0], strength: 1.0 }
+        Self { velocity: [0.2, 0.0, 0.0], strength: 1.0 }
     }
 }
 
@@ -56,7 +58,7 @@ impl Wind {
     /// Whether the wind does anything.
     #[must_use]
     pub fn is_active(&self) -> bool {
-        self.strength > 0.0 && Vector::from(self.velocity).length() > 0.0
+        self.strength > 0.0 && self.velocity.iter().any(|&v| v != 0.0)
     }
 
     /// The relaxation rate over a step of `dt`, `(1 - exp(-strength dt)) / dt`, per
@@ -68,18 +70,17 @@ impl Wind {
 
     /// The wind's direction and speed along it, or `None` for a calm wind.
     #[must_use]
-    pub fn direction(&self) -> Option<(Vector, Real)> {
-        let w = Vector::from(self.velocity);
-        w.try_normalize().map(|dir| (dir, w.dot(dir)))
+    pub fn direction<D: Dim>(&self) -> Option<(D, Real)> {
+        let w = D::from_fn(|a| self.velocity[a]);
+        let dir = w.normalize_or_zero();
+        (dir != D::ZERO).then(|| (dir, w.dot(dir)))
     }
 }
 
-impl SparkForce for Wind {
-    fn name(&self) -> &str {
-        "wind"
-    }
-
-    fn validate(&self) -> Result<(), Vec<Problem>> {
+impl Wind {
+    /// Every problem of this force's parameters, each naming its field (the same as
+    /// [`SparkForce::validate`], without naming a dimension).
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut out = Vec::new();
         for (k, &v) in self.velocity.iter().enumerate() {
             check_range(&mut out, format!("velocity[{k}]"), v, -MAX_WIND_SPEED, MAX_WIND_SPEED);
@@ -87,9 +88,19 @@ impl SparkForce for Wind {
         check_range(&mut out, "strength", self.strength, 0.0, MAX_WIND_STRENGTH);
         into_result(out)
     }
+}
 
-    fn add_accelerations(&self, ctx: &ForceContext<'_>, accel: &mut [Vector]) {
-        let Some((dir, along)) = self.direction() else { return };
+impl<D: Dim> SparkForce<D> for Wind {
+    fn name(&self) -> &str {
+        "wind"
+    }
+
+    fn validate(&self) -> Result<(), Vec<Problem>> {
+        Wind::validate(self)
+    }
+
+    fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
+        let Some((dir, along)) = self.direction::<D>() else { return };
         let rate = self.rate(ctx.step.dt);
         let v = ctx.sparks.velocities();
         ff_grid::par::for_each_item(accel, |i, a| *a += dir * (rate * (along - v[i].dot(dir))));

@@ -201,18 +201,18 @@ proptest! {
         k_buoy in -5.0f32..5.0,
     ) {
         for (a, a0, unit) in [
-            (Buoyancy { k_buoy }.acceleration(t, inv_mass),
-             Buoyancy { k_buoy }.acceleration(0.0, inv_mass),
-             Buoyancy { k_buoy }.acceleration(1.0, inv_mass)),
-            (VaryingBuoyancy { k_buoy, ..Default::default() }.acceleration(t, eta, inv_mass),
-             VaryingBuoyancy { k_buoy, ..Default::default() }.acceleration(0.0, eta, inv_mass),
-             VaryingBuoyancy { k_buoy, ..Default::default() }.acceleration(1.0, eta, inv_mass)),
+            (Buoyancy { k_buoy }.acceleration::<Vector>(t, inv_mass),
+             Buoyancy { k_buoy }.acceleration::<Vector>(0.0, inv_mass),
+             Buoyancy { k_buoy }.acceleration::<Vector>(1.0, inv_mass)),
+            (VaryingBuoyancy { k_buoy, ..Default::default() }.acceleration::<Vector>(t, eta, inv_mass),
+             VaryingBuoyancy { k_buoy, ..Default::default() }.acceleration::<Vector>(0.0, eta, inv_mass),
+             VaryingBuoyancy { k_buoy, ..Default::default() }.acceleration::<Vector>(1.0, eta, inv_mass)),
         ] {
             prop_assert_eq!(a.x, 0.0);
             prop_assert_eq!(a0, Vector::ZERO);
             prop_assert!((a.y - unit.y * t).abs() <= 1e-6 * unit.y.abs());
         }
-        let plain = Buoyancy { k_buoy }.acceleration(t, inv_mass);
+        let plain = Buoyancy { k_buoy }.acceleration::<Vector>(t, inv_mass);
         prop_assert!((plain.y - k_buoy * t * inv_mass).abs() <= 1e-6 * plain.y.abs());
     }
 
@@ -291,9 +291,9 @@ proptest! {
         prop_assert!(air.acceleration(u, inv_mass).is_finite());
         prop_assert!(drag.acceleration(d, radius, inv_mass, dt).is_finite());
         prop_assert!(lift.acceleration(d, w, radius, t, inv_mass).is_finite());
-        prop_assert!(buoy.acceleration(t, inv_mass).is_finite());
+        prop_assert!(buoy.acceleration::<Vector>(t, inv_mass).is_finite());
         let vb = VaryingBuoyancy { k_buoy: k, ..Default::default() };
-        prop_assert!(vb.acceleration(t, eta, inv_mass).is_finite());
+        prop_assert!(vb.acceleration::<Vector>(t, eta, inv_mass).is_finite());
         prop_assert!(vb.updated_eta(eta, d.length(), dt).is_finite());
         let sv = SparkVorticity { eps_vort: k, ..Default::default() };
         let me = PairMember { position: p, velocity: u, inv_mass };
@@ -338,8 +338,8 @@ fn laws_are_zero_where_eq_says() {
     // Zero curl: no lift.
     assert_eq!(Lift::default().acceleration(Vector::new(0.3, -0.2), 0.0, 0.004, 1.0, 1.0), Vector::ZERO);
     // Cold: no buoyancy; no lift.
-    assert_eq!(Buoyancy::default().acceleration(0.0, 1.0), Vector::ZERO);
-    assert_eq!(VaryingBuoyancy::default().acceleration(0.0, 1.5, 1.0), Vector::ZERO);
+    assert_eq!(Buoyancy::default().acceleration::<Vector>(0.0, 1.0), Vector::ZERO);
+    assert_eq!(VaryingBuoyancy::default().acceleration::<Vector>(0.0, 1.5, 1.0), Vector::ZERO);
     assert_eq!(Lift::default().acceleration(Vector::ONE, 3.0, 0.004, 0.0, 1.0), Vector::ZERO);
     // Drag with a degenerate step adds nothing.
     for dt in [0.0, -0.1, f32::NAN, f32::INFINITY] {
@@ -708,7 +708,7 @@ proptest! {
         let mut sorted = grid.sorted_indices().to_vec();
         sorted.sort_unstable();
         prop_assert_eq!(sorted, (0..positions.len() as u32).collect::<Vec<_>>());
-        let (cx, cy) = grid.cells();
+        let [cx, cy, _] = grid.cells();
         prop_assert!(cx * cy <= (4 * positions.len()).max(1));
         if radius > 0.0 && radius.is_finite() && cx > 1 && cy > 1 {
             // Cells follow the density, but never shrink below radius / 16.

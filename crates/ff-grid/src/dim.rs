@@ -194,6 +194,11 @@ pub trait Dim: sealed::Sealed + SpaceVector {
     fn cross_unit_curl(n: Self, w: Self::Curl) -> Self;
     /// A curl as three components (`(0, 0, w_z)` in 2D).
     fn curl_to_vec3(w: Self::Curl) -> Vector3;
+    /// `s` as 2D vectors, when this is [`D2`]: how a generic caller reaches a kernel
+    /// written for one dimension (a neighbour search, a renderer) without a copy.
+    fn as_2d(s: &[Self]) -> Option<&[Vector]>;
+    /// `s` as 3D vectors, when this is [`D3`].
+    fn as_3d(s: &[Self]) -> Option<&[Vector3]>;
 }
 
 /// Two dimensions: `Vec2` vectors, scalar curl, bilinear sampling.
@@ -259,6 +264,14 @@ impl Dim for D2 {
     fn curl_to_vec3(w: Real) -> Vector3 {
         Vector3::new(0.0, 0.0, w)
     }
+    #[inline]
+    fn as_2d(s: &[Self]) -> Option<&[Vector]> {
+        Some(s)
+    }
+    #[inline]
+    fn as_3d(_: &[Self]) -> Option<&[Vector3]> {
+        None
+    }
 }
 
 impl Dim for D3 {
@@ -319,6 +332,14 @@ impl Dim for D3 {
     #[inline]
     fn curl_to_vec3(w: Vector3) -> Vector3 {
         w
+    }
+    #[inline]
+    fn as_2d(_: &[Self]) -> Option<&[Vector]> {
+        None
+    }
+    #[inline]
+    fn as_3d(s: &[Self]) -> Option<&[Vector3]> {
+        Some(s)
     }
 }
 

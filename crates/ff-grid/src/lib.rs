@@ -75,6 +75,8 @@ pub mod par;
 pub mod problem;
 pub mod sample;
 pub mod seed;
+#[cfg(feature = "serde")]
+pub mod xyz;
 
 pub use context::StepContext;
 pub use dim::{D2, D3, Dim, SpaceVector};

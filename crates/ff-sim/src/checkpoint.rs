@@ -21,7 +21,7 @@
 //! are stored as their bits, so nothing is rounded on the way.
 
 use ff_forces::{NewSpark, SparkKind, SparkSet};
-use ff_grid::{Field, Lattice, MacGrid, Real, Vector};
+use ff_grid::{Dim, Field, Lattice, MacGrid, Real};
 
 use crate::sim::{Removed, Simulation};
 
@@ -145,12 +145,16 @@ impl<'a> Reader<'a> {
         let n = self.len(8, what)?;
         (0..n).map(|_| self.f64(what)).collect()
     }
-    fn vectors(&mut self, what: &str) -> Result<Vec<Vector>, CheckpointError> {
+    fn vectors<D: Dim>(&mut self, what: &str) -> Result<Vec<D>, CheckpointError> {
         let flat = self.f32s(what)?;
-        if flat.len() % 2 != 0 {
-            return Err(CheckpointError::Damaged(format!("{what} has an odd number of components")));
+        if flat.len() % D::DIM != 0 {
+            return Err(CheckpointError::Damaged(format!(
+                "{what} has {} components, not a multiple of {}",
+                flat.len(),
+                D::DIM
+            )));
         }
-        Ok(flat.chunks_exact(2).map(|c| Vector::new(c[0], c[1])).collect())
+        Ok(flat.chunks_exact(D::DIM).map(|c| D::from_fn(|a| c[a])).collect())
     }
 }
 
@@ -158,7 +162,7 @@ fn damaged(what: impl std::fmt::Display) -> CheckpointError {
     CheckpointError::Damaged(what.to_string())
 }
 
-impl Simulation {
+impl<D: Dim> Simulation<D> {
     /// The fingerprint of the scene this simulation runs ([`Scene::fingerprint`](crate::Scene::fingerprint)).
     #[must_use]
     pub fn scene_fingerprint(&self) -> u64 {
@@ -166,7 +170,7 @@ impl Simulation {
     }
 
     /// The whole state of the simulation as bytes (see the [module docs](crate::checkpoint)
-    /// for what it holds). A few bytes per grid cell and 41 per live spark.
+    /// for what it holds). A few bytes per grid cell and 41 per live spark (49 in 3D).
     #[must_use]
     pub fn checkpoint(&self) -> Vec<u8> {
         let fluid = self.fluid();
@@ -191,6 +195,9 @@ impl Simulation {
         w.u64(fluid.steps());
         w.f32s(fluid.velocity().u.as_slice());
         w.f32s(fluid.velocity().v.as_slice());
+        if fluid.shape().is_3d() {
+            w.f32s(fluid.velocity().w.as_slice());
+        }
         w.f32s(fluid.temperature().as_slice());
         w.f64s(fluid.pressure());
         // The emitter.
@@ -207,7 +214,7 @@ impl Simulation {
         for &id in sparks.ids() {
             w.u64(id);
         }
-        let flat = |v: &[Vector]| v.iter().flat_map(|p| [p.x, p.y]).collect::<Vec<Real>>();
+        let flat = |v: &[D]| v.iter().flat_map(|p| (0..D::DIM).map(|a| p.axis(a))).collect::<Vec<Real>>();
         w.f32s(&flat(sparks.positions()));
         w.f32s(&flat(sparks.velocities()));
         w.f32s(sparks.radii());
@@ -285,6 +292,11 @@ impl Simulation {
         let fluid_steps = r.u64("the flame steps")?;
         let u = Field::from_vec(shape, Lattice::FaceX, r.f32s("velocity u")?).map_err(damaged)?;
         let v = Field::from_vec(shape, Lattice::FaceY, r.f32s("velocity v")?).map_err(damaged)?;
+        let w = if shape.is_3d() {
+            Field::from_vec(shape, Lattice::FaceZ, r.f32s("velocity w")?).map_err(damaged)?
+        } else {
+            Field::zeros(shape, Lattice::FaceZ)
+        };
         let temperature = Field::from_vec(shape, Lattice::Centre, r.f32s("temperature")?).map_err(damaged)?;
         let pressure = r.f64s("pressure")?;
         if pressure.len() != self.fluid().pressure().len() {
@@ -302,8 +314,8 @@ impl Simulation {
         };
         let n = r.len(8, "the spark ids")?;
         let ids: Vec<u64> = (0..n).map(|_| r.u64("the spark ids")).collect::<Result<_, _>>()?;
-        let positions = r.vectors("spark positions")?;
-        let velocities = r.vectors("spark velocities")?;
+        let positions = r.vectors::<D>("spark positions")?;
+        let velocities = r.vectors::<D>("spark velocities")?;
         let radii = r.f32s("spark radii")?;
         let temps = r.f32s("spark temperatures")?;
         let etas = r.f32s("spark lifetimes")?;
@@ -374,6 +386,7 @@ impl Simulation {
         let mut velocity = MacGrid::zeros(shape);
         velocity.u = u;
         velocity.v = v;
+        velocity.w = w;
         // Every check is done; the fallible restores below check lengths this function
         // has already checked, so the state cannot be left half-restored.
         self.restore_parts(velocity, temperature, pressure, time, fluid_steps, energy, next_id)

@@ -89,14 +89,16 @@ pub use checkpoint::{CHECKPOINT_FORMAT, CheckpointError};
 pub use ff_forces::{
     self, EmberCooling, FluidView, ForceContext, SparkForce, SparkSet, SparkStateMut, StateColumn, Wind,
 };
-pub use ff_grid::{self, Field, GridShape, MacGrid, Problem, Real, StepContext, Vector};
+pub use ff_grid::{
+    self, D2, D3, Dim, Field, GridShape, MacGrid, Problem, Real, SpaceVector, StepContext, Vector, Vector3,
+};
 pub use metrics::{
     COOL_SPREAD_TEMPERATURE, COOL_SPREAD_TILES, MIN_NEIGHBOURS, NEIGHBOURHOOD_CELLS, REVERSAL_DEADBAND,
     RunMetrics, StepMetrics,
 };
 pub use scene::{Camera, ForceParams, Method, SCENE_VERSION, Scene, SparkParams};
 pub use sim::{
-    Diverged, PhaseTimes, Removed, SORT_EVERY, SimError, Simulation, SimulationBuilder, StepReport,
-    preset_forces,
+    Diverged, PhaseTimes, Removed, SORT_EVERY, SimError, Simulation, Simulation2, Simulation3,
+    SimulationBuilder, StepReport, preset_forces,
 };
 pub use {ff_chaos, ff_emit, ff_fluid};

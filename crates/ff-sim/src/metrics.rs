@@ -1,6 +1,6 @@
 //! The paper-claim metrics (docs/model.md, "What the figures claim, as numbers").
 
-use ff_grid::{GridShape, Real, Vector};
+use ff_grid::{Dim, GridShape, Real};
 
 /// Neighbourhoods for the speed spread: the domain is cut into cells of this many grid
 /// cells per side (16 at 256^2: a 16 x 16 tiling).
@@ -210,20 +210,22 @@ pub(crate) struct SpreadBins {
     sum_sq: Vec<f64>,
     nx: usize,
     ny: usize,
+    nz: usize,
 }
 
 impl SpreadBins {
     /// Speed spread over neighbourhoods (`None` when no neighbourhood is populated enough)
     /// and the fraction of neighbourhoods holding a spark.
-    pub(crate) fn spread(
+    pub(crate) fn spread<D: Dim>(
         &mut self,
         shape: &GridShape,
-        positions: &[Vector],
+        positions: &[D],
         speeds: impl Iterator<Item = Real>,
     ) -> (Option<f64>, f64) {
         self.nx = shape.nx().div_ceil(NEIGHBOURHOOD_CELLS);
         self.ny = shape.ny().div_ceil(NEIGHBOURHOOD_CELLS);
-        let n = self.nx * self.ny;
+        self.nz = if D::DIM == 3 { shape.nz().div_ceil(NEIGHBOURHOOD_CELLS) } else { 1 };
+        let n = self.nx * self.ny * self.nz;
         for v in [&mut self.sum, &mut self.sum_sq] {
             v.clear();
             v.resize(n, 0.0);
@@ -232,9 +234,10 @@ impl SpreadBins {
         self.count.resize(n, 0);
         let cell = shape.h() * NEIGHBOURHOOD_CELLS as Real;
         for (p, s) in positions.iter().zip(speeds) {
-            let i = ((p.x / cell) as usize).min(self.nx - 1);
-            let j = ((p.y / cell) as usize).min(self.ny - 1);
-            let b = j * self.nx + i;
+            let i = ((p.axis(0) / cell) as usize).min(self.nx - 1);
+            let j = ((p.axis(1) / cell) as usize).min(self.ny - 1);
+            let k = if D::DIM == 3 { ((p.axis(2) / cell) as usize).min(self.nz - 1) } else { 0 };
+            let b = (k * self.ny + j) * self.nx + i;
             self.count[b] += 1;
             self.sum[b] += f64::from(s);
             self.sum_sq[b] += f64::from(s) * f64::from(s);
@@ -264,6 +267,8 @@ impl SpreadBins {
 pub(crate) struct CoolTiles {
     bits: Vec<u64>,
     rows: usize,
+    /// Tiles along z (1 in 2D).
+    slabs: usize,
     occupied: usize,
 }
 
@@ -272,18 +277,21 @@ impl CoolTiles {
     pub(crate) fn clear(&mut self, shape: &GridShape) {
         // ceil(COOL_SPREAD_TILES * ny h) with h = 1 / nx, in integers.
         self.rows = (COOL_SPREAD_TILES * shape.ny()).div_ceil(shape.nx()).max(1);
+        self.slabs =
+            if shape.is_3d() { (COOL_SPREAD_TILES * shape.nz()).div_ceil(shape.nx()).max(1) } else { 1 };
         self.bits.clear();
-        self.bits.resize((COOL_SPREAD_TILES * self.rows).div_ceil(64), 0);
+        self.bits.resize((COOL_SPREAD_TILES * self.rows * self.slabs).div_ceil(64), 0);
         self.occupied = 0;
     }
 
     /// Marks the tile holding `p` (clamped into the domain; NaN reads as the first tile).
     #[inline]
-    pub(crate) fn mark(&mut self, p: Vector) {
+    pub(crate) fn mark<D: Dim>(&mut self, p: D) {
         let scale = COOL_SPREAD_TILES as Real;
-        let i = ((p.x * scale) as usize).min(COOL_SPREAD_TILES - 1);
-        let j = ((p.y * scale) as usize).min(self.rows - 1);
-        let b = j * COOL_SPREAD_TILES + i;
+        let i = ((p.axis(0) * scale) as usize).min(COOL_SPREAD_TILES - 1);
+        let j = ((p.axis(1) * scale) as usize).min(self.rows - 1);
+        let k = if D::DIM == 3 { ((p.axis(2) * scale) as usize).min(self.slabs - 1) } else { 0 };
+        let b = (k * self.rows + j) * COOL_SPREAD_TILES + i;
         let (word, bit) = (&mut self.bits[b / 64], 1u64 << (b % 64));
         self.occupied += usize::from(*word & bit == 0);
         *word |= bit;
@@ -296,13 +304,14 @@ impl CoolTiles {
 
     /// Those tiles as a fraction of all tiles.
     pub(crate) fn fraction(&self) -> f64 {
-        self.occupied() as f64 / (COOL_SPREAD_TILES * self.rows) as f64
+        self.occupied() as f64 / (COOL_SPREAD_TILES * self.rows * self.slabs) as f64
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ff_grid::{Vector, Vector3};
 
     #[test]
     fn cool_tiles_count_distinct_tiles_of_a_32nd_of_the_width() {
@@ -326,5 +335,20 @@ mod tests {
         assert_eq!(t.rows, 43);
         t.mark(Vector::new(0.5, 64.0 / 48.0));
         assert_eq!(t.occupied(), 1);
+    }
+
+    #[test]
+    fn cool_tiles_are_cubes_in_3d() {
+        // 64 x 32 x 16 cells: 32 x 16 x 8 tiles of 2 cells.
+        let shape = GridShape::new_3d(64, 32, 16).unwrap();
+        let mut t = CoolTiles::default();
+        t.clear(&shape);
+        assert_eq!((t.rows, t.slabs), (16, 8));
+        let tile = 1.0 / 32.0;
+        t.mark(Vector3::new(0.5 * tile, 0.5 * tile, 0.5 * tile));
+        t.mark(Vector3::new(0.5 * tile, 0.5 * tile, 1.5 * tile)); // one slab further back
+        t.mark(Vector3::new(0.6 * tile, 0.4 * tile, 1.4 * tile)); // the same tile
+        assert_eq!(t.occupied(), 2);
+        assert_eq!(t.fraction(), 2.0 / (32.0 * 16.0 * 8.0));
     }
 }

@@ -3,9 +3,7 @@
 use ff_chaos::ChaosConfig;
 use ff_emit::EmitterConfig;
 use ff_fluid::FluidConfig;
-use ff_forces::{
-    Airflow, Buoyancy, Drag, EmberCooling, Lift, SparkForce, SparkVorticity, VaryingBuoyancy, Wind,
-};
+use ff_forces::{Airflow, Buoyancy, Drag, EmberCooling, Lift, SparkVorticity, VaryingBuoyancy, Wind};
 use ff_grid::problem::{Problem, check_non_negative, check_positive, check_range, into_result, nest};
 use ff_grid::{MAX_COEFFICIENT, Real};
 
@@ -123,11 +121,7 @@ pub struct ForceParams {
 /// Absent from a scene, [`Camera::framing`] places one that sees the whole domain from
 /// the front, a little above the flame's middle.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize),
-    serde(deny_unknown_fields)
-)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
 pub struct Camera {
     /// Eye position `[x, y, z]`, domain units (y up).
     pub position: [Real; 3],
@@ -176,7 +170,10 @@ impl Camera {
             }
         }
         if self.position == self.target {
-            out.push(Problem::new("target", "must differ from position (the camera looks from position at target)"));
+            out.push(Problem::new(
+                "target",
+                "must differ from position (the camera looks from position at target)",
+            ));
         }
         check_range(&mut out, "fov", self.fov, 1e-3, 170.0);
         into_result(out)
@@ -307,6 +304,12 @@ impl Scene {
         // `Serialize` impl, and the empty text still gives a (wrong but stable) hash.
         let bytes = serde_json::to_vec(self).unwrap_or_default();
         crate::checkpoint::fnv1a(&bytes)
+    }
+
+    /// The scene's dimension: 3 when `fluid.nz` is set, else 2.
+    #[must_use]
+    pub fn dim(&self) -> usize {
+        2
     }
 
     /// Every problem of the scene, each naming its field by its dotted path

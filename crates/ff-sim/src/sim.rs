@@ -10,7 +10,7 @@ use ff_forces::{
     SparkKind, SparkSet, SparkVorticity, VaryingBuoyancy, Wind,
 };
 use ff_grid::par::{CHUNK, for_each_chunk, map_chunks};
-use ff_grid::{Problem, Real, StepContext, Vector};
+use ff_grid::{D2, Dim, Problem, Real, StepContext};
 
 use crate::metrics::{
     COOL_SPREAD_TEMPERATURE, CoolTiles, REVERSAL_DEADBAND, RunMetrics, SpreadBins, StepMetrics,
@@ -38,6 +38,15 @@ pub enum SimError {
     /// The chaos solver could not be built.
     #[error(transparent)]
     Chaos(#[from] ChaosError),
+    /// The scene's grid is of the other dimension than the simulation's type
+    /// (`fluid.nz` set for a `Simulation<D2>`, or absent for a `Simulation<D3>`).
+    #[error("fluid.nz: the scene is {scene}D, the simulation {sim}D (set `fluid.nz` for a 3D scene)")]
+    Dimension {
+        /// The scene's dimension.
+        scene: usize,
+        /// The simulation's dimension.
+        sim: usize,
+    },
 }
 
 /// The simulation blew up: a field stopped being finite.
@@ -155,23 +164,23 @@ pub struct StepReport {
 }
 
 /// Builds a [`Simulation`]: the scene's preset forces plus any user forces.
-pub struct SimulationBuilder {
+pub struct SimulationBuilder<D: Dim = D2> {
     scene: Scene,
-    extra: Vec<Box<dyn SparkForce>>,
+    extra: Vec<Box<dyn SparkForce<D>>>,
     emission: bool,
 }
 
-impl SimulationBuilder {
+impl<D: Dim> SimulationBuilder<D> {
     /// Adds a user force after the preset's forces.
     #[must_use]
-    pub fn force(mut self, force: impl SparkForce + 'static) -> Self {
+    pub fn force(mut self, force: impl SparkForce<D> + 'static) -> Self {
         self.extra.push(Box::new(force));
         self
     }
 
     /// Adds a boxed user force.
     #[must_use]
-    pub fn boxed_force(mut self, force: Box<dyn SparkForce>) -> Self {
+    pub fn boxed_force(mut self, force: Box<dyn SparkForce<D>>) -> Self {
         self.extra.push(force);
         self
     }
@@ -185,12 +194,15 @@ impl SimulationBuilder {
     }
 
     /// Validates the scene and builds the simulation.
-    pub fn build(self) -> Result<Simulation, SimError> {
+    pub fn build(self) -> Result<Simulation<D>, SimError> {
         let scene = self.scene;
         scene.validate().map_err(SimError::InvalidScene)?;
+        if scene.dim() != D::DIM {
+            return Err(SimError::Dimension { scene: scene.dim(), sim: D::DIM });
+        }
         let mut fluid = FluidSim::new(scene.fluid.clone(), scene.seed)?;
         if let Some(w) = scene.wind.filter(Wind::is_active) {
-            fluid.set_wind(w.direction().map(|(dir, along)| dir * along), w.strength);
+            fluid.set_wind(w.direction::<ff_grid::Vector>().map(|(dir, along)| dir * along), w.strength);
         }
         let emitter = Emitter::new(*fluid.shape(), scene.emission)?;
         let mut forces = preset_forces(&scene);
@@ -237,7 +249,7 @@ impl SimulationBuilder {
 
 /// The force list of a scene's method (docs/model.md, "Two methods, one engine").
 #[must_use]
-pub fn preset_forces(scene: &Scene) -> ForceSet {
+pub fn preset_forces<D: Dim>(scene: &Scene) -> ForceSet<D> {
     let f = &scene.forces;
     let set = ForceSet::new().with(Airflow { ..f.airflow }).with(Drag { ..f.drag }).with(Lift { ..f.lift });
     let set = match scene.method {
@@ -268,43 +280,50 @@ pub fn preset_forces(scene: &Scene) -> ForceSet {
 /// 5. the speed limit clamps `|v|`; explicit Euler `x += dt v`; age grows;
 /// 6. sparks that left the domain, grew too old, cooled below the glow threshold or hold
 ///    a non-finite value are removed and counted by reason.
-pub struct Simulation {
+pub struct Simulation<D: Dim = D2> {
     scene: Scene,
     /// Grid, `dt` and seed, fixed for the simulation's life; each step hands
     /// `ctx.at(step)` to the emitter, the forces and the chaos solver.
     ctx: StepContext,
     fluid: FluidSim,
     emitter: Emitter,
-    forces: ForceSet,
+    forces: ForceSet<D>,
     chaos: Option<ChaoticAdvection>,
-    sparks: SparkSet,
+    sparks: SparkSet<D>,
     emission: bool,
-    spawns: Vec<Spawn>,
+    spawns: Vec<Spawn<D>>,
     keep: Vec<bool>,
     removed_parts: Vec<Removed>,
     dispersed: Vec<bool>,
-    v_old: Vec<Vector>,
+    v_old: Vec<D>,
     partials: Vec<(u64, f64)>,
     bins: SpreadBins,
     cool_tiles: CoolTiles,
     order: Vec<u32>,
     cell_starts: Vec<u32>,
-    reorder: ReorderScratch,
+    reorder: ReorderScratch<D>,
     step: u64,
     removed_total: Removed,
     emitted_total: u64,
     run_metrics: RunMetrics,
 }
 
-impl std::fmt::Debug for Simulation {
+impl<D: Dim> std::fmt::Debug for Simulation<D> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Simulation")
+            .field("dim", &D::NAME)
             .field("method", &self.scene.method)
             .field("step", &self.step)
             .field("live", &self.sparks.len())
             .finish_non_exhaustive()
     }
 }
+
+/// A 2D simulation (the paper's setting).
+pub type Simulation2 = Simulation<ff_grid::D2>;
+
+/// A 3D simulation (`fluid.nz` set in the scene).
+pub type Simulation3 = Simulation<ff_grid::D3>;
 
 impl Simulation {
     /// A builder for `scene`: the scene's preset forces ([`preset_forces`]), then any user
@@ -346,12 +365,29 @@ impl Simulation {
     /// ```
     #[must_use]
     pub fn builder(scene: Scene) -> SimulationBuilder {
+        Self::builder_for(scene)
+    }
+
+    /// A 2D simulation of `scene` with its preset forces (for either dimension:
+    /// [`Simulation::from_scene`]).
+    pub fn new(scene: Scene) -> Result<Self, SimError> {
+        Self::builder(scene).build()
+    }
+}
+
+impl<D: Dim> Simulation<D> {
+    /// A builder for `scene` in dimension `D`, as [`Simulation::builder`] is for 2D:
+    /// `Simulation::<D3>::builder_for(scene)` (the scene must set `fluid.nz`).
+    #[must_use]
+    pub fn builder_for(scene: Scene) -> SimulationBuilder<D> {
         SimulationBuilder { scene, extra: Vec::new(), emission: true }
     }
 
-    /// A simulation of `scene` with its preset forces.
-    pub fn new(scene: Scene) -> Result<Self, SimError> {
-        Self::builder(scene).build()
+    /// A simulation of `scene` in dimension `D` with its preset forces:
+    /// `Simulation3::from_scene(scene)` for a 3D scene ([`SimError::Dimension`] when the
+    /// scene is of the other dimension).
+    pub fn from_scene(scene: Scene) -> Result<Self, SimError> {
+        Self::builder_for(scene).build()
     }
 
     /// The (validated) scene.
@@ -368,13 +404,13 @@ impl Simulation {
 
     /// The live sparks.
     #[must_use]
-    pub fn sparks(&self) -> &SparkSet {
+    pub fn sparks(&self) -> &SparkSet<D> {
         &self.sparks
     }
 
     /// The forces, in the order they run.
     #[must_use]
-    pub fn forces(&self) -> &ForceSet {
+    pub fn forces(&self) -> &ForceSet<D> {
         &self.forces
     }
 
@@ -436,7 +472,7 @@ impl Simulation {
         emitted: u64,
         removed: Removed,
         metrics: RunMetrics,
-        sparks: SparkSet,
+        sparks: SparkSet<D>,
     ) {
         self.step = step;
         self.emitted_total = emitted;
@@ -448,12 +484,12 @@ impl Simulation {
     /// Replaces the live sparks (e.g. a restored checkpoint, or a benchmark's fixed set),
     /// returning the previous ones. Ids must be unique and below
     /// [`Emitter::next_id`](ff_emit::Emitter::next_id) for new ids to stay unique.
-    pub fn replace_sparks(&mut self, sparks: SparkSet) -> SparkSet {
+    pub fn replace_sparks(&mut self, sparks: SparkSet<D>) -> SparkSet<D> {
         std::mem::replace(&mut self.sparks, sparks)
     }
 
     /// Places one spark by hand (e.g. the traced spark of Fig. 2); returns its id.
-    pub fn spawn(&mut self, position: Vector, velocity: Vector, radius: Real) -> u64 {
+    pub fn spawn(&mut self, position: D, velocity: D, radius: Real) -> u64 {
         let id = self.emitter.allocate_id();
         self.sparks.push(NewSpark { id, position, velocity, radius, eta: self.scene.emission.eta_init });
         id
@@ -475,7 +511,7 @@ impl Simulation {
         // Every face, not a maximum: `max` skips NaN, so a NaN face would pass a test of
         // the largest magnitude.
         let finite = |f: &ff_grid::Field| f.as_slice().iter().all(|x| x.is_finite());
-        if !(fluid_stats.max_divergence.is_finite() && finite(&vel.u) && finite(&vel.v)) {
+        if !(fluid_stats.max_divergence.is_finite() && finite(&vel.u) && finite(&vel.v) && finite(&vel.w)) {
             return Err(Diverged { step, field: "velocity" });
         }
         if !self.fluid.temperature().as_slice().iter().all(|t| t.is_finite()) {
@@ -544,7 +580,7 @@ impl Simulation {
             let cols = self.sparks.columns_mut();
             for_each_chunk((cols.velocity, accel), |_, (vel, accel)| {
                 for (v, a) in vel.iter_mut().zip(accel) {
-                    *v += dt * *a;
+                    *v += *a * dt;
                 }
             });
         }
@@ -589,17 +625,20 @@ impl Simulation {
                             *v *= limit / s;
                         } else {
                             // |v|^2 overflowed f32: scale down first, keeping the direction.
-                            let d = *v / v.x.abs().max(v.y.abs());
+                            let largest = (0..D::DIM).fold(0.0, |m: Real, k| m.max(v.axis(k).abs()));
+                            let d = *v / largest;
                             *v = d * (limit / d.length());
                         }
                     }
-                    let dy = dt * v.y;
-                    *p += dt * *v;
+                    let dy = dt * v.axis(1);
+                    *p += *v * dt;
                     *a += dt;
-                    if o.x.abs() > REVERSAL_DEADBAND
-                        && v.x.abs() > REVERSAL_DEADBAND
-                        && (o.x > 0.0) != (v.x > 0.0)
-                    {
+                    // A sideways reversal: v_x (or, in 3D, v_z) changes sign.
+                    let flips = |k: usize| {
+                        let (o, v) = (o.axis(k), v.axis(k));
+                        o.abs() > REVERSAL_DEADBAND && v.abs() > REVERSAL_DEADBAND && (o > 0.0) != (v > 0.0)
+                    };
+                    if flips(0) || (D::DIM == 3 && flips(2)) {
                         rev += 1;
                     }
                     if dy > 0.0 {
@@ -644,10 +683,7 @@ impl Simulation {
         let starts = &mut self.cell_starts;
         starts.clear();
         starts.resize(shape.n_cells() + 1, 0);
-        let cell = |p: Vector| {
-            let (i, j) = shape.cell_of(p);
-            j * shape.nx() + i
-        };
+        let cell = |p: D| D::cell_index(&shape, p);
         for &p in self.sparks.positions() {
             starts[cell(p) + 1] += 1;
         }
@@ -689,7 +725,7 @@ impl Simulation {
                 *keep = if !finite {
                     removed.non_finite += 1;
                     false
-                } else if !shape.contains(p) {
+                } else if !D::contains(&shape, p) {
                     removed.left_domain += 1;
                     false
                 } else if age > max_age {

@@ -86,6 +86,6 @@ fn torch_in_crosswind() -> Scene {
     scene.fluid.boundary.right = Face::Open;
     scene.emission.probability = 0.08;
     scene.seed = 3;
-    scene.wind = Some(Wind { velocity: [0.3, 0.0], strength: 0.8 });
+    scene.wind = Some(Wind { velocity: [0.3, 0.0, 0.0], strength: 0.8 });
     scene
 }

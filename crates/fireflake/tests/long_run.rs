@@ -183,7 +183,8 @@ fn check(r: &Report) {
     // candidate list (at most one `u32` per cell). A leak of a few bytes a step over the
     // 7500 warm steps would exceed this.
     let growth = r.bytes_end - r.bytes_warm;
-    let per_spark = SparkSet::BYTES_PER_SPARK + ForceSet::SCRATCH_BYTES_PER_SPARK + 64;
+    let per_spark =
+        SparkSet::<ff_sim::D2>::BYTES_PER_SPARK + ForceSet::<ff_sim::D2>::SCRATCH_BYTES_PER_SPARK + 64;
     let spark_slack = if r.new_highs_after_warm_up > 0 { r.max_live * per_spark } else { 0 };
     let slack = (spark_slack + 4 * r.nx * r.ny + 4096) as isize;
     assert!(growth <= slack, "{name}: {growth} bytes more after warm-up (slack {slack})");

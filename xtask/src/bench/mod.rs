@@ -890,8 +890,8 @@ fn spark_entries(plan: &Plan, m: &Measured, limits: &Limits, threads: usize, out
     }
 
     if plan.sections.sparks {
-        let columns = ff_forces::SparkSet::BYTES_PER_SPARK;
-        let scratch = ff_forces::ForceSet::SCRATCH_BYTES_PER_SPARK;
+        let columns = ff_forces::SparkSet::<ff_forces::D2>::BYTES_PER_SPARK;
+        let scratch = ff_forces::ForceSet::<ff_forces::D2>::SCRATCH_BYTES_PER_SPARK;
         let sim = SIM_SCRATCH_BYTES_PER_SPARK;
         out.push(
             Entry::new("bytes_per_spark", (columns + scratch + sim) as f64, "B")
