@@ -220,6 +220,40 @@ fn neighbouring_streams_are_uncorrelated() {
     }
 }
 
+/// The 3D offset of eq. 14: three draws per spark and step, each with mean 0 and variance
+/// 1 (before the `1 / (N - 1)` scale), pairwise uncorrelated; and its first two components
+/// are the 2D offset's (the draws come in axis order from one stream).
+#[test]
+fn three_d_offsets_have_three_independent_unit_components() {
+    let chaos = Chaos::new(ChaosConfig::default(), 5).unwrap();
+    let n_grid = 65;
+    let ctx3 = StepContext::new(GridShape::new_3d(n_grid, 8, 8).unwrap(), 0.1, 5).at(3);
+    let scale = (n_grid - 1) as Real;
+    let n = 300_000_u64;
+    let mut m: [Moments; 3] = Default::default();
+    let (mut xy, mut yz, mut xz) = (0.0, 0.0, 0.0);
+    for id in 0..n {
+        let g: ff_grid::Vector3 = chaos.solver.offset::<ff_grid::Vector3>(&ctx3, id) * scale;
+        for (k, mk) in m.iter_mut().enumerate() {
+            mk.push(g[k]);
+        }
+        let (x, y, z) = (f64::from(g.x), f64::from(g.y), f64::from(g.z));
+        (xy, yz, xz) = (xy + x * y, yz + y * z, xz + x * z);
+        if id < 1000 {
+            let g2: Vector = chaos.offset(id, 3, n_grid) * scale;
+            assert_eq!((g2.x, g2.y), (g.x, g.y), "spark {id}: the 3D draws begin with the 2D ones");
+        }
+    }
+    for (k, mk) in m.iter().enumerate() {
+        check_moments(4, mk, &format!("component {k}"));
+    }
+    let tol = 5.0 / (n as f64).sqrt();
+    for (what, sum) in [("x and y", xy), ("y and z", yz), ("x and z", xz)] {
+        let r = sum / n as f64;
+        assert!(r.abs() < tol, "correlation of {what}: {r}");
+    }
+}
+
 /// A reproducible mix of fast, accelerated and quiet sparks.
 struct Batch {
     ids: Vec<u64>,

@@ -52,6 +52,10 @@ pub trait SpaceVector:
     const DIM: usize;
     /// All components zero.
     const ZERO: Self;
+    /// The unit vector along x.
+    const X: Self;
+    /// The unit vector along y (up).
+    const Y: Self;
     /// Dot product.
     fn dot(self, other: Self) -> Real;
     /// Euclidean length.
@@ -83,6 +87,8 @@ macro_rules! space_vector {
         impl SpaceVector for $t {
             const DIM: usize = $n;
             const ZERO: Self = <$t>::ZERO;
+            const X: Self = <$t>::X;
+            const Y: Self = <$t>::Y;
             #[inline(always)]
             fn dot(self, other: Self) -> Real {
                 <$t>::dot(self, other)

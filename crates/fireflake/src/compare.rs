@@ -10,10 +10,11 @@ use serde::Serialize;
 
 use crate::error::{CliError, CliResult};
 use crate::font;
+use crate::frames::{Frame, FrameRenderer};
 use crate::output::{OutDir, Policy};
-use crate::render::{RenderSettings, Renderer, encode_png};
+use crate::render::{RenderSettings, encode_png};
 use crate::resume;
-use crate::run::{DivergedJson, frame_input, frame_png};
+use crate::run::{DivergedJson, frame_png};
 use crate::scene_file::LoadedScene;
 use crate::session::{self, FrameStats, Totals, VERSION, secs};
 use ff_sim::Scene;
@@ -150,22 +151,28 @@ pub fn side_by_side(left: &RgbImage, right: &RgbImage, labels: [&str; 2]) -> Rgb
 
 /// Runs the comparison.
 pub fn compare(plan: &ComparePlan) -> CliResult<()> {
+    if plan.scene.doc.dim() == 3 { compare_in::<ff_sim::D3>(plan) } else { compare_in::<ff_sim::D2>(plan) }
+}
+
+/// [`compare`] in dimension `D`.
+fn compare_in<D: ff_sim::Dim>(plan: &ComparePlan) -> CliResult<()> {
     let started = Instant::now();
     let doc = &plan.scene.doc;
     let mut sims = Vec::new();
     for m in METHODS {
         let mut d = doc.clone();
         d.method = m;
-        sims.push(session::build_sim(&d, true)?);
+        sims.push(session::build_sim::<D>(&d, true)?);
     }
     let mut planned = vec!["compare.json".to_owned(), "metrics.md".to_owned()];
     if plan.render.is_some() {
         planned.extend((1..=plan.frames).map(frame_png));
     }
     let mut out = OutDir::prepare(&plan.out, planned, plan.policy)?;
-    let shape = *sims[0].fluid().shape();
-    let mut renderers: Vec<Renderer> =
-        plan.render.map(|s| vec![Renderer::new(shape, s), Renderer::new(shape, s)]).unwrap_or_default();
+    let mut renderers: Vec<FrameRenderer> = plan
+        .render
+        .map(|s| vec![FrameRenderer::of(&sims[0], s), FrameRenderer::of(&sims[1], s)])
+        .unwrap_or_default();
     let bar = session::progress(plan.frames as u64, plan.quiet, "comparing");
     let mut stats: [Vec<FrameStats>; 2] = [Vec::new(), Vec::new()];
     let mut totals = Totals::default();
@@ -194,7 +201,7 @@ pub fn compare(plan: &ComparePlan) -> CliResult<()> {
         if let [ra, rb] = renderers.as_mut_slice() {
             let t0 = Instant::now();
             let (ia, ib) =
-                rayon::join(|| ra.render(&frame_input(&sims[0])), || rb.render(&frame_input(&sims[1])));
+                rayon::join(|| ra.render(&Frame::of(&sims[0])), || rb.render(&Frame::of(&sims[1])));
             let img = side_by_side(&ia, &ib, ["paper", "kim2017"]);
             let png = encode_png(&img, false);
             totals.render += secs(t0.elapsed());

@@ -50,6 +50,7 @@ pub mod error;
 pub mod export;
 pub mod figure;
 pub mod font;
+pub mod frames;
 pub mod output;
 pub mod plot;
 mod preview;

@@ -6,7 +6,7 @@
 //! colour depends on nothing else.
 
 use ff_forces::{SparkKind, SparkSet};
-use ff_grid::{Field, GridShape, Real, Vector};
+use ff_grid::{Dim, Field, GridShape, Real, Vector, Vector3};
 use image::RgbImage;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -108,13 +108,89 @@ struct Splat {
     y1: i32,
 }
 
-/// What a frame shows.
+/// The columns of the live sparks a frame reads, borrowed from a [`SparkSet`] of either
+/// dimension ([`SparkView::of`]); `V` is the sparks' vector type.
+#[derive(Debug, Clone, Copy)]
+pub struct SparkView<'a, V> {
+    /// Positions, domain units.
+    pub positions: &'a [V],
+    /// Velocities, domain units per second.
+    pub velocities: &'a [V],
+    /// Radii, domain units.
+    pub radii: &'a [Real],
+    /// Normalised gas temperatures at the sparks.
+    pub temperatures: &'a [Real],
+    /// Near-flame or dispersed.
+    pub kinds: &'a [SparkKind],
+    /// Ages, seconds.
+    pub ages: &'a [Real],
+    /// Each ember's own temperature (`forces.ember_cooling`), when the sparks carry one.
+    pub ember: Option<&'a [Real]>,
+}
+
+impl<'a, D: Dim> SparkView<'a, D> {
+    /// The view of `sparks`.
+    #[must_use]
+    pub fn of(sparks: &'a SparkSet<D>) -> Self {
+        Self {
+            positions: sparks.positions(),
+            velocities: sparks.velocities(),
+            radii: sparks.radii(),
+            temperatures: sparks.temperatures(),
+            kinds: sparks.kinds(),
+            ages: sparks.ages(),
+            ember: sparks.column(ff_forces::EMBER_TEMPERATURE),
+        }
+    }
+
+    /// Number of sparks.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Whether there are no sparks.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// The same view with 2D vectors, when `D` is 2D.
+    #[must_use]
+    pub fn as_2d(&self) -> Option<SparkView<'a, Vector>> {
+        Some(SparkView {
+            positions: D::as_2d(self.positions)?,
+            velocities: D::as_2d(self.velocities)?,
+            radii: self.radii,
+            temperatures: self.temperatures,
+            kinds: self.kinds,
+            ages: self.ages,
+            ember: self.ember,
+        })
+    }
+
+    /// The same view with 3D vectors, when `D` is 3D.
+    #[must_use]
+    pub fn as_3d(&self) -> Option<SparkView<'a, Vector3>> {
+        Some(SparkView {
+            positions: D::as_3d(self.positions)?,
+            velocities: D::as_3d(self.velocities)?,
+            radii: self.radii,
+            temperatures: self.temperatures,
+            kinds: self.kinds,
+            ages: self.ages,
+            ember: self.ember,
+        })
+    }
+}
+
+/// What a 2D frame shows.
 #[derive(Debug, Clone, Copy)]
 pub struct FrameInput<'a> {
     /// The flame's temperature (cell centres).
     pub temperature: &'a Field,
     /// The live sparks.
-    pub sparks: &'a SparkSet,
+    pub sparks: SparkView<'a, Vector>,
     /// Grid temperature drawn as the hottest colour (`sparks.t_max`).
     pub t_max: Real,
     /// The step (seconds), for the streak length.
@@ -268,25 +344,25 @@ impl Renderer {
         let speed_max = settings.speed_max.max(1e-6);
         // `glow` colours by the ember's own temperature where a force keeps one
         // (`ember_cooling`), else by the gas temperature at the spark.
-        let ember = s.column(ff_forces::EMBER_TEMPERATURE);
+        let ember = s.ember;
         let glow_t = |i: usize| {
-            let t = ember.map_or(s.temperatures()[i], |e| e[i]);
-            if t.is_nan() { s.temperatures()[i] } else { t }.clamp(0.0, 1.0)
+            let t = ember.map_or(s.temperatures[i], |e| e[i]);
+            if t.is_nan() { s.temperatures[i] } else { t }.clamp(0.0, 1.0)
         };
         let n = s.len();
         self.splats.clear();
         self.splats.par_extend((0..n).into_par_iter().filter_map(|i| {
-            let (p, v) = (s.positions()[i], s.velocities()[i]);
+            let (p, v) = (s.positions[i], s.velocities[i]);
             if !(p.is_finite() && v.is_finite()) {
                 return None;
             }
             let to_px = |q: Vector| Vector::new(q.x * px_per_unit, height - q.y * px_per_unit);
             let b = to_px(p);
             let a = to_px(p - v * streak);
-            let r_px = s.radii()[i] * px_per_unit;
+            let r_px = s.radii[i] * px_per_unit;
             let sigma = (0.45 * r_px).clamp(0.5, 4.0);
             let halo_sigma = 3.2 * sigma;
-            let age = s.ages()[i];
+            let age = s.ages[i];
             let life = if fade > 0.0 { ((max_age - age) / fade).clamp(0.0, 1.0) } else { 1.0 };
             let birth = (age / 0.15).clamp(0.25, 1.0);
             let len = (b - a).length();
@@ -304,7 +380,7 @@ impl Renderer {
                         k * (cool[2] + t * (hot[2] - cool[2])),
                     ]
                 }
-                ColorBy::Kind => match s.kinds()[i] {
+                ColorBy::Kind => match s.kinds[i] {
                     SparkKind::Dispersed => [1.6, 0.42, 0.95],
                     SparkKind::NearFlame => [0.2, 0.55, 2.4],
                 },
@@ -473,7 +549,13 @@ mod tests {
             if let Some(t) = ember {
                 s.add_column(EMBER_TEMPERATURE, t);
             }
-            let input = FrameInput { temperature: &cold, sparks: &s, t_max: 5.0, dt: 0.1, max_age: 8.0 };
+            let input = FrameInput {
+                temperature: &cold,
+                sparks: SparkView::of(&s),
+                t_max: 5.0,
+                dt: 0.1,
+                max_age: 8.0,
+            };
             let img = Renderer::new(shape, RenderSettings::default()).render(&input);
             // The spark's brightest pixel (the rest of the frame is the night background).
             let peak = img.pixels().map(|p| p.0).max_by_key(|c| c.iter().map(|&x| u32::from(x)).sum::<u32>());

@@ -3,15 +3,16 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use ff_sim::{Diverged, RunMetrics, Simulation};
+use ff_sim::{D2, D3, Dim, Diverged, RunMetrics, Simulation};
 use image::RgbImage;
 use serde::Serialize;
 
 use crate::error::{CliError, CliResult};
 use crate::export;
+use crate::frames::{Frame, FrameRenderer};
 use crate::output::{FolderLock, OutDir, Policy};
 use crate::preview::Preview;
-use crate::render::{FrameInput, RenderSettings, Renderer, encode_png};
+use crate::render::{RenderSettings, SparkView, encode_png};
 use crate::resume::{self, RunState};
 use crate::scene_file::{self, LoadedScene};
 use crate::session::{self, FrameStats, Totals, VERSION, secs};
@@ -161,7 +162,8 @@ fn planned(plan: &RunPlan) -> Vec<String> {
             v.push(format!("particles/frame_{k:05}.ply"));
         }
         if plan.fields {
-            for c in ["u", "v", "T"] {
+            let three_d = plan.scene.doc.dim() == 3;
+            for c in ["u", "v", "w", "T"].into_iter().filter(|&c| c != "w" || three_d) {
                 v.push(format!("fields/frame_{k:05}_{c}.npy"));
             }
         }
@@ -176,9 +178,14 @@ fn planned(plan: &RunPlan) -> Vec<String> {
 /// interrupted). `lock` is the output folder's lock when it was taken already (`--resume`
 /// takes it before reading the checkpoint); otherwise the run takes it.
 pub fn run(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
+    if plan.scene.doc.dim() == 3 { run_in::<D3>(plan, lock) } else { run_in::<D2>(plan, lock) }
+}
+
+/// [`run`] in dimension `D`.
+fn run_in<D: Dim>(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
     let started = Instant::now();
     let doc = &plan.scene.doc;
-    let mut sim = session::build_sim(doc, true)?;
+    let mut sim = session::build_sim::<D>(doc, true)?;
     let (start, mut frames, mut totals) = match &plan.resume {
         Some(r) => {
             sim.restore_checkpoint(&r.sim).map_err(|e| {
@@ -194,7 +201,7 @@ pub fn run(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
         None => FolderLock::take(&plan.out)?,
     };
     let mut out = OutDir::prepare_locked(lock, planned(plan), plan.policy)?;
-    let mut renderer = plan.render.map(|s| Renderer::new(*sim.fluid().shape(), s));
+    let mut renderer = plan.render.map(|s| FrameRenderer::of(&sim, s));
     let mut preview = (plan.gif && plan.render.is_some()).then(|| Preview::new(plan.frames));
     if let Some(p) = preview.as_mut() {
         reload_preview(p, &plan.out, start);
@@ -222,7 +229,7 @@ pub fn run(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
     }
     // The picture of frame k is drawn while frame k + 1 is simulated (from a copy of what
     // it shows), so both cores have work: `pending` is the frame simulated but not drawn.
-    let mut pending: Option<Pending> = None;
+    let mut pending: Option<Pending<D>> = None;
     for k in start + 1..=plan.frames {
         let (stepped, drawn) = rayon::join(
             || {
@@ -340,10 +347,10 @@ pub fn run(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
 
 /// Writes `run.json` (replacing the previous one atomically): the run as it stands, with
 /// the frames done so far.
-fn write_run_json(
+fn write_run_json<D: Dim>(
     plan: &RunPlan,
-    sim: &Simulation,
-    renderer: Option<&Renderer>,
+    sim: &Simulation<D>,
+    renderer: Option<&FrameRenderer>,
     frames: &[FrameStats],
     timings: Totals,
     status: Status<'_>,
@@ -400,9 +407,9 @@ fn write_run_json(
 }
 
 /// Writes `checkpoint.ffc` (replacing the previous one atomically).
-fn write_checkpoint(
+fn write_checkpoint<D: Dim>(
     plan: &RunPlan,
-    sim: &Simulation,
+    sim: &Simulation<D>,
     frames: &[FrameStats],
     totals: &Totals,
     out: &mut OutDir,
@@ -442,34 +449,34 @@ fn reload_preview(preview: &mut Preview, root: &std::path::Path, upto: usize) {
 
 /// A frame simulated but not yet drawn: its statistics and a copy of what its picture
 /// shows, so that the simulation can go on while it is drawn.
-struct Pending {
+struct Pending<D: Dim> {
     k: usize,
     stats: FrameStats,
     temperature: ff_grid::Field,
-    sparks: ff_forces::SparkSet,
+    sparks: ff_forces::SparkSet<D>,
     t_max: ff_grid::Real,
     dt: ff_grid::Real,
     max_age: ff_grid::Real,
 }
 
-impl Pending {
-    fn new(sim: &Simulation, k: usize, stats: FrameStats) -> Self {
-        let input = frame_input(sim);
+impl<D: Dim> Pending<D> {
+    fn new(sim: &Simulation<D>, k: usize, stats: FrameStats) -> Self {
+        let frame = Frame::of(sim);
         Self {
             k,
             stats,
-            temperature: input.temperature.clone(),
-            sparks: input.sparks.clone(),
-            t_max: input.t_max,
-            dt: input.dt,
-            max_age: input.max_age,
+            temperature: frame.temperature.clone(),
+            sparks: sim.sparks().clone(),
+            t_max: frame.t_max,
+            dt: frame.dt,
+            max_age: frame.max_age,
         }
     }
 
-    fn input(&self) -> FrameInput<'_> {
-        FrameInput {
+    fn frame(&self) -> Frame<'_, D> {
+        Frame {
             temperature: &self.temperature,
-            sparks: &self.sparks,
+            sparks: SparkView::of(&self.sparks),
             t_max: self.t_max,
             dt: self.dt,
             max_age: self.max_age,
@@ -484,16 +491,16 @@ struct Drawn {
     secs: f64,
 }
 
-fn draw(renderer: &mut Renderer, p: &Pending) -> Drawn {
+fn draw<D: Dim>(renderer: &mut FrameRenderer, p: &Pending<D>) -> Drawn {
     let t0 = Instant::now();
-    let image = renderer.render(&p.input());
+    let image = renderer.render(&p.frame());
     let png = encode_png(&image, false);
     Drawn { image, png, secs: secs(t0.elapsed()) }
 }
 
 /// Writes a drawn frame's PNG, adds it to the preview, and records the frame as done.
-fn finish_frame(
-    p: Pending,
+fn finish_frame<D: Dim>(
+    p: Pending<D>,
     d: Drawn,
     out: &mut OutDir,
     preview: Option<&mut Preview>,
@@ -516,8 +523,8 @@ fn finish_frame(
 }
 
 /// Writes frame `k`'s particle and field exports, as the simulation holds them now.
-fn write_exports(
-    sim: &Simulation,
+fn write_exports<D: Dim>(
+    sim: &Simulation<D>,
     k: usize,
     plan: &RunPlan,
     out: &mut OutDir,
@@ -535,32 +542,28 @@ fn write_exports(
         let f = sim.fluid();
         out.write(&format!("fields/frame_{k:05}_u.npy"), &export::field_npy(&f.velocity().u))?;
         out.write(&format!("fields/frame_{k:05}_v.npy"), &export::field_npy(&f.velocity().v))?;
+        if f.shape().is_3d() {
+            out.write(&format!("fields/frame_{k:05}_w.npy"), &export::field_npy(&f.velocity().w))?;
+        }
         out.write(&format!("fields/frame_{k:05}_T.npy"), &export::field_npy(f.temperature()))?;
     }
     stats.times.write += secs(t0.elapsed());
     Ok(())
 }
 
-/// What a frame of `sim` shows now.
-#[must_use]
-pub fn frame_input(sim: &Simulation) -> FrameInput<'_> {
-    let scene = sim.scene();
-    FrameInput {
-        temperature: sim.fluid().temperature(),
-        sparks: sim.sparks(),
-        t_max: scene.sparks.t_max,
-        dt: scene.fluid.dt,
-        max_age: scene.sparks.max_age,
-    }
-}
-
 /// Renders the current state of `sim` (for figures and tests).
 #[must_use]
-pub fn render_now(sim: &Simulation, settings: RenderSettings) -> RgbImage {
-    Renderer::new(*sim.fluid().shape(), settings).render(&frame_input(sim))
+pub fn render_now<D: Dim>(sim: &Simulation<D>, settings: RenderSettings) -> RgbImage {
+    FrameRenderer::of(sim, settings).render(&Frame::of(sim))
 }
 
-fn summary(plan: &RunPlan, sim: &Simulation, totals: &Totals, out: &OutDir, r: Option<&Renderer>) -> String {
+fn summary<D: Dim>(
+    plan: &RunPlan,
+    sim: &Simulation<D>,
+    totals: &Totals,
+    out: &OutDir,
+    r: Option<&FrameRenderer>,
+) -> String {
     let doc = &plan.scene.doc;
     let size = match r {
         Some(r) => format!(", {} x {} px", r.size().0, r.size().1),
@@ -575,14 +578,13 @@ fn summary(plan: &RunPlan, sim: &Simulation, totals: &Totals, out: &OutDir, r: O
         folder.push_str(&format!("; left {kept} other files as they were"));
     }
     format!(
-        "fireflake: {} ({}, seed {}): {} frames of {} x {} cells{size} -> {}\n  sparks   {} emitted, {} live \
+        "fireflake: {} ({}, seed {}): {} frames of {} cells{size} -> {}\n  sparks   {} emitted, {} live \
          at the end, removed {}\n{}\n{}\n{folder}",
         doc.name,
         doc.method,
         doc.seed,
         plan.frames,
-        doc.fluid.nx,
-        doc.fluid.ny,
+        session::grid_text(sim.fluid().shape()),
         out.root().display(),
         sim.emitted_total(),
         sim.sparks().len(),

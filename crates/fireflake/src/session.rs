@@ -72,14 +72,24 @@ pub(crate) fn source_label(s: &SceneSource) -> String {
 }
 
 /// Builds the simulation of a validated scene.
-pub(crate) fn build_sim(doc: &Scene, emission: bool) -> CliResult<Simulation> {
-    Simulation::builder(doc.clone()).emission(emission).build().map_err(|e| match e {
+pub(crate) fn build_sim<D: ff_sim::Dim>(doc: &Scene, emission: bool) -> CliResult<Simulation<D>> {
+    Simulation::<D>::builder_for(doc.clone()).emission(emission).build().map_err(|e| match e {
         SimError::InvalidScene(p) => CliError::scene(format!(
             "invalid scene: {}",
             p.iter().map(ToString::to_string).collect::<Vec<_>>().join("; ")
         )),
         other => CliError::scene(format!("the scene cannot be simulated: {other}")),
     })
+}
+
+/// A grid's size as the summaries print it: `256 x 256` or `128 x 192 x 128`.
+#[must_use]
+pub(crate) fn grid_text(shape: &ff_sim::GridShape) -> String {
+    if shape.is_3d() {
+        format!("{} x {} x {}", shape.nx(), shape.ny(), shape.nz())
+    } else {
+        format!("{} x {}", shape.nx(), shape.ny())
+    }
 }
 
 /// The exit-5 error of a diverged simulation.

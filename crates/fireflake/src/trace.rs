@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use ff_fluid::SourceShape;
-use ff_grid::{Field, Real, Vector};
+use ff_grid::{Dim, Field, GridShape, Lattice, Real, Vector3};
 use ff_sim::Method;
 use serde::Serialize;
 
@@ -43,10 +43,20 @@ pub struct TracePoint {
     pub x: Real,
     /// Position.
     pub y: Real,
+    /// Position (0 in 2D).
+    pub z: Real,
     /// Velocity.
     pub vx: Real,
     /// Velocity.
     pub vy: Real,
+    /// Velocity (0 in 2D).
+    pub vz: Real,
+}
+
+impl TracePoint {
+    fn new(step: usize, p: Vector3, v: Vector3) -> Self {
+        Self { step, x: p.x, y: p.y, z: p.z, vx: v.x, vy: v.y, vz: v.z }
+    }
 }
 
 /// A traced spark's path and the flame it rose through.
@@ -54,12 +64,15 @@ pub struct TracePoint {
 pub struct Trace {
     /// The method that moved it.
     pub method: Method,
+    /// 2 or 3.
+    pub dim: usize,
     /// Its states, from the release on.
     pub points: Vec<TracePoint>,
     /// Why the trace ended: `left the domain`, `too old`, `cooled`, `non-finite` or
     /// `steps` (the step limit).
     pub end: &'static str,
-    /// The flame's temperature at the release.
+    /// The flame's temperature at the release (in 3D, its largest value along z: the
+    /// x-y projection the picture shows).
     pub temperature: Field,
     /// `sparks.t_max`, for the colour map.
     pub t_max: Real,
@@ -69,31 +82,63 @@ pub struct Trace {
     pub rise: f64,
 }
 
-/// The release point: just above the top edge of the first source, at its centre.
+/// The release point: just above the top edge of the first source, at its centre (in 3D,
+/// at the middle of the depth when the scene has no source).
 #[must_use]
-pub fn release_point(doc: &Scene) -> Vector {
+pub fn release_point(doc: &Scene) -> Vector3 {
     let h = 1.0 / doc.fluid.nx as Real;
+    let mid_z = 0.0;
     match doc.fluid.sources.first().map(|s| s.region) {
-        Some(SourceShape::Rect { centre, size }) => Vector::new(centre[0], centre[1] + 0.5 * size[1] + h),
-        Some(SourceShape::Circle { centre, radius }) => Vector::new(centre[0], centre[1] + radius + h),
-        None => Vector::new(0.5, 2.0 * h),
+        Some(SourceShape::Rect { centre, size }) => {
+            Vector3::new(centre[0], centre[1] + 0.5 * size[1] + h, 0.0)
+        }
+        Some(SourceShape::Circle { centre, radius }) => Vector3::new(centre[0], centre[1] + radius + h, 0.0),
+        None => Vector3::new(0.5, 2.0 * h, mid_z),
     }
 }
 
 /// Warms the flame up for `warmup` steps with emission off, releases one spark at the
 /// flame's base and follows it for at most `steps` steps.
 pub fn trace(doc: &Scene, steps: usize, warmup: usize) -> CliResult<Trace> {
-    let mut sim = session::build_sim(doc, false)?;
+    if doc.dim() == 3 {
+        trace_in::<ff_sim::D3>(doc, steps, warmup)
+    } else {
+        trace_in::<ff_sim::D2>(doc, steps, warmup)
+    }
+}
+
+/// `temperature` as the picture shows it: itself in 2D, its largest value along z in 3D.
+fn projected(temperature: &Field) -> Field {
+    let shape = *temperature.shape();
+    if !shape.is_3d() {
+        return temperature.clone();
+    }
+    let (nx, ny) = (shape.nx(), shape.ny());
+    let plane = GridShape::new(nx, ny).expect("the x-y plane of a valid 3D grid is a valid grid");
+    let mut out = Field::filled(plane, Lattice::Centre, Real::NEG_INFINITY);
+    for k in 0..shape.nz() {
+        for j in 0..ny {
+            for i in 0..nx {
+                let m = out.get(i, j).max(temperature.get3(i, j, k));
+                out.set(i, j, m);
+            }
+        }
+    }
+    out
+}
+
+fn trace_in<D: Dim>(doc: &Scene, steps: usize, warmup: usize) -> CliResult<Trace> {
+    let mut sim = session::build_sim::<D>(doc, false)?;
     let what = format!("{} ({})", doc.name, doc.method);
     for _ in 0..warmup {
         sim.step().map_err(|d| session::diverged_error(&d, &what))?;
     }
-    let p = release_point(doc);
-    let v = sim.fluid().velocity().sample(p);
+    let p = D::from_vec3(release_point(doc));
+    let v = D::velocity(sim.fluid().velocity(), p);
     let e = &doc.emission;
     let id = sim.spawn(p, v, 0.5 * (e.radius_min + e.radius_max));
-    let temperature = sim.fluid().temperature().clone();
-    let mut points = vec![TracePoint { step: 0, x: p.x, y: p.y, vx: v.x, vy: v.y }];
+    let temperature = projected(sim.fluid().temperature());
+    let mut points = vec![TracePoint::new(0, p.to_vec3(), v.to_vec3())];
     let mut end = "steps";
     for k in 1..=steps {
         let report = sim.step().map_err(|d| session::diverged_error(&d, &what))?;
@@ -111,23 +156,38 @@ pub fn trace(doc: &Scene, steps: usize, warmup: usize) -> CliResult<Trace> {
             };
             break;
         };
-        let (p, v) = (s.positions()[i], s.velocities()[i]);
-        points.push(TracePoint { step: k, x: p.x, y: p.y, vx: v.x, vy: v.y });
+        points.push(TracePoint::new(k, s.positions()[i].to_vec3(), s.velocities()[i].to_vec3()));
     }
+    // A sideways reversal: v_x (or, in 3D, v_z) changes sign.
     let deadband = ff_sim::REVERSAL_DEADBAND;
+    let flips = |a: Real, b: Real| a.abs() > deadband && b.abs() > deadband && (a > 0.0) != (b > 0.0);
     let reversals = points
         .windows(2)
-        .filter(|w| {
-            w[0].vx.abs() > deadband && w[1].vx.abs() > deadband && (w[0].vx > 0.0) != (w[1].vx > 0.0)
-        })
+        .filter(|w| flips(w[0].vx, w[1].vx) || (D::DIM == 3 && flips(w[0].vz, w[1].vz)))
         .count();
     let rise = points.windows(2).map(|w| f64::from((w[1].y - w[0].y).max(0.0))).sum();
-    Ok(Trace { method: doc.method, points, end, temperature, t_max: doc.sparks.t_max, reversals, rise })
+    Ok(Trace {
+        method: doc.method,
+        dim: D::DIM,
+        points,
+        end,
+        temperature,
+        t_max: doc.sparks.t_max,
+        reversals,
+        rise,
+    })
 }
 
-/// The path as CSV: `step,x,y,vx,vy`.
+/// The path as CSV: `step,x,y,vx,vy` (`step,x,y,z,vx,vy,vz` in 3D).
 #[must_use]
 pub fn trace_csv(t: &Trace) -> String {
+    if t.dim == 3 {
+        let mut s = String::from("step,x,y,z,vx,vy,vz\n");
+        for p in &t.points {
+            let _ = writeln!(s, "{},{},{},{},{},{},{}", p.step, p.x, p.y, p.z, p.vx, p.vy, p.vz);
+        }
+        return s;
+    }
     let mut s = String::from("step,x,y,vx,vy\n");
     for p in &t.points {
         let _ = writeln!(s, "{},{},{},{},{}", p.step, p.x, p.y, p.vx, p.vy);
@@ -146,7 +206,7 @@ struct TraceJson<'a> {
     max_steps: usize,
     steps_followed: usize,
     end: &'static str,
-    release: [Real; 2],
+    release: Vec<Real>,
     reversals: usize,
     rise: f64,
     reversals_per_rise: f64,
@@ -176,7 +236,7 @@ pub fn run_trace(plan: &TracePlan) -> CliResult<()> {
         max_steps: plan.steps,
         steps_followed: t.points.len() - 1,
         end: t.end,
-        release: [first.x, first.y],
+        release: if t.dim == 3 { vec![first.x, first.y, first.z] } else { vec![first.x, first.y] },
         reversals: t.reversals,
         rise: t.rise,
         reversals_per_rise: if t.rise > 0.0 { t.reversals as f64 / t.rise } else { 0.0 },

@@ -184,10 +184,10 @@ fn run_30_frames_of_the_default_scene() {
     // The same flame drawn without sparks: the pixels that differ are the sparks'.
     let shape = ff_grid::GridShape::new(256, 256).unwrap();
     let field = t.into_field(shape, ff_grid::Lattice::Centre).unwrap();
-    let none = ff_forces::SparkSet::new();
+    let none: ff_forces::SparkSet = ff_forces::SparkSet::new();
     let input = fireflake::render::FrameInput {
         temperature: &field,
-        sparks: &none,
+        sparks: fireflake::render::SparkView::of(&none),
         t_max: 5.0,
         dt: 0.1,
         max_age: 8.0,

@@ -183,7 +183,7 @@ fn the_renderer_skips_non_finite_sparks() {
     let draw = |sparks: &SparkSet| {
         Renderer::new(shape, RenderSettings::default()).render(&FrameInput {
             temperature: sim.fluid().temperature(),
-            sparks,
+            sparks: fireflake::render::SparkView::of(sparks),
             t_max: 5.0,
             dt: 0.1,
             max_age: 8.0,

@@ -1,0 +1,101 @@
+//! The renderer of a run's frames, whichever the dimension: the flat 2D renderer
+//! ([`Renderer`]) or the perspective, ray-marched 3D one.
+
+use ff_grid::{Dim, Field, GridShape, Real};
+use ff_sim::{Camera, Simulation};
+use image::RgbImage;
+
+use crate::render::{FrameInput, RenderSettings, Renderer, SparkView};
+
+/// Draws the frames of one simulation; keeps its buffers between frames.
+#[derive(Debug)]
+pub enum FrameRenderer {
+    /// A 2D grid: the flame's temperature as an image, sparks as streaks on it.
+    Flat(Renderer),
+}
+
+impl FrameRenderer {
+    /// The renderer of `shape` (2D: flat; 3D: through `camera`, or a framing of the
+    /// domain when the scene has none).
+    #[must_use]
+    pub fn new(shape: GridShape, camera: Option<Camera>, settings: RenderSettings) -> Self {
+        let _ = camera;
+        FrameRenderer::Flat(Renderer::new(shape, settings))
+    }
+
+    /// The renderer of `sim`'s frames.
+    #[must_use]
+    pub fn of<D: Dim>(sim: &Simulation<D>, settings: RenderSettings) -> Self {
+        Self::new(*sim.fluid().shape(), sim.scene().camera, settings)
+    }
+
+    /// Frame width and height in pixels.
+    #[must_use]
+    pub fn size(&self) -> (u32, u32) {
+        match self {
+            FrameRenderer::Flat(r) => r.size(),
+        }
+    }
+
+    /// The settings.
+    #[must_use]
+    pub fn settings(&self) -> &RenderSettings {
+        match self {
+            FrameRenderer::Flat(r) => r.settings(),
+        }
+    }
+
+    /// Renders one frame of the flame `temperature` and the `sparks`.
+    pub fn render<D: Dim>(&mut self, frame: &Frame<'_, D>) -> RgbImage {
+        match self {
+            FrameRenderer::Flat(r) => {
+                let sparks = frame.sparks.as_2d().unwrap_or(SparkView {
+                    positions: &[],
+                    velocities: &[],
+                    radii: &[],
+                    temperatures: &[],
+                    kinds: &[],
+                    ages: &[],
+                    ember: None,
+                });
+                r.render(&FrameInput {
+                    temperature: frame.temperature,
+                    sparks,
+                    t_max: frame.t_max,
+                    dt: frame.dt,
+                    max_age: frame.max_age,
+                })
+            }
+        }
+    }
+}
+
+/// What a frame shows, in either dimension.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a, D> {
+    /// The flame's temperature (cell centres).
+    pub temperature: &'a Field,
+    /// The live sparks.
+    pub sparks: SparkView<'a, D>,
+    /// Grid temperature drawn as the hottest colour (`sparks.t_max`).
+    pub t_max: Real,
+    /// The step (seconds), for the streak length.
+    pub dt: Real,
+    /// `sparks.max_age`, for the fade-out.
+    pub max_age: Real,
+}
+
+impl<'a, D: Dim> Frame<'a, D> {
+    /// What a frame of `sim` shows now.
+    #[must_use]
+    pub fn of(sim: &'a Simulation<D>) -> Self {
+        let scene = sim.scene();
+        Self {
+            temperature: sim.fluid().temperature(),
+            sparks: SparkView::of(sim.sparks()),
+            t_max: scene.sparks.t_max,
+            dt: scene.fluid.dt,
+            max_age: scene.sparks.max_age,
+        }
+    }
+}
