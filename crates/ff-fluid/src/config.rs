@@ -110,8 +110,13 @@ pub enum Face {
 }
 
 /// Which faces of the domain's box are walls and which are open. The default is the
-/// paper's: walls left, right and bottom, open top. A crosswind needs open sides to blow
-/// through the box.
+/// paper's: walls left, right and bottom, open top (and, in 3D, walls front and back). A
+/// crosswind needs open sides to blow through the box.
+///
+/// `front` and `back` bound the z axis of a 3D grid; a 2D grid has no such faces, so
+/// they must stay walls there ([`FluidConfig::validate`] refuses them open). They are
+/// left out of a serialized boundary while they are walls, so 2D scene files read and
+/// write exactly as before.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(
     feature = "serde",
@@ -127,12 +132,43 @@ pub struct Boundary {
     pub bottom: Face,
     /// The face at the top of the domain.
     pub top: Face,
+    /// The face at `z = 0` (3D grids only; a wall by default).
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "is_wall"))]
+    pub front: Face,
+    /// The face at the far end of the depth, `z = nz h` (3D grids only; a wall by default).
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "is_wall"))]
+    pub back: Face,
 }
 
 impl Default for Boundary {
     fn default() -> Self {
-        Self { left: Face::Wall, right: Face::Wall, bottom: Face::Wall, top: Face::Open }
+        Self {
+            left: Face::Wall,
+            right: Face::Wall,
+            bottom: Face::Wall,
+            top: Face::Open,
+            front: Face::Wall,
+            back: Face::Wall,
+        }
     }
+}
+
+impl Boundary {
+    /// Pushes a problem for each of `front` and `back` that is open on a 2D grid (which has
+    /// no z faces).
+    fn check_depth_faces(&self, out: &mut Vec<Problem>, is_3d: bool) {
+        for (path, face) in [("boundary.front", self.front), ("boundary.back", self.back)] {
+            if face == Face::Open && !is_3d {
+                out.push(Problem::new(path, "must be `wall` on a 2D grid (it has no z faces)"));
+            }
+        }
+    }
+}
+
+/// Whether `face` is a wall (serde leaves such `front` and `back` faces out).
+#[cfg(feature = "serde")]
+fn is_wall(face: &Face) -> bool {
+    *face == Face::Wall
 }
 
 /// How `u`, `v` and `T` are carried by the flow.
@@ -255,7 +291,7 @@ impl FluidConfig {
     /// Coefficients must be finite and at most [`MAX_COEFFICIENT`] in magnitude (rates
     /// and viscosity non-negative); `dt` in `(0, `[`MAX_DT`]`]`; the solver bounds are
     /// [`MIN_TOLERANCE`], [`MAX_ITERATIONS`] and [`MAX_SUBSTEPS`]; source turbulence in
-    /// `[0, `[`MAX_TURBULENCE`]`]`.
+    /// `[0, `[`MAX_TURBULENCE`]`]`; `boundary.front` and `boundary.back` walls on a 2D grid.
     ///
     /// ```
     /// let mut config = ff_fluid::FluidConfig { dt: -1.0, ..Default::default() };
@@ -298,6 +334,8 @@ impl FluidConfig {
                 format!("must be in 1..={MAX_SUBSTEPS}, got {}", self.max_substeps),
             ));
         }
+        // The grid of a `FluidConfig` is 2D (`nx x ny`).
+        self.boundary.check_depth_faces(&mut out, false);
         for (k, s) in self.sources.iter().enumerate() {
             let f = |name: &str| format!("sources[{k}].{name}");
             check_coefficient(&mut out, f("temperature"), s.temperature);

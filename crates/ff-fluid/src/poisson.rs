@@ -14,9 +14,28 @@
 //! the top is open, [`Boundary`]). The matrix is symmetric positive definite because every
 //! connected region of fluid reaches a Dirichlet cell: regions closed off from every open
 //! face get one *pinned* cell (see [`PoissonProblem::new`]).
+//!
+//! # In three dimensions
+//!
+//! A 3D problem ([`PoissonProblem::new_3d`]) pads every axis the same way: a padded vector
+//! holds `(nx + 2) x (ny + 2) x (nz + 2)` values, x fastest, then y, then z, and cell
+//! `(i, j, k)` sits at
+//!
+//! `index3(i, j, k) = ((k + 1) (ny + 2) + j + 1) (nx + 2) + i + 1`
+//!
+//! so its x neighbours are `±1` away, its y neighbours `±(nx + 2)` ([`PoissonProblem::stride`])
+//! and its z neighbours `±(nx + 2)(ny + 2)` ([`PoissonProblem::plane`]). The ghost layers on
+//! all six faces are zero, as in 2D, and the operator is the 7-point
+//!
+//! `(A x)_c = m_c (d_c x_c - x_left - x_right - x_down - x_up - x_front - x_back)`
+//!
+//! with the same readings of walls, solids, open faces (now also `front` at `z = 0` and
+//! `back` at `z = nz h`) and pinned cells. In 2D, `index3(i, j, 0) == index(i, j)`.
 
 use crate::config::{Boundary, Face};
 use crate::par::{blocks, blocks2, dot_row, for_rows, max_abs_row, max_rows};
+
+mod seven;
 
 /// What a cell is for the pressure solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,18 +48,57 @@ pub enum CellKind {
     Pinned,
 }
 
+/// How the row helpers of [`crate::par`] walk a padded vector: rows `1..=count` of
+/// `stride` values. In 2D those are exactly the interior rows; in 3D they are every row but
+/// the first and the last, and [`Rows::interior`] tells the ghost rows (the first and last
+/// row of each plane, and the two ghost planes) apart, which the kernels leave alone.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Rows {
+    /// Values per row, `nx + 2`.
+    pub(crate) stride: usize,
+    /// Rows the helpers visit, `1..=count`.
+    pub(crate) count: usize,
+    /// Rows per plane, `ny + 2` (3D).
+    per_plane: usize,
+    ny: usize,
+    nz: usize,
+    three_d: bool,
+}
+
+impl Rows {
+    fn new(nx: usize, ny: usize, nz: usize, three_d: bool) -> Self {
+        let count = if three_d { (ny + 2) * (nz + 2) - 2 } else { ny };
+        Self { stride: nx + 2, count, per_plane: ny + 2, ny, nz, three_d }
+    }
+
+    /// Whether padded row `r` (as the helpers number it) holds cells.
+    #[inline]
+    pub(crate) fn interior(&self, r: usize) -> bool {
+        if !self.three_d {
+            return true;
+        }
+        let (k, j) = (r / self.per_plane, r % self.per_plane);
+        (1..=self.nz).contains(&k) && (1..=self.ny).contains(&j)
+    }
+}
+
 /// The operator of one grid level, in padded layout.
 #[derive(Debug, Clone)]
 pub(crate) struct Operator {
     pub(crate) nx: usize,
     pub(crate) ny: usize,
+    /// Cells along z: 1 in 2D (and possibly on the coarsest levels of a 3D problem).
+    pub(crate) nz: usize,
     pub(crate) stride: usize,
-    /// 1.0 at unknowns, 0.0 elsewhere (ghosts included).
+    pub(crate) rows: Rows,
+    /// 2D: 1.0 at unknowns, 0.0 elsewhere (ghosts included). Empty in 3D (see `code`).
     pub(crate) mask: Vec<f64>,
-    /// `d_c` at unknowns, 0.0 elsewhere.
+    /// 2D: `d_c` at unknowns, 0.0 elsewhere. Empty in 3D.
     pub(crate) diag: Vec<f64>,
-    /// `1 / d_c` at unknowns, 0.0 elsewhere.
+    /// 2D: `1 / d_c` at unknowns, 0.0 elsewhere. Empty in 3D.
     pub(crate) inv_diag: Vec<f64>,
+    /// 3D: `d_c` at unknowns, 0 elsewhere (ghosts included), one byte a cell. Empty in 2D.
+    pub(crate) code: Vec<u8>,
     pub(crate) kinds: Vec<CellKind>,
     /// Which faces of the box are open (Dirichlet `p = 0` on the face).
     pub(crate) boundary: Boundary,
@@ -78,15 +136,38 @@ impl Operator {
                 }
             }
         }
-        Self { nx, ny, stride, mask, diag, inv_diag, kinds, boundary }
+        let rows = Rows::new(nx, ny, 1, false);
+        Self { nx, ny, nz: 1, stride, rows, mask, diag, inv_diag, code: Vec::new(), kinds, boundary }
+    }
+
+    pub(crate) fn is_3d(&self) -> bool {
+        self.rows.three_d
     }
 
     pub(crate) fn len(&self) -> usize {
-        self.stride * (self.ny + 2)
+        self.stride * (self.ny + 2) * if self.is_3d() { self.nz + 2 } else { 1 }
+    }
+
+    /// Whether the padded entry `c` is an unknown.
+    #[inline]
+    pub(crate) fn is_unknown(&self, c: usize) -> bool {
+        if self.is_3d() { self.code[c] != 0 } else { self.mask[c] != 0.0 }
+    }
+
+    /// Largest absolute value of the rows that hold cells (ghost columns included).
+    pub(crate) fn max_abs(&self, v: &[f64]) -> f64 {
+        if !self.is_3d() {
+            return max_abs(v, self.stride, self.ny);
+        }
+        let (rows, s) = (self.rows, self.stride);
+        max_rows(rows.count, s, |r| if rows.interior(r) { max_abs_row(&v[r * s..(r + 1) * s]) } else { 0.0 })
     }
 
     /// `out = A x` (every non-unknown entry of `out` is left at zero).
     pub(crate) fn apply(&self, x: &[f64], out: &mut [f64]) {
+        if self.is_3d() {
+            return self.apply3(x, out);
+        }
         let s = self.stride;
         for_rows(out, s, self.ny, |j, row| {
             let (xm, x0, xp) = (&x[(j - 1) * s..j * s], &x[j * s..(j + 1) * s], &x[(j + 1) * s..(j + 2) * s]);
@@ -99,6 +180,9 @@ impl Operator {
 
     /// `out = b - A x`.
     pub(crate) fn residual(&self, b: &[f64], x: &[f64], out: &mut [f64]) {
+        if self.is_3d() {
+            return self.residual3(b, x, out);
+        }
         let s = self.stride;
         for_rows(out, s, self.ny, |j, row| {
             let (xm, x0, xp) = (&x[(j - 1) * s..j * s], &x[j * s..(j + 1) * s], &x[(j + 1) * s..(j + 2) * s]);
@@ -112,6 +196,9 @@ impl Operator {
 
     /// One damped-Jacobi sweep `out = x + w D^-1 (b - A x)`.
     pub(crate) fn jacobi(&self, b: &[f64], x: &[f64], out: &mut [f64], w: f64) {
+        if self.is_3d() {
+            return self.jacobi3(b, x, out, w);
+        }
         let s = self.stride;
         for_rows(out, s, self.ny, |j, row| {
             let (xm, x0, xp) = (&x[(j - 1) * s..j * s], &x[j * s..(j + 1) * s], &x[(j + 1) * s..(j + 2) * s]);
@@ -134,78 +221,98 @@ pub struct PoissonProblem {
 impl PoissonProblem {
     /// The problem for an `nx x ny` grid whose cells are solid where `solid[j * nx + i]`
     /// (an empty slice: no solids), each face of the box open or a wall as `boundary` says
-    /// (by default walls left, right and bottom, open top).
+    /// (by default walls left, right and bottom, open top; `front` and `back` do not exist
+    /// in 2D and are not read).
     ///
     /// Every connected region of fluid cells that does not reach an open face would make
     /// the system singular (its pressure is defined up to a constant); its first cell in
     /// row-major order is pinned to zero instead. Because no fluid can cross a wall, the
     /// divergence of such a region sums to zero, so the pinned cell's equation holds as
     /// soon as all the others do.
+    ///
+    /// # Panics
+    ///
+    /// When `solid` is neither empty nor `nx * ny` long.
     #[must_use]
     pub fn new(nx: usize, ny: usize, solid: &[bool], boundary: Boundary) -> Self {
-        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         assert!(solid.is_empty() || solid.len() == nx * ny, "solid mask has the wrong length");
-        let is_solid = |c: usize| !solid.is_empty() && solid[c];
-        let mut kinds: Vec<CellKind> =
-            (0..nx * ny).map(|c| if is_solid(c) { CellKind::Solid } else { CellKind::Fluid }).collect();
-        // Flood-fill from the open faces; anything unreached belongs to an enclosed region.
-        let mut reached = vec![false; nx * ny];
-        let mut stack: Vec<usize> = Vec::new();
-        let open = |f: Face| f == Face::Open;
-        let mut seed = |c: usize, stack: &mut Vec<usize>| {
-            if !is_solid(c) && !reached[c] {
-                reached[c] = true;
-                stack.push(c);
-            }
-        };
-        if open(boundary.top) {
-            (0..nx).for_each(|i| seed((ny - 1) * nx + i, &mut stack));
+        let kinds = classify(nx, ny, 1, solid, boundary);
+        Self::with_operator(Operator::new(nx, ny, kinds, boundary))
+    }
+
+    /// The problem for an `nx x ny x nz` grid (the 7-point operator), solid where
+    /// `solid[(k * ny + j) * nx + i]` (an empty slice: no solids), each of the six faces of
+    /// the box open or a wall as `boundary` says (`front` is `z = 0`, `back` is `z = nz h`).
+    /// Enclosed regions are pinned as in [`PoissonProblem::new`] (their first cell in
+    /// `(k, j, i)` order). Vectors are padded on all six faces; see [`PoissonProblem::index3`]
+    /// and the module docs for the layout.
+    ///
+    /// ```
+    /// use ff_fluid::{Boundary, Face, Mgpcg, PoissonProblem, PressureSolver};
+    ///
+    /// // 16 x 24 x 8 cells, walls everywhere but an open top, a solid block in the middle.
+    /// let (nx, ny, nz) = (16, 24, 8);
+    /// let solid: Vec<bool> = (0..nx * ny * nz)
+    ///     .map(|c| {
+    ///         let (i, j, k) = (c % nx, c / nx % ny, c / (nx * ny));
+    ///         (6..10).contains(&i) && (8..12).contains(&j) && (2..6).contains(&k)
+    ///     })
+    ///     .collect();
+    /// let problem = PoissonProblem::new_3d(nx, ny, nz, &solid, Boundary::default());
+    /// assert_eq!(problem.len(), (nx + 2) * (ny + 2) * (nz + 2));
+    ///
+    /// // A right-hand side at the unknowns (zero at solids and ghosts), solved from zero.
+    /// let mut b = vec![0.0; problem.len()];
+    /// for k in 0..nz {
+    ///     for j in 0..ny {
+    ///         for i in 0..nx {
+    ///             let c = problem.index3(i, j, k);
+    ///             if problem.is_unknown(c) {
+    ///                 b[c] = ((i + 2 * j + 3 * k) % 7) as f64 - 3.0;
+    ///             }
+    ///         }
+    ///     }
+    /// }
+    /// let mut x = vec![0.0; problem.len()];
+    /// let stats = Mgpcg::new().solve(&problem, &b, &mut x, 1e-8, 100);
+    /// assert!(stats.converged && stats.relative_residual <= 1e-8);
+    /// let mut scratch = vec![0.0; problem.len()];
+    /// let b_max = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    /// assert!(problem.residual_max(&b, &x, &mut scratch) <= 1e-8 * b_max);
+    /// // Walls and the solid are Neumann; only the open top holds the pressure down.
+    /// assert_eq!(problem.boundary().top, Face::Open);
+    /// ```
+    ///
+    /// # Panics
+    ///
+    /// When `nz < 2` (a 2D grid is [`PoissonProblem::new`]), or `solid` is neither empty
+    /// nor `nx * ny * nz` long.
+    #[must_use]
+    pub fn new_3d(nx: usize, ny: usize, nz: usize, solid: &[bool], boundary: Boundary) -> Self {
+        assert!(nz >= 2, "a 3D grid has at least 2 cells along z");
+        assert!(solid.is_empty() || solid.len() == nx * ny * nz, "solid mask has the wrong length");
+        let kinds = classify(nx, ny, nz, solid, boundary);
+        Self::with_operator(Operator::new_3d(nx, ny, nz, kinds, boundary))
+    }
+
+    /// The problem of `shape`: [`PoissonProblem::new`] for a 2D grid,
+    /// [`PoissonProblem::new_3d`] for a 3D one (`solid` indexed as that constructor says).
+    ///
+    /// # Panics
+    ///
+    /// When `solid` is neither empty nor `shape.n_cells()` long.
+    #[must_use]
+    pub fn from_shape(shape: &ff_grid::GridShape, solid: &[bool], boundary: Boundary) -> Self {
+        if shape.is_3d() {
+            Self::new_3d(shape.nx(), shape.ny(), shape.nz(), solid, boundary)
+        } else {
+            Self::new(shape.nx(), shape.ny(), solid, boundary)
         }
-        if open(boundary.bottom) {
-            (0..nx).for_each(|i| seed(i, &mut stack));
-        }
-        if open(boundary.left) {
-            (0..ny).for_each(|j| seed(j * nx, &mut stack));
-        }
-        if open(boundary.right) {
-            (0..ny).for_each(|j| seed(j * nx + nx - 1, &mut stack));
-        }
-        let flood = |stack: &mut Vec<usize>, reached: &mut Vec<bool>| {
-            while let Some(c) = stack.pop() {
-                let (i, j) = (c % nx, c / nx);
-                let mut visit = |n: usize| {
-                    if !is_solid(n) && !reached[n] {
-                        reached[n] = true;
-                        stack.push(n);
-                    }
-                };
-                if i > 0 {
-                    visit(c - 1);
-                }
-                if i + 1 < nx {
-                    visit(c + 1);
-                }
-                if j > 0 {
-                    visit(c - nx);
-                }
-                if j + 1 < ny {
-                    visit(c + nx);
-                }
-            }
-        };
-        flood(&mut stack, &mut reached);
-        for c in 0..nx * ny {
-            if !is_solid(c) && !reached[c] {
-                kinds[c] = CellKind::Pinned;
-                reached[c] = true;
-                stack.push(c);
-                flood(&mut stack, &mut reached);
-            }
-        }
-        Self {
-            op: Operator::new(nx, ny, kinds, boundary),
-            generation: NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
-        }
+    }
+
+    fn with_operator(op: Operator) -> Self {
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        Self { op, generation: NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed) }
     }
 
     /// Cells along x.
@@ -226,13 +333,34 @@ impl PoissonProblem {
         self.op.ny
     }
 
-    /// Row length of the padded vectors, `nx + 2`.
+    /// Cells along z: 1 in 2D.
+    #[must_use]
+    pub fn nz(&self) -> usize {
+        self.op.nz
+    }
+
+    /// Whether this is a 3D problem ([`PoissonProblem::new_3d`]).
+    #[must_use]
+    pub fn is_3d(&self) -> bool {
+        self.op.is_3d()
+    }
+
+    /// Row length of the padded vectors, `nx + 2`: the distance between the padded
+    /// entries of `y` neighbours.
     #[must_use]
     pub fn stride(&self) -> usize {
         self.op.stride
     }
 
-    /// Length of a padded vector, `(nx + 2) (ny + 2)`.
+    /// The distance between the padded entries of `z` neighbours, `(nx + 2) (ny + 2)`
+    /// (in 2D, the length of the one plane there is).
+    #[must_use]
+    pub fn plane(&self) -> usize {
+        self.op.stride * (self.op.ny + 2)
+    }
+
+    /// Length of a padded vector: `(nx + 2) (ny + 2)` in 2D, `(nx + 2) (ny + 2) (nz + 2)`
+    /// in 3D.
     #[must_use]
     pub fn len(&self) -> usize {
         self.op.len()
@@ -244,24 +372,39 @@ impl PoissonProblem {
         false
     }
 
-    /// Padded index of cell `(i, j)`.
+    /// Padded index of cell `(i, j)` (in 3D, of cell `(i, j, 0)`).
     #[inline]
     #[must_use]
     pub fn index(&self, i: usize, j: usize) -> usize {
-        (j + 1) * self.op.stride + i + 1
+        self.index3(i, j, 0)
     }
 
-    /// The kind of cell `(i, j)`.
+    /// Padded index of cell `(i, j, k)`: `((k + 1) (ny + 2) + j + 1) (nx + 2) + i + 1` in 3D;
+    /// in 2D `k` must be 0 and this is [`PoissonProblem::index`].
+    #[inline]
+    #[must_use]
+    pub fn index3(&self, i: usize, j: usize, k: usize) -> usize {
+        let planes = if self.op.is_3d() { k + 1 } else { k };
+        (planes * (self.op.ny + 2) + j + 1) * self.op.stride + i + 1
+    }
+
+    /// The kind of cell `(i, j)` (in 3D, of cell `(i, j, 0)`).
     #[must_use]
     pub fn kind(&self, i: usize, j: usize) -> CellKind {
-        self.op.kinds[j * self.op.nx + i]
+        self.kind3(i, j, 0)
+    }
+
+    /// The kind of cell `(i, j, k)` (in 2D `k` must be 0).
+    #[must_use]
+    pub fn kind3(&self, i: usize, j: usize, k: usize) -> CellKind {
+        self.op.kinds[(k * self.op.ny + j) * self.op.nx + i]
     }
 
     /// Whether the padded entry `c` is an unknown.
     #[inline]
     #[must_use]
     pub fn is_unknown(&self, c: usize) -> bool {
-        self.op.mask[c] != 0.0
+        self.op.is_unknown(c)
     }
 
     /// A number unique to this problem's structure; solvers cache work keyed on it.
@@ -279,8 +422,76 @@ impl PoissonProblem {
     #[must_use]
     pub fn residual_max(&self, b: &[f64], x: &[f64], scratch: &mut [f64]) -> f64 {
         self.op.residual(b, x, scratch);
-        max_abs(scratch, self.op.stride, self.op.ny)
+        self.op.max_abs(scratch)
     }
+}
+
+/// The kind of every cell of an `nx x ny x nz` grid (`nz = 1`: 2D, whose `front` and
+/// `back` are not read), cell `(k * ny + j) * nx + i`: solid where `solid` says, else fluid,
+/// except that the first cell (in index order) of every connected region of fluid that
+/// reaches no open face is pinned.
+fn classify(nx: usize, ny: usize, nz: usize, solid: &[bool], boundary: Boundary) -> Vec<CellKind> {
+    let n = nx * ny * nz;
+    let is_solid = |c: usize| !solid.is_empty() && solid[c];
+    let mut kinds: Vec<CellKind> =
+        (0..n).map(|c| if is_solid(c) { CellKind::Solid } else { CellKind::Fluid }).collect();
+    // Flood-fill from the open faces; anything unreached belongs to an enclosed region.
+    let mut reached = vec![false; n];
+    let mut stack: Vec<usize> = Vec::new();
+    let open = |f: Face| f == Face::Open;
+    let (three_d, plane) = (nz > 1, nx * ny);
+    for (c, reached) in reached.iter_mut().enumerate() {
+        let (i, j, k) = (c % nx, c / nx % ny, c / plane);
+        let on_open_face = (open(boundary.left) && i == 0)
+            || (open(boundary.right) && i + 1 == nx)
+            || (open(boundary.bottom) && j == 0)
+            || (open(boundary.top) && j + 1 == ny)
+            || (three_d && open(boundary.front) && k == 0)
+            || (three_d && open(boundary.back) && k + 1 == nz);
+        if on_open_face && !is_solid(c) {
+            *reached = true;
+            stack.push(c);
+        }
+    }
+    let flood = |stack: &mut Vec<usize>, reached: &mut Vec<bool>| {
+        while let Some(c) = stack.pop() {
+            let (i, j, k) = (c % nx, c / nx % ny, c / plane);
+            let mut visit = |m: usize| {
+                if !is_solid(m) && !reached[m] {
+                    reached[m] = true;
+                    stack.push(m);
+                }
+            };
+            if i > 0 {
+                visit(c - 1);
+            }
+            if i + 1 < nx {
+                visit(c + 1);
+            }
+            if j > 0 {
+                visit(c - nx);
+            }
+            if j + 1 < ny {
+                visit(c + nx);
+            }
+            if k > 0 {
+                visit(c - plane);
+            }
+            if k + 1 < nz {
+                visit(c + plane);
+            }
+        }
+    };
+    flood(&mut stack, &mut reached);
+    for c in 0..n {
+        if !is_solid(c) && !reached[c] {
+            kinds[c] = CellKind::Pinned;
+            reached[c] = true;
+            stack.push(c);
+            flood(&mut stack, &mut reached);
+        }
+    }
+    kinds
 }
 
 /// Largest absolute interior value of a padded vector.
@@ -329,15 +540,20 @@ pub trait PressureSolver: Send + Sync {
 struct Level {
     nx: usize,
     ny: usize,
+    /// 1 in 2D.
+    nz: usize,
     stride: usize,
+    rows: Rows,
     kinds: Vec<CellKind>,
     boundary: Boundary,
-    /// 1 at unknowns, 0 elsewhere.
+    /// 2D: 1 at unknowns, 0 elsewhere. Empty in 3D (see `code`).
     mask: Vec<f32>,
-    /// `d_c` at unknowns, 0 elsewhere.
+    /// 2D: `d_c` at unknowns, 0 elsewhere. Empty in 3D.
     diag: Vec<f32>,
     /// `1 / d_c` at unknowns, 0 elsewhere.
     inv_diag: Vec<f32>,
+    /// 3D: `d_c` at unknowns, 0 elsewhere. Empty in 2D.
+    code: Vec<u8>,
     x: Vec<f32>,
     b: Vec<f32>,
     t: Vec<f32>,
@@ -347,15 +563,23 @@ impl Level {
     fn new(op: &Operator) -> Self {
         let len = op.len();
         let narrow = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let inv_diag = if op.is_3d() {
+            op.code.iter().map(|&d| if d == 0 { 0.0 } else { 1.0 / f32::from(d) }).collect()
+        } else {
+            narrow(&op.inv_diag)
+        };
         Self {
             nx: op.nx,
             ny: op.ny,
+            nz: op.nz,
             stride: op.stride,
+            rows: op.rows,
             kinds: op.kinds.clone(),
             boundary: op.boundary,
             mask: narrow(&op.mask),
             diag: narrow(&op.diag),
-            inv_diag: narrow(&op.inv_diag),
+            inv_diag,
+            code: op.code.clone(),
             x: vec![0.0; len],
             b: vec![0.0; len],
             t: vec![0.0; len],
@@ -363,12 +587,19 @@ impl Level {
     }
 
     fn cells(&self) -> usize {
-        self.nx * self.ny
+        self.nx * self.ny * self.nz
+    }
+
+    fn is_3d(&self) -> bool {
+        self.rows.three_d
     }
 
     /// The operator of the next coarser level: `ceil(n / 2)` cells per axis; a coarse cell
     /// is fluid when any of its children is, else pinned when any child is, else solid.
     fn coarsen(&self) -> Operator {
+        if self.is_3d() {
+            return self.coarsen3();
+        }
         let (nx, ny) = (self.nx.div_ceil(2), self.ny.div_ceil(2));
         let mut kinds = vec![CellKind::Solid; nx * ny];
         for jc in 0..ny {
@@ -393,7 +624,11 @@ impl Level {
     /// The first two damped-Jacobi sweeps from a zero guess, in one pass: the first sweep
     /// gives `y = w D^-1 b` (zero at every non-unknown, where `D^-1` is 0), the second
     /// `x = (1 - w) y + w D^-1 (b + sum of the neighbours' y)`.
-    fn smooth_twice_from_zero(&mut self, w: f32) {
+    fn smooth_twice_from_zero(&mut self, w: f32, w2: f32) {
+        if self.is_3d() {
+            return self.smooth_twice_from_zero3(w, w2);
+        }
+        debug_assert_eq!(w, w2, "2D smooths with one damping");
         let s = self.stride;
         let (b, inv) = (&self.b, &self.inv_diag);
         let nx = self.nx;
@@ -412,6 +647,9 @@ impl Level {
 
     /// One damped-Jacobi sweep `t = x + w D^-1 (b - A x)`, then `x <-> t`.
     fn sweep(&mut self, w: f32) {
+        if self.is_3d() {
+            return self.sweep3(w);
+        }
         let s = self.stride;
         let (x, b, inv) = (&self.x, &self.b, &self.inv_diag);
         let nx = self.nx;
@@ -431,6 +669,9 @@ impl Level {
     /// [`Level::sweep`] that also returns `r . x` of the new `x` (`r` in padded layout),
     /// reduced in fixed blocks of rows.
     fn sweep_dot(&mut self, w: f32, r: &[f64], partials: &mut Vec<f64>) -> f64 {
+        if self.is_3d() {
+            return self.sweep_dot3(w, partials);
+        }
         let s = self.stride;
         let (x, b, inv) = (&self.x, &self.b, &self.inv_diag);
         let nx = self.nx;
@@ -475,30 +716,50 @@ impl Level {
     }
 }
 
-/// Conjugate gradient preconditioned with one multigrid V-cycle: the default solver.
+/// Conjugate gradient preconditioned with one multigrid cycle: the default solver.
 ///
-/// The V-cycle coarsens by two per axis down to at most 64 cells, restricts by summing the
-/// four children (the transpose of piecewise-constant prolongation), re-discretises the
-/// operator on every level and smooths with `pre_smooth` damped-Jacobi sweeps before and as
-/// many after the coarse correction, so the preconditioner is symmetric and CG applies.
-/// The V-cycle runs in `f32`: it only approximates the inverse, and CG, in `f64`, reaches
-/// the tolerance whatever it leaves (the preconditioner's rounding, about `1e-7` relative,
-/// is far below what it approximates). The iteration count to a
-/// relative residual stays nearly flat as the grid grows (measured in the crate's tests),
-/// which plain Jacobi or unpreconditioned CG cannot offer.
+/// The cycle coarsens by two per axis down to at most 64 cells, restricts by summing the
+/// children (the transpose of piecewise-constant prolongation; in 3D half that sum, see
+/// below), re-discretises the operator on every level and smooths with `pre_smooth`
+/// damped-Jacobi sweeps before and as many after the coarse correction, so the
+/// preconditioner is symmetric and CG applies. In 2D it is a V-cycle; in 3D every coarse
+/// level is visited [`Mgpcg::cycle_index_3d`] times (2, a W-cycle, by default: the
+/// piecewise-constant transfers lose more per level in 3D, and the coarse levels cost an
+/// eighth of their parent each, so the extra visits cost a third of one fine-level pass
+/// and keep the iteration count flat). The cycle runs in `f32`: it only approximates the
+/// inverse, and CG, in `f64`, reaches the tolerance whatever it leaves (the
+/// preconditioner's rounding, about `1e-7` relative, is far below what it approximates).
+/// The iteration count to a relative residual stays nearly flat as the grid grows
+/// (measured in the crate's tests), which plain Jacobi or unpreconditioned CG cannot offer.
+///
+/// In 3D the search direction is stored in `f32` and `A p` is recomputed rather than
+/// stored: the iteration is bound by memory traffic, and `x` and `r` stay consistent
+/// (both are updated with the same, rounded `p`, in `f64`). Storage per cell of a 3D
+/// problem: `r` (8 bytes) and `p` (4) for CG; on the finest level `x`, `b`, `t` and
+/// `1 / d` in `f32` and `d` in one byte (17), and the kinds (1); the coarser levels add
+/// an eighth of that each, so about 32 bytes a cell in all, besides the caller's `x` and
+/// `b`.
 #[derive(Debug, Clone)]
 pub struct Mgpcg {
     /// Damped-Jacobi sweeps before (and after) each coarse correction.
     pub pre_smooth: usize,
-    /// Jacobi damping factor (4/5 smooths the 5-point Laplacian best).
+    /// Jacobi damping factor of the 2D smoother (4/5 smooths the 5-point Laplacian best).
+    /// In 3D each smoothing is a Chebyshev polynomial instead (see the type's docs).
     pub omega: f64,
     /// Jacobi sweeps on the coarsest level.
     pub coarse_sweeps: usize,
+    /// Coarse-grid corrections per level in 3D: 1 is a V-cycle, 2 (the default) a W-cycle.
+    /// (2D always runs a V-cycle.)
+    pub cycle_index_3d: usize,
     levels: Vec<Level>,
     generation: u64,
     r: Vec<f64>,
+    /// The search direction: 2D.
     p: Vec<f64>,
+    /// `A p`: 2D.
     q: Vec<f64>,
+    /// The search direction: 3D.
+    p32: Vec<f32>,
     partials: Vec<f64>,
 }
 
@@ -508,11 +769,13 @@ impl Default for Mgpcg {
             pre_smooth: 2,
             omega: 0.8,
             coarse_sweeps: 48,
+            cycle_index_3d: 2,
             levels: Vec::new(),
             generation: 0,
             r: Vec::new(),
             p: Vec::new(),
             q: Vec::new(),
+            p32: Vec::new(),
             partials: Vec::new(),
         }
     }
@@ -540,9 +803,19 @@ impl Mgpcg {
             }
         }
         let len = problem.len();
-        for v in [&mut self.r, &mut self.p, &mut self.q] {
-            v.clear();
-            v.resize(len, 0.0);
+        self.r.clear();
+        self.r.resize(len, 0.0);
+        if problem.is_3d() {
+            self.p = Vec::new();
+            self.q = Vec::new();
+            self.p32.clear();
+            self.p32.resize(len, 0.0);
+        } else {
+            for v in [&mut self.p, &mut self.q] {
+                v.clear();
+                v.resize(len, 0.0);
+            }
+            self.p32 = Vec::new();
         }
         self.generation = problem.generation();
     }
@@ -555,55 +828,247 @@ impl Mgpcg {
         rz
     }
 
-    /// `z = M r` by one V-cycle from a zero guess, with `levels[0].b` already holding `r`
+    /// `z = M r` by one cycle from a zero guess, with `levels[0].b` already holding `r`
     /// in `f32`. `z` is left in `levels[0].x`; returns `r . z`.
     fn precondition(&mut self, r: &[f64]) -> f64 {
-        let n = self.levels.len();
-        let (nu, w) = (self.pre_smooth, self.omega as f32);
-        for k in 0..n {
-            let lvl = &mut self.levels[k];
-            let sweeps = if k + 1 == n { self.coarse_sweeps } else { nu };
-            if sweeps >= 2 {
-                lvl.smooth_twice_from_zero(w);
-                for _ in 2..sweeps {
-                    lvl.sweep(w);
-                }
-            } else {
-                lvl.x.fill(0.0);
-                for _ in 0..sweeps {
-                    lvl.sweep(w);
-                }
-            }
-            if k + 1 == n {
-                break;
-            }
-            lvl.residual();
-            let (fine, coarse) = self.levels.split_at_mut(k + 1);
-            restrict(&fine[k], &mut coarse[0]);
-        }
-        for k in (0..n - 1).rev() {
-            let (fine, coarse) = self.levels.split_at_mut(k + 1);
-            prolong_add(&coarse[0], &mut fine[k]);
-            let last = if k == 0 { nu.saturating_sub(1) } else { nu };
-            for _ in 0..last {
-                fine[k].sweep(w);
-            }
-            if k == 0 && nu > 0 {
-                // The last sweep of the finest level computes `r . z` as it goes.
-                return fine[0].sweep_dot(w, r, &mut self.partials);
-            }
+        let three_d = self.levels[0].is_3d();
+        let omega = if three_d { OMEGA_COARSEST_3D } else { self.omega };
+        let gamma = if three_d { self.cycle_index_3d.max(1) } else { 1 };
+        let nu = self.pre_smooth;
+        let visits =
+            Visits { nu, coarse_sweeps: self.coarse_sweeps, gamma, w: omega as f32, chebyshev: three_d };
+        cycle(&mut self.levels, visits, true, true);
+        if self.levels.len() > 1 && nu > 0 {
+            // The last sweep of the finest level computes `r . z` as it goes.
+            return self.levels[0].sweep_dot(visits.weight(nu - 1), r, &mut self.partials);
         }
         let lvl = &mut self.levels[0];
-        let (s, ny, x) = (lvl.stride, lvl.ny, &lvl.x);
+        let (rows, x) = (lvl.rows, &lvl.x);
+        let s = rows.stride;
         blocks(
             &mut lvl.t,
+            s,
+            rows.count,
+            &mut self.partials,
+            |a, b| a + b,
+            |j, _| {
+                if rows.interior(j) {
+                    dot_row(&x[j * s + 1..(j + 1) * s - 1], &r[j * s + 1..(j + 1) * s - 1])
+                } else {
+                    0.0
+                }
+            },
+        )
+    }
+
+    /// `p . A p`; in 2D `q = A p` is kept for [`Mgpcg::update_residual`], in 3D that pass
+    /// recomputes it (one vector less to store and stream).
+    fn p_dot_ap(&mut self) -> f64 {
+        if self.levels[0].is_3d() {
+            return self.p_dot_ap3();
+        }
+        let (s, ny) = (self.levels[0].stride, self.levels[0].ny);
+        let p = &self.p;
+        let (mask, diag) = (&self.levels[0].mask, &self.levels[0].diag);
+        blocks(
+            &mut self.q,
             s,
             ny,
             &mut self.partials,
             |a, b| a + b,
-            |j, _| dot_row(&x[j * s + 1..(j + 1) * s - 1], &r[j * s + 1..(j + 1) * s - 1]),
+            |j, row| {
+                let (pm, p0, pp) =
+                    (&p[(j - 1) * s..j * s], &p[j * s..(j + 1) * s], &p[(j + 1) * s..(j + 2) * s]);
+                let (m, d) = (&mask[j * s..(j + 1) * s], &diag[j * s..(j + 1) * s]);
+                for i in 1..s - 1 {
+                    let lap = f64::from(d[i]) * p0[i] - p0[i - 1] - p0[i + 1] - pm[i] - pp[i];
+                    row[i] = f64::from(m[i]) * lap;
+                }
+                dot_row(&p0[1..s - 1], &row[1..s - 1])
+            },
         )
     }
+
+    /// `r -= alpha A p`, `levels[0].b = r` narrowed, and `max |r|`, in one pass.
+    fn update_residual(&mut self, alpha: f64) -> f64 {
+        if self.levels[0].is_3d() {
+            return self.update_residual3(alpha);
+        }
+        let (s, ny) = (self.levels[0].stride, self.levels[0].ny);
+        let q = &self.q;
+        blocks2(&mut self.r, &mut self.levels[0].b, s, ny, &mut self.partials, f64::max, |j, rr, br| {
+            let qr = &q[j * s..(j + 1) * s];
+            for i in 1..s - 1 {
+                rr[i] -= alpha * qr[i];
+                br[i] = rr[i] as f32;
+            }
+            max_abs_row(&rr[1..s - 1])
+        })
+    }
+
+    /// `levels[0].b = r`, narrowed.
+    fn narrow_residual(&mut self) {
+        if self.levels[0].is_3d() {
+            return self.narrow_residual3();
+        }
+        for (o, &r) in self.levels[0].b.iter_mut().zip(&self.r) {
+            *o = r as f32;
+        }
+    }
+
+    /// `p = z` (the first search direction).
+    fn start_direction(&mut self) {
+        if self.levels[0].is_3d() {
+            self.start_direction3();
+        } else {
+            for (p, &z) in self.p.iter_mut().zip(&self.levels[0].x) {
+                *p = f64::from(z);
+            }
+        }
+    }
+
+    /// `x += alpha p`.
+    fn add_direction(&self, x: &mut [f64], alpha: f64) {
+        let rows = self.levels[0].rows;
+        let s = rows.stride;
+        if rows.three_d {
+            let p = &self.p32;
+            for_rows(x, s, rows.count, |j, row| {
+                if rows.interior(j) {
+                    let pr = &p[j * s..(j + 1) * s];
+                    for i in 1..s - 1 {
+                        row[i] += alpha * f64::from(pr[i]);
+                    }
+                }
+            });
+        } else {
+            let p = &self.p;
+            for_rows(x, s, rows.count, |j, row| {
+                let pr = &p[j * s..(j + 1) * s];
+                for i in 1..s - 1 {
+                    row[i] += alpha * pr[i];
+                }
+            });
+        }
+    }
+
+    /// `x += alpha p`, then `p = z + beta p`, in one pass.
+    fn advance(&mut self, x: &mut [f64], alpha: f64, beta: f64) {
+        let rows = self.levels[0].rows;
+        let s = rows.stride;
+        let z = &self.levels[0].x;
+        let add = |a: f64, b: f64| a + b;
+        if rows.three_d {
+            blocks2(x, &mut self.p32, s, rows.count, &mut self.partials, add, |j, xr, pr| {
+                if rows.interior(j) {
+                    let zr = &z[j * s..(j + 1) * s];
+                    for i in 1..s - 1 {
+                        xr[i] += alpha * f64::from(pr[i]);
+                        pr[i] = (f64::from(zr[i]) + beta * f64::from(pr[i])) as f32;
+                    }
+                }
+                0.0
+            });
+        } else {
+            blocks2(x, &mut self.p, s, rows.count, &mut self.partials, add, |j, xr, pr| {
+                let zr = &z[j * s..(j + 1) * s];
+                for i in 1..s - 1 {
+                    xr[i] += alpha * pr[i];
+                    pr[i] = f64::from(zr[i]) + beta * pr[i];
+                }
+                0.0
+            });
+        }
+    }
+}
+
+/// How a cycle visits each level.
+#[derive(Debug, Clone, Copy)]
+struct Visits {
+    /// Sweeps before and after each coarse correction.
+    nu: usize,
+    /// Sweeps on the coarsest level.
+    coarse_sweeps: usize,
+    /// Coarse corrections per level (1: V-cycle, 2: W-cycle).
+    gamma: usize,
+    /// Damping of the coarsest level's sweeps, and in 2D of every sweep.
+    w: f32,
+    /// Whether the smoothing sweeps take the Chebyshev weights (3D).
+    chebyshev: bool,
+}
+
+impl Visits {
+    /// The damping of smoothing sweep `k` (of `nu`).
+    fn weight(&self, k: usize) -> f32 {
+        if !self.chebyshev {
+            return self.w;
+        }
+        // `1 / lambda_k` at the roots of the degree-`nu` Chebyshev polynomial on
+        // `[CHEBYSHEV_LOW, 2]`, the high-frequency part of the spectrum of `D^-1 A`.
+        let (lo, hi) = (CHEBYSHEV_LOW, 2.0);
+        let angle = (2 * k + 1) as f64 * std::f64::consts::PI / (2 * self.nu) as f64;
+        (1.0 / (0.5 * (hi + lo) + 0.5 * (hi - lo) * angle.cos())) as f32
+    }
+}
+
+/// The lower end of the part of the spectrum of `D^-1 A` (which lies in `(0, 2]`) that
+/// the 3D smoothing polynomials damp. The modes that a coarser level cannot represent have
+/// eigenvalues of at least `1/3` for the 7-point Laplacian; the coarse corrections of
+/// piecewise-constant transfers leave a little below that too, and `0.4` measured best
+/// (fewest iterations to `1e-6` from `32^3` to `128^3`).
+const CHEBYSHEV_LOW: f64 = 0.4;
+
+/// The damping of the coarsest level's Jacobi sweeps in 3D (`6/7` smooths the 7-point
+/// Laplacian best).
+const OMEGA_COARSEST_3D: f64 = 6.0 / 7.0;
+
+/// `sweeps` damped-Jacobi sweeps of `lvl`, from a zero guess when `from_zero` (the first
+/// two of those in one pass), else from `lvl.x`.
+fn smooth(lvl: &mut Level, sweeps: usize, w: impl Fn(usize) -> f32, from_zero: bool) {
+    if from_zero && sweeps >= 2 {
+        lvl.smooth_twice_from_zero(w(0), w(1));
+        for k in 2..sweeps {
+            lvl.sweep(w(k));
+        }
+    } else {
+        if from_zero {
+            lvl.x.fill(0.0);
+        }
+        for k in 0..sweeps {
+            lvl.sweep(w(k));
+        }
+    }
+}
+
+/// One multigrid cycle on `levels[0]` for the right-hand side in `levels[0].b`, from a zero
+/// guess when `from_zero` (else from `levels[0].x`). On the finest level the last
+/// post-smoothing sweep is left to the caller, which computes `r . z` in it.
+fn cycle(levels: &mut [Level], v: Visits, from_zero: bool, finest: bool) {
+    let (lvl, rest) = levels.split_first_mut().expect("at least one level");
+    if rest.is_empty() {
+        smooth(lvl, v.coarse_sweeps, |_| v.w, from_zero);
+        return;
+    }
+    smooth(lvl, v.nu, |k| v.weight(k), from_zero);
+    restrict_residual(lvl, &mut rest[0]);
+    for visit in 0..v.gamma {
+        cycle(rest, v, visit == 0, false);
+    }
+    prolong_add(&rest[0], lvl);
+    let post = if finest { v.nu.saturating_sub(1) } else { v.nu };
+    for k in 0..post {
+        lvl.sweep(v.weight(k));
+    }
+}
+
+/// The coarse right-hand side from the fine residual `b - A x`: in 2D [`Level::residual`]
+/// then [`restrict`], in 3D both in one pass ([`seven::restrict_residual3`]).
+fn restrict_residual(fine: &mut Level, coarse: &mut Level) {
+    if fine.is_3d() {
+        return seven::restrict_residual3(fine, coarse);
+    }
+    fine.residual();
+    restrict(fine, coarse);
 }
 
 /// Coarse right-hand side = the sum of the four children's residuals (held in `fine.t`).
@@ -625,6 +1090,9 @@ fn restrict(fine: &Level, coarse: &mut Level) {
 
 /// `fine.x += P coarse.x` (piecewise constant), at the fine unknowns only.
 fn prolong_add(coarse: &Level, fine: &mut Level) {
+    if fine.is_3d() {
+        return seven::prolong_add3(coarse, fine);
+    }
     let (fs, cs) = (fine.stride, coarse.stride);
     let xc = &coarse.x;
     let mask = &fine.mask;
@@ -652,79 +1120,29 @@ impl PressureSolver for Mgpcg {
         max_iters: usize,
     ) -> SolveStats {
         self.prepare(problem);
-        let (s, ny) = (problem.stride(), problem.ny());
         let (b_max, mut rel) = match start(problem, b, x, &mut self.r, tol) {
             Ok(started) => started,
             Err(done) => return done,
         };
-        // levels[0].b = r, narrowed.
-        for (o, &r) in self.levels[0].b.iter_mut().zip(&self.r) {
-            *o = r as f32;
-        }
+        self.narrow_residual();
         let mut rz = self.precondition_r();
-        for (p, &z) in self.p.iter_mut().zip(&self.levels[0].x) {
-            *p = f64::from(z);
-        }
-        let add = |a: f64, b: f64| a + b;
+        self.start_direction();
         for it in 1..=max_iters {
-            // q = A p and p . q in one pass.
-            let p = &self.p;
-            let (mask, diag) = (&self.levels[0].mask, &self.levels[0].diag);
-            let pq = blocks(&mut self.q, s, ny, &mut self.partials, add, |j, row| {
-                let (pm, p0, pp) =
-                    (&p[(j - 1) * s..j * s], &p[j * s..(j + 1) * s], &p[(j + 1) * s..(j + 2) * s]);
-                let (m, d) = (&mask[j * s..(j + 1) * s], &diag[j * s..(j + 1) * s]);
-                for i in 1..s - 1 {
-                    let lap = f64::from(d[i]) * p0[i] - p0[i - 1] - p0[i + 1] - pm[i] - pp[i];
-                    row[i] = f64::from(m[i]) * lap;
-                }
-                dot_row(&p0[1..s - 1], &row[1..s - 1])
-            });
+            let pq = self.p_dot_ap();
             if !(pq > 0.0 && rz.is_finite()) {
                 return SolveStats { iterations: it, relative_residual: rel, converged: false };
             }
             let alpha = rz / pq;
-            // r -= alpha q, levels[0].b = r narrowed, and max |r|, in one pass.
-            let q = &self.q;
-            let r_max = blocks2(
-                &mut self.r,
-                &mut self.levels[0].b,
-                s,
-                ny,
-                &mut self.partials,
-                f64::max,
-                |j, rr, br| {
-                    let qr = &q[j * s..(j + 1) * s];
-                    for i in 1..s - 1 {
-                        rr[i] -= alpha * qr[i];
-                        br[i] = rr[i] as f32;
-                    }
-                    max_abs_row(&rr[1..s - 1])
-                },
-            );
+            let r_max = self.update_residual(alpha);
             rel = r_max / b_max;
             if rel <= tol {
-                for_rows(x, s, ny, |j, row| {
-                    let pr = &p[j * s..(j + 1) * s];
-                    for i in 1..s - 1 {
-                        row[i] += alpha * pr[i];
-                    }
-                });
+                self.add_direction(x, alpha);
                 return SolveStats { iterations: it, relative_residual: rel, converged: true };
             }
             let rz_new = self.precondition_r();
             let beta = rz_new / rz;
             rz = rz_new;
-            // x += alpha p, then p = z + beta p, in one pass.
-            let z = &self.levels[0].x;
-            blocks2(x, &mut self.p, s, ny, &mut self.partials, add, |j, xr, pr| {
-                let zr = &z[j * s..(j + 1) * s];
-                for i in 1..s - 1 {
-                    xr[i] += alpha * pr[i];
-                    pr[i] = f64::from(zr[i]) + beta * pr[i];
-                }
-                0.0
-            });
+            self.advance(x, alpha, beta);
         }
         SolveStats { iterations: max_iters, relative_residual: rel, converged: false }
     }
@@ -740,8 +1158,7 @@ fn start(
     r: &mut [f64],
     tol: f64,
 ) -> Result<(f64, f64), SolveStats> {
-    let (s, ny) = (problem.stride(), problem.ny());
-    let b_max = max_abs(b, s, ny);
+    let b_max = problem.op.max_abs(b);
     if b_max == 0.0 {
         x.fill(0.0);
         return Err(SolveStats { iterations: 0, relative_residual: 0.0, converged: true });
