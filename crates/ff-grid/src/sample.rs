@@ -187,7 +187,10 @@ impl<'a> Sampler<'a> {
     #[must_use]
     pub fn sample3_lanes(&self, x: &Lanes, y: &Lanes, z: &Lanes) -> Lanes {
         let (w, p) = (self.width, self.plane);
-        let mut idx = [0usize; LANES];
+        // The index in 32-bit arithmetic, which vectorises where 64-bit multiplies do not
+        // (no lattice of a grid holds 2^32 values, see `lanes_apply`).
+        let (w32, p32) = (w as u32, p as u32);
+        let mut idx = [0u32; LANES];
         let (mut fx, mut fy, mut fz) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
         for k in 0..LANES {
             let gx = (x[k] - self.ox).max(0.0).min(self.max_x);
@@ -199,23 +202,28 @@ impl<'a> Sampler<'a> {
             fx[k] = gx - i as Real;
             fy[k] = gy - j as Real;
             fz[k] = gz - l as Real;
-            idx[k] = l as usize * p + j as usize * w + i as usize;
+            idx[k] = l as u32 * p32 + j as u32 * w32 + i as u32;
         }
         let mut out = [0.0; LANES];
         for k in 0..LANES {
-            let d = &self.data[idx[k]..idx[k] + p + w + 2];
+            let at = idx[k] as usize;
+            let d = &self.data[at..at + p + w + 2];
             let c = [d[0], d[1], d[w], d[w + 1], d[p], d[p + 1], d[p + w], d[p + w + 1]];
             out[k] = trilinear(&c, fx[k], fy[k], fz[k]);
         }
         out
     }
 
-    /// Whether [`Sampler::sample_lanes`] applies: every clamped coordinate is below
-    /// `2^22` (always so for grids [`GridShape`](crate::GridShape) accepts).
+    /// Whether [`Sampler::sample_lanes`] and [`Sampler::sample3_lanes`] apply: every
+    /// clamped coordinate is below `2^22` and the lattice holds fewer than `2^32` values
+    /// (always so for grids [`GridShape`](crate::GridShape) accepts).
     #[inline]
     #[must_use]
     pub fn lanes_apply(&self) -> bool {
-        self.max_x < FLOOR_SMALL_LIMIT && self.max_y < FLOOR_SMALL_LIMIT && self.max_z < FLOOR_SMALL_LIMIT
+        self.max_x < FLOOR_SMALL_LIMIT
+            && self.max_y < FLOOR_SMALL_LIMIT
+            && self.max_z < FLOOR_SMALL_LIMIT
+            && u32::try_from(self.data.len()).is_ok()
     }
 
     /// [`Sampler::sample`] at [`LANES`] points: the same arithmetic, so the same bits.
