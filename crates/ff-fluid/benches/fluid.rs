@@ -4,6 +4,8 @@
 //! (pressure warm-started from the previous step, as in a run).
 //! `projection/<solver>/<n>`: one projection of the same divergent velocity from a zero
 //! starting pressure, to the same relative residual (1e-6).
+//! `fluid_step_3d_128`: one `FluidSim::step` of the 3D rising flame at 128^3 (MGPCG, warm,
+//! 40 steps old; `fixtures/flame3d.rs`). Its setup prints the flame's bytes per cell.
 //!
 //! MGPCG runs at 128, 256, 512 and 1024; Jacobi needs ~n^2 sweeps (several seconds per
 //! solve at 128^2, minutes at 256^2), so it runs at 128 only. `cargo xtask bench`
@@ -25,6 +27,9 @@ use ff_grid::MacGrid;
 #[path = "fixtures/flame.rs"]
 mod fixture;
 use fixture::{BASE, Warm};
+
+#[path = "fixtures/flame3d.rs"]
+mod fixture3d;
 
 /// Each size's warm flame, simulated once, and the 256^2 flame larger ones start from.
 struct Flames {
@@ -104,5 +109,27 @@ fn bench_projection(c: &mut Criterion) {
     g.finish();
 }
 
+fn bench_step_3d(c: &mut Criterion) {
+    let mut sim = None;
+    c.bench_function("fluid_step_3d_128", |b| {
+        let sim = sim.get_or_insert_with(|| {
+            let sim = fixture3d::warm_3d(128);
+            eprintln!(
+                "fluid_step_3d_128: {:.1} bytes per cell ({} bytes), max cfl {:.2}",
+                sim.bytes_per_cell(),
+                sim.bytes(),
+                sim.cfl()
+            );
+            sim
+        });
+        b.iter(|| sim.step());
+    });
+}
+
 criterion_group!(benches, bench_step, bench_projection);
-criterion_main!(benches);
+criterion_group! {
+    name = benches_3d;
+    config = Criterion::default().sample_size(10);
+    targets = bench_step_3d
+}
+criterion_main!(benches, benches_3d);

@@ -71,9 +71,9 @@ mod poisson;
 mod sim;
 
 pub use config::{
-    Advection, Boundary, Face, FluidConfig, MAX_DT, MAX_ITERATIONS, MAX_SUBSTEPS, MAX_TURBULENCE,
-    MIN_TOLERANCE, SolverKind, Source, SourceShape,
+    Advection, Boundary, Face, FluidConfig, MAX_DT, MAX_FLUID_BYTES, MAX_ITERATIONS, MAX_SUBSTEPS,
+    MAX_TURBULENCE, MIN_TOLERANCE, SolverKind, Source, SourceShape,
 };
-pub use ff_grid::{self, Field, GridShape, Lattice, MacGrid, Problem, Real, Vector};
+pub use ff_grid::{self, Field, GridShape, Lattice, MacGrid, Problem, Real, Vector, Vector3};
 pub use poisson::{CellKind, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolveStats};
 pub use sim::{FluidError, FluidSim, StepStats};

@@ -190,3 +190,103 @@ pub(crate) fn max_abs_row(a: &[f64]) -> f64 {
     let lanes = m.iter().fold(0.0, |acc: f64, &x| if x > acc { x } else { acc });
     tail.iter().fold(lanes, |acc, &x| if x.abs() > acc { x.abs() } else { acc })
 }
+
+/// Calls `f(k, slab)` for every run `k` of `len` values of `data` (a 3D field's z slices:
+/// `len` values per slice; a trailing shorter run too), in parallel for large data. Every
+/// call writes only its own slab, so any split gives the same bits.
+pub(crate) fn for_slabs<T: Send>(data: &mut [T], len: usize, f: impl Fn(usize, &mut [T]) + Sync + Send) {
+    if !parallel(data.len()) {
+        data.chunks_mut(len).enumerate().for_each(|(k, s)| f(k, s));
+    } else {
+        par_branch!(data.par_chunks_mut(len).enumerate().for_each(|(k, s)| f(k, s)));
+    }
+}
+
+/// [`for_slabs`] over the same runs of three slices of `len`-value slabs.
+pub(crate) fn for_slabs3<T: Send>(
+    a: &mut [T],
+    b: &mut [T],
+    c: &mut [T],
+    len: usize,
+    f: impl Fn(usize, &mut [T], &mut [T], &mut [T]) + Sync + Send,
+) {
+    if !parallel(a.len()) {
+        a.chunks_mut(len)
+            .zip(b.chunks_mut(len))
+            .zip(c.chunks_mut(len))
+            .enumerate()
+            .for_each(|(k, ((sa, sb), sc))| f(k, sa, sb, sc));
+    } else {
+        par_branch!(
+            a.par_chunks_mut(len)
+                .zip(b.par_chunks_mut(len))
+                .zip(c.par_chunks_mut(len))
+                .enumerate()
+                .for_each(|(k, ((sa, sb), sc))| f(k, sa, sb, sc))
+        );
+    }
+}
+
+/// [`for_slabs`] over the same runs of four slices of `len`-value slabs.
+pub(crate) fn for_slabs4<T: Send>(
+    a: &mut [T],
+    b: &mut [T],
+    c: &mut [T],
+    d: &mut [T],
+    len: usize,
+    f: impl Fn(usize, &mut [T], &mut [T], &mut [T], &mut [T]) + Sync + Send,
+) {
+    if !parallel(a.len()) {
+        a.chunks_mut(len)
+            .zip(b.chunks_mut(len))
+            .zip(c.chunks_mut(len))
+            .zip(d.chunks_mut(len))
+            .enumerate()
+            .for_each(|(k, (((sa, sb), sc), sd))| f(k, sa, sb, sc, sd));
+    } else {
+        par_branch!(
+            a.par_chunks_mut(len)
+                .zip(b.par_chunks_mut(len))
+                .zip(c.par_chunks_mut(len))
+                .zip(d.par_chunks_mut(len))
+                .enumerate()
+                .for_each(|(k, (((sa, sb), sc), sd))| f(k, sa, sb, sc, sd))
+        );
+    }
+}
+
+/// Largest `f(k)` over `k in 0..n` (max is exact, so any order gives the same result);
+/// `cells` sizes the work, for the choice of running in parallel.
+pub(crate) fn max_over(n: usize, cells: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> f32 {
+    if !parallel(cells) {
+        (0..n).map(f).fold(0.0, f32::max)
+    } else {
+        par_branch!((0..n).into_par_iter().map(f).reduce(|| 0.0, f32::max))
+    }
+}
+
+/// Largest `|x|` of `f32` values, NaN skipped, 0 for none: the value of
+/// [`ff_grid::Field::max_abs`] (max is exact, so the grouping cannot change it), in
+/// parallel blocks for large data and in a form that vectorises.
+pub(crate) fn max_abs_f32(a: &[f32]) -> f32 {
+    const BLOCK: usize = 1 << 15;
+    let block = |c: &[f32]| {
+        let mut m = [0.0f32; 16];
+        let chunks = c.chunks_exact(16);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for k in 0..16 {
+                let x = c[k].abs();
+                m[k] = if x > m[k] { x } else { m[k] };
+            }
+        }
+        let lanes = m.iter().fold(0.0f32, |acc, &x| if x > acc { x } else { acc });
+        tail.iter().fold(lanes, |acc, &x| if x.abs() > acc { x.abs() } else { acc })
+    };
+    let larger = |a: f32, b: f32| if b > a { b } else { a };
+    if !parallel(a.len()) {
+        a.chunks(BLOCK).map(block).fold(0.0, larger)
+    } else {
+        par_branch!(a.par_chunks(BLOCK).map(block).reduce(|| 0.0, larger))
+    }
+}

@@ -190,7 +190,7 @@ impl SimulationBuilder {
         scene.validate().map_err(SimError::InvalidScene)?;
         let mut fluid = FluidSim::new(scene.fluid.clone(), scene.seed)?;
         if let Some(w) = scene.wind.filter(Wind::is_active) {
-            fluid.set_wind(w.direction().map(|(dir, along)| dir * along), w.strength);
+            fluid.set_wind(w.direction().map(|(dir, along)| (dir * along).extend(0.0)), w.strength);
         }
         let emitter = Emitter::new(*fluid.shape(), scene.emission)?;
         let mut forces = preset_forces(&scene);

@@ -51,12 +51,14 @@ fn campfire() -> Scene {
         region: SourceShape::Rect { centre: [x, 0.045], size: [w, 0.03] },
         temperature: t,
         velocity: [0.0, vy],
+        velocity_z: 0.0,
         turbulence: 0.8,
     };
     let ember = |x: f32, r: f32| Source {
         region: SourceShape::Circle { centre: [x, 0.035], radius: r },
         temperature: 4.5,
         velocity: [0.0, 0.2],
+        velocity_z: 0.0,
         turbulence: 0.9,
     };
     scene.fluid.sources = vec![
@@ -78,6 +80,7 @@ fn torch_in_crosswind() -> Scene {
         region: SourceShape::Circle { centre: [0.35, 0.4], radius: 0.03 },
         temperature: 5.0,
         velocity: [0.0, 0.3],
+        velocity_z: 0.0,
         turbulence: 0.7,
     }];
     // The wind blows in through the left face and out through the right one: it leans

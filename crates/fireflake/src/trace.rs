@@ -76,6 +76,9 @@ pub fn release_point(doc: &Scene) -> Vector {
     match doc.fluid.sources.first().map(|s| s.region) {
         Some(SourceShape::Rect { centre, size }) => Vector::new(centre[0], centre[1] + 0.5 * size[1] + h),
         Some(SourceShape::Circle { centre, radius }) => Vector::new(centre[0], centre[1] + radius + h),
+        // The 3D shapes (a 3D scene), by their cross-section through the centre.
+        Some(SourceShape::Box { centre, size }) => Vector::new(centre[0], centre[1] + 0.5 * size[1] + h),
+        Some(SourceShape::Sphere { centre, radius }) => Vector::new(centre[0], centre[1] + radius + h),
         None => Vector::new(0.5, 2.0 * h),
     }
 }
