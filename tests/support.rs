@@ -1,7 +1,7 @@
 //! Shared helpers of the cross-crate tests.
 
 use ff_forces::SparkSet;
-use ff_sim::Simulation;
+use ff_sim::{Dim, Simulation};
 
 /// FNV-1a over little-endian bytes: a stable hash for golden values (no dependency whose
 /// output could change with an upgrade).
@@ -33,13 +33,15 @@ impl Fnv {
 
 /// Hash of every spark column.
 #[must_use]
-pub fn hash_sparks(s: &SparkSet) -> u64 {
+pub fn hash_sparks<D: Dim>(s: &SparkSet<D>) -> u64 {
     let mut h = Fnv::default();
     for &id in s.ids() {
         h.bytes(&id.to_le_bytes());
     }
     for v in s.positions().iter().chain(s.velocities()) {
-        h.floats(&[v.x, v.y]);
+        for k in 0..D::DIM {
+            h.floats(&[v.axis(k)]);
+        }
     }
     h.floats(s.radii());
     h.floats(s.temperatures());
@@ -51,11 +53,13 @@ pub fn hash_sparks(s: &SparkSet) -> u64 {
 
 /// Hash of the flame's fields and the sparks.
 #[must_use]
-pub fn hash_state(sim: &Simulation) -> u64 {
+pub fn hash_state<D: Dim>(sim: &Simulation<D>) -> u64 {
     let mut h = Fnv::default();
     let f = sim.fluid();
     h.floats(f.velocity().u.as_slice());
     h.floats(f.velocity().v.as_slice());
+    // Empty in 2D: the 2D hashes are those of the fields they always had.
+    h.floats(f.velocity().w.as_slice());
     h.floats(f.temperature().as_slice());
     h.bytes(&hash_sparks(sim.sparks()).to_le_bytes());
     h.0

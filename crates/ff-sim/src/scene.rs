@@ -309,7 +309,7 @@ impl Scene {
     /// The scene's dimension: 3 when `fluid.nz` is set, else 2.
     #[must_use]
     pub fn dim(&self) -> usize {
-        2
+        if self.fluid.nz.is_some() { 3 } else { 2 }
     }
 
     /// Every problem of the scene, each naming its field by its dotted path
@@ -336,6 +336,9 @@ impl Scene {
         nest(&mut out, "forces", self.forces.validate());
         if let Some(w) = &self.wind {
             nest(&mut out, "wind", w.validate());
+            if self.dim() == 2 && w.velocity[2] != 0.0 {
+                out.push(Problem::new("wind.velocity[2]", "a 2D scene (no fluid.nz) has no z: give [x, y]"));
+            }
         }
         if let Some(c) = &self.camera {
             nest(&mut out, "camera", c.validate());

@@ -202,7 +202,7 @@ impl<D: Dim> SimulationBuilder<D> {
         }
         let mut fluid = FluidSim::new(scene.fluid.clone(), scene.seed)?;
         if let Some(w) = scene.wind.filter(Wind::is_active) {
-            fluid.set_wind(w.direction::<ff_grid::Vector>().map(|(dir, along)| dir * along), w.strength);
+            fluid.set_wind(w.direction::<ff_grid::Vector3>().map(|(dir, along)| dir * along), w.strength);
         }
         let emitter = Emitter::new(*fluid.shape(), scene.emission)?;
         let mut forces = preset_forces(&scene);

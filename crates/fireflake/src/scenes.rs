@@ -31,6 +31,16 @@ pub const BUILTINS: &[Builtin] = &[
         about: "a small torch high on the left, flame and sparks blown right by a steady wind",
         build: torch_in_crosswind,
     },
+    Builtin {
+        name: "rising-flame-3d",
+        about: "the rising flame in 3D: 128 x 160 x 128, one square inlet on the floor, a perspective camera",
+        build: rising_flame_3d,
+    },
+    Builtin {
+        name: "campfire-3d",
+        about: "a campfire in 3D: three crossed logs and two embers on a 128 x 128 x 128 grid",
+        build: campfire_3d,
+    },
 ];
 
 /// The built-in scene called `name`.
@@ -51,12 +61,14 @@ fn campfire() -> Scene {
         region: SourceShape::Rect { centre: [x, 0.045], size: [w, 0.03] },
         temperature: t,
         velocity: [0.0, vy],
+        velocity_z: 0.0,
         turbulence: 0.8,
     };
     let ember = |x: f32, r: f32| Source {
         region: SourceShape::Circle { centre: [x, 0.035], radius: r },
         temperature: 4.5,
         velocity: [0.0, 0.2],
+        velocity_z: 0.0,
         turbulence: 0.9,
     };
     scene.fluid.sources = vec![
@@ -78,6 +90,7 @@ fn torch_in_crosswind() -> Scene {
         region: SourceShape::Circle { centre: [0.35, 0.4], radius: 0.03 },
         temperature: 5.0,
         velocity: [0.0, 0.3],
+        velocity_z: 0.0,
         turbulence: 0.7,
     }];
     // The wind blows in through the left face and out through the right one: it leans
@@ -87,5 +100,46 @@ fn torch_in_crosswind() -> Scene {
     scene.emission.probability = 0.08;
     scene.seed = 3;
     scene.wind = Some(Wind { velocity: [0.3, 0.0, 0.0], strength: 0.8 });
+    scene
+}
+
+fn rising_flame_3d() -> Scene {
+    let mut scene = Scene { name: "rising-flame-3d".into(), frames: 240, ..Scene::default() };
+    scene.fluid.nx = 128;
+    scene.fluid.ny = 160;
+    scene.fluid.nz = Some(128);
+    scene.fluid.sources = vec![Source::rising_flame_3d()];
+    scene
+}
+
+fn campfire_3d() -> Scene {
+    let mut scene = Scene { name: "campfire-3d".into(), frames: 240, seed: 3, ..Scene::default() };
+    scene.fluid.nx = 128;
+    scene.fluid.ny = 128;
+    scene.fluid.nz = Some(128);
+    scene.fluid.cooling = 0.8;
+    // Three logs lying across one another, and two embers glowing beside them.
+    let log = |centre: [f32; 3], size: [f32; 3], vy: f32| Source {
+        region: SourceShape::Box { centre, size },
+        temperature: 5.0,
+        velocity: [0.0, vy],
+        velocity_z: 0.0,
+        turbulence: 0.8,
+    };
+    let ember = |x: f32, z: f32| Source {
+        region: SourceShape::Sphere { centre: [x, 0.035, z], radius: 0.025 },
+        temperature: 4.5,
+        velocity: [0.0, 0.2],
+        velocity_z: 0.0,
+        turbulence: 0.9,
+    };
+    scene.fluid.sources = vec![
+        log([0.5, 0.045, 0.42], [0.34, 0.03, 0.05], 0.22),
+        log([0.5, 0.05, 0.58], [0.34, 0.03, 0.05], 0.22),
+        log([0.5, 0.06, 0.5], [0.06, 0.035, 0.34], 0.26),
+        ember(0.3, 0.35),
+        ember(0.7, 0.64),
+    ];
+    scene.emission.budget_per_step = 96;
     scene
 }

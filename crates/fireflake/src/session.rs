@@ -26,7 +26,7 @@ pub struct Overrides {
     pub seed: Option<u64>,
     /// `--frames`.
     pub frames: Option<usize>,
-    /// `--size`: cells across, `ny` scaled to keep the aspect ratio.
+    /// `--size`: cells across, `ny` (and in 3D `nz`) scaled to keep the aspect ratio.
     pub size: Option<usize>,
 }
 
@@ -44,7 +44,9 @@ impl Overrides {
         }
         if let Some(n) = self.size {
             let (nx, ny) = (doc.fluid.nx.max(1), doc.fluid.ny);
-            doc.fluid.ny = ((ny as f64 * n as f64 / nx as f64).round() as usize).max(2);
+            let scaled = |m: usize| ((m as f64 * n as f64 / nx as f64).round() as usize).max(2);
+            doc.fluid.nz = doc.fluid.nz.map(scaled);
+            doc.fluid.ny = scaled(ny);
             doc.fluid.nx = n;
         }
     }

@@ -87,12 +87,18 @@ pub struct Trace {
 #[must_use]
 pub fn release_point(doc: &Scene) -> Vector3 {
     let h = 1.0 / doc.fluid.nx as Real;
-    let mid_z = 0.0;
+    let mid_z = 0.5 * h * doc.fluid.nz.unwrap_or(0) as Real;
     match doc.fluid.sources.first().map(|s| s.region) {
         Some(SourceShape::Rect { centre, size }) => {
             Vector3::new(centre[0], centre[1] + 0.5 * size[1] + h, 0.0)
         }
         Some(SourceShape::Circle { centre, radius }) => Vector3::new(centre[0], centre[1] + radius + h, 0.0),
+        Some(SourceShape::Box { centre, size }) => {
+            Vector3::new(centre[0], centre[1] + 0.5 * size[1] + h, centre[2])
+        }
+        Some(SourceShape::Sphere { centre, radius }) => {
+            Vector3::new(centre[0], centre[1] + radius + h, centre[2])
+        }
         None => Vector3::new(0.5, 2.0 * h, mid_z),
     }
 }

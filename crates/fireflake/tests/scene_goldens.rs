@@ -15,6 +15,9 @@ use fireflake_tests::{hash_state, in_pool};
 fn steps(name: &str) -> usize {
     match name {
         "torch-in-crosswind" => 40,
+        // A 3D flame's candidate cells are fewer per cell of grid: it takes longer to
+        // fill with sparks.
+        "rising-flame-3d" | "campfire-3d" => 50,
         _ => 30,
     }
 }
@@ -22,10 +25,12 @@ fn steps(name: &str) -> usize {
 /// Committed hashes (see `support::hash_state`) after [`steps`] steps of each built-in scene as
 /// [`scene`] sets it up. They change only when the numerics change on purpose: rerun with
 /// `FF_UPDATE_GOLDEN=1` to see the new values, then commit them.
-const GOLDEN: [(&str, u64); 3] = [
+const GOLDEN: [(&str, u64); 5] = [
     ("rising-flame", 0x8e7d_6a9b_74b6_076a),
     ("campfire", 0x4bd9_aff8_7955_b3c0),
     ("torch-in-crosswind", 0x899e_8cf8_9b23_8b45),
+    ("rising-flame-3d", 0xe16f_c8bf_7dc7_09de),
+    ("campfire-3d", 0xe785_37f4_4d5d_4b99),
 ];
 
 /// Cells across for each scene: the scenes' own flames, sources, winds, methods and
@@ -38,6 +43,10 @@ fn size(name: &str) -> usize {
         // seconds: a finer grid (more candidate cells in the small torch) keeps enough
         // of them alive.
         "torch-in-crosswind" => 320,
+        // 3D: 48 x 60 x 48 (138 240 cells) and 64 x 64 x 64 (the campfire's low, wide
+        // flame needs the finer grid for its sparks).
+        "rising-flame-3d" => 48,
+        "campfire-3d" => 64,
         _ => 192, // 192 x 192
     }
 }
@@ -51,6 +60,12 @@ fn scene(name: &str) -> Scene {
     doc.emission.probability = 1.0;
     doc.emission.budget_per_step = 1500;
     doc.emission.max_live = 40_000;
+    if doc.dim() == 3 {
+        // A 3D flame this small has few cells where eq. 9 holds: a lower threshold on the
+        // rate of change of energy makes enough of them candidates.
+        doc.emission.k_e = 0.1;
+        doc.emission.k_t = 1.0;
+    }
     let problems = scene_file::problems(&doc, None);
     assert!(problems.is_empty(), "{name}: {problems:?}");
     doc
@@ -59,7 +74,11 @@ fn scene(name: &str) -> Scene {
 /// Hash and live count after [`steps`] steps of the simulation `fireflake run` builds.
 fn run(name: &str) -> (u64, usize) {
     let doc = scene(name);
-    let mut sim = Simulation::new(doc).unwrap();
+    if doc.dim() == 3 { run_in::<ff_sim::D3>(name, doc) } else { run_in::<ff_sim::D2>(name, doc) }
+}
+
+fn run_in<D: ff_sim::Dim>(name: &str, doc: Scene) -> (u64, usize) {
+    let mut sim = Simulation::<D>::from_scene(doc).unwrap();
     for _ in 0..steps(name) {
         sim.step().unwrap_or_else(|e| panic!("{name}: {e}"));
     }
@@ -81,7 +100,10 @@ fn built_in_scenes_are_bit_identical_across_runs_and_thread_counts_and_golden() 
     let mut hashes = Vec::new();
     for name in names {
         let doc = scene(name);
-        assert!(doc.fluid.nx * doc.fluid.ny >= 32 * 1024, "{name}: too small for the parallel flame");
+        assert!(
+            doc.fluid.shape().unwrap().n_cells() >= 32 * 1024,
+            "{name}: too small for the parallel flame"
+        );
         let (one, n) = in_pool(1, || run(name));
         let (two, n2) = in_pool(2, || run(name));
         let (again, _) = in_pool(2, || run(name));
