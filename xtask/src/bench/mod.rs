@@ -1,8 +1,8 @@
 //! `cargo xtask bench`: what fireflake does on this machine, in one table.
 //!
 //! Runs the criterion benches (`limits`, `fluid`, `sparks`), the measurements criterion
-//! cannot make (`bench-probe`, a release binary of this package), and the default scene
-//! end to end, then writes `<target>/bench/report.md` and `<target>/bench/report.json`.
+//! cannot make (`bench-probe`, a release binary of this package), the default scene end
+//! to end, and the same for the 3D flame, sparks and scene, then writes `<target>/bench/report.md` and `<target>/bench/report.json`.
 //! docs/bench.md describes every entry.
 
 mod analysis;
@@ -36,19 +36,22 @@ Sections (all by default):
   sparks   spark update at 10k, 100k, 1M sparks for paper and kim2017, phase shares,
            bytes per spark
   scene    the default 300-frame scene end to end, with and without frames
+  3d       the 128^3 fluid step and its bytes per cell, the paper spark update at 1M
+           3D sparks, and rising-flame-3d (240 frames) end to end with frames
 
 Options:
-  --quick          a shorter run (under two minutes of measuring on two cores): short
-                   criterion sampling, no 1024^2 grid, Jacobi measured at 128^2 only,
-                   a 60-frame scene (not judged against the 300-frame target)
-  --only LIST      comma-separated sections, e.g. --only fluid,limits
+  --quick          a shorter run (under two minutes of measuring on two cores without
+                   3d, about two more with it): short criterion sampling, no 1024^2
+                   grid, Jacobi measured at 128^2 only, a 60-frame scene and a
+                   24-frame 3D scene (neither judged against its full-length target)
+  --only LIST      comma-separated sections, e.g. --only fluid,limits or --only 3d
   --verbose        show the output of every bench and run as it happens
   -h, --help       this text
 
 The 256^2 fluid step, the 1M paper spark update and the default scene also run on one
 thread (RAYON_NUM_THREADS=1, --threads 1), for the speed-up of all threads. Timings are wall clock on a machine that may be
 doing other work: rerun for steadier numbers. A full run takes about six minutes on two
-cores, half of it Jacobi at 256^2.";
+cores without 3d, half of it Jacobi at 256^2, and 3d adds about five.";
 
 /// Criterion benchmark ids (`group/function/parameter`).
 fn id(group: &str, function: &str, param: impl std::fmt::Display) -> String {
@@ -61,24 +64,28 @@ struct Sections {
     fluid: bool,
     sparks: bool,
     scene: bool,
+    /// `3d`: the 3D flame, sparks and scene.
+    d3: bool,
 }
 
 impl Sections {
-    const ALL: Self = Self { limits: true, fluid: true, sparks: true, scene: true };
+    const ALL: Self = Self { limits: true, fluid: true, sparks: true, scene: true, d3: true };
+    const NONE: Self = Self { limits: false, fluid: false, sparks: false, scene: false, d3: false };
 
     fn parse(list: &str) -> Result<Self> {
-        let mut s = Self { limits: false, fluid: false, sparks: false, scene: false };
+        let mut s = Self::NONE;
         for part in list.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match part {
                 "limits" => s.limits = true,
                 "fluid" => s.fluid = true,
                 "sparks" => s.sparks = true,
                 "scene" => s.scene = true,
-                other => bail!("unknown section `{other}` (expected limits, fluid, sparks, scene)"),
+                "3d" => s.d3 = true,
+                other => bail!("unknown section `{other}` (expected limits, fluid, sparks, scene, 3d)"),
             }
         }
-        if s == (Self { limits: false, fluid: false, sparks: false, scene: false }) {
-            bail!("--only needs at least one section (limits, fluid, sparks, scene)");
+        if s == Self::NONE {
+            bail!("--only needs at least one section (limits, fluid, sparks, scene, 3d)");
         }
         Ok(s)
     }
@@ -99,6 +106,8 @@ struct Plan {
     spark_steps: usize,
     /// Frames of the default scene; `None` runs the scene's own 300.
     frames: Option<usize>,
+    /// Frames of the 3D scene; `None` runs the scene's own 240.
+    frames_3d: Option<usize>,
 }
 
 impl Plan {
@@ -133,6 +142,7 @@ impl Plan {
             spark_sizes: vec![10_000, 100_000, 1_000_000],
             spark_steps: if quick { 8 } else { 24 },
             frames: quick.then_some(60),
+            frames_3d: quick.then_some(QUICK_FRAMES_3D),
         }
     }
 
@@ -148,10 +158,31 @@ impl Plan {
     fn frames_label(&self) -> usize {
         self.frames.unwrap_or(DEFAULT_FRAMES)
     }
+
+    fn frames_3d_label(&self) -> usize {
+        self.frames_3d.unwrap_or(DEFAULT_FRAMES_3D)
+    }
 }
 
 /// Frames of the default scene.
 const DEFAULT_FRAMES: usize = 300;
+/// The built-in 3D scene `cargo xtask bench` runs.
+const SCENE_3D: &str = "rising-flame-3d";
+/// Frames of [`SCENE_3D`].
+const DEFAULT_FRAMES_3D: usize = 240;
+/// Frames of [`SCENE_3D`] under `--quick`.
+const QUICK_FRAMES_3D: usize = 24;
+/// Grid cells along each axis of the 3D fluid step (`fluid_step_3d_128`).
+const FLUID_3D_N: usize = 128;
+/// 3D sparks of the `spark_update_3d` bench.
+const SPARKS_3D_N: usize = 1_000_000;
+/// Criterion id of the 3D fluid step in `crates/ff-fluid/benches/fluid.rs`.
+const FLUID_STEP_3D_ID: &str = "fluid_step_3d_128";
+
+/// Criterion id of the 3D spark update in `crates/ff-sim/benches/sparks.rs`.
+fn spark_3d_id() -> String {
+    id("spark_update_3d", "paper", SPARKS_3D_N)
+}
 
 /// One run of the default scene.
 #[derive(Debug, Clone)]
@@ -179,6 +210,11 @@ struct Measured {
     scene: Option<SceneRun>,
     scene_no_render: Option<SceneRun>,
     scene_1t: Option<SceneRun>,
+    /// `bench-probe fluid3d`: the warm 3D flame's iterations and bytes.
+    fluid_3d: Option<Value>,
+    /// `bench-probe sparks3d`: the 3D spark update's phases.
+    sparks_3d: Option<Value>,
+    scene_3d: Option<SceneRun>,
     build_s: f64,
     measure_s: f64,
 }
@@ -308,7 +344,15 @@ impl Ctx {
         serde_json::from_str(line).context("bench-probe printed bad JSON")
     }
 
-    fn scene(&mut self, plan: &Plan, name: &str, extra: &[&str], threads: Option<usize>) -> Result<SceneRun> {
+    /// `fireflake run` with `extra` into `work/<name>`, for `frames` (`None`: the scene's
+    /// own `own_frames`).
+    fn scene(
+        &mut self,
+        name: &str,
+        extra: &[&str],
+        (frames, own_frames): (Option<usize>, usize),
+        threads: Option<usize>,
+    ) -> Result<SceneRun> {
         let dir = self.out.join("work").join(name);
         if dir.exists() {
             std::fs::remove_dir_all(&dir).with_context(|| format!("could not clear {}", dir.display()))?;
@@ -316,15 +360,16 @@ impl Ctx {
         let bin = self.target.join("release").join(format!("fireflake{}", std::env::consts::EXE_SUFFIX));
         let mut cmd = Command::new(&bin);
         cmd.args(["run", "--quiet", "--force", "--out"]).arg(&dir).args(extra);
-        let frames = plan.frames_label();
-        if let Some(f) = plan.frames {
+        if let Some(f) = frames {
             cmd.args(["--frames", &f.to_string()]);
         }
+        let frames = frames.unwrap_or(own_frames);
         if let Some(t) = threads {
             cmd.args(["--threads", &t.to_string()]);
         }
         let t0 = Instant::now();
-        self.run(&format!("fireflake run {name} ({frames} frames)"), &mut cmd, false)?;
+        let scene = extra.first().filter(|a| !a.starts_with('-')).copied().unwrap_or("default scene");
+        self.run(&format!("fireflake run {scene}: {name} ({frames} frames)"), &mut cmd, false)?;
         let wall_s = t0.elapsed().as_secs_f64();
         let path = dir.join("run.json");
         let text =
@@ -378,21 +423,23 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
 
     // Build everything first, so the measuring phase times no compiler.
     let t0 = Instant::now();
-    if s.scene {
+    if s.scene || s.d3 {
         ctx.run(
             "build fireflake (release)",
             &mut ctx.cargo(&["build", "--release", "-p", "fireflake"]),
             false,
         )?;
     }
-    if s.fluid || s.sparks {
+    if s.fluid || s.sparks || s.d3 {
         let mut c = ctx.cargo(&["build", "--release", "-p", "xtask", "--bin", "bench-probe"]);
         ctx.run("build bench-probe (release)", &mut c, false)?;
     }
     let mut benches = vec!["bench", "--no-run", "--quiet"];
-    for (on, pkg, bench) in
-        [(s.limits, "ff-grid", "limits"), (s.fluid, "ff-fluid", "fluid"), (s.sparks, "ff-sim", "sparks")]
-    {
+    for (on, pkg, bench) in [
+        (s.limits, "ff-grid", "limits"),
+        (s.fluid || s.d3, "ff-fluid", "fluid"),
+        (s.sparks || s.d3, "ff-sim", "sparks"),
+    ] {
         if on {
             benches.extend(["-p", pkg, "--bench", bench]);
         }
@@ -489,17 +536,62 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         }
     }
     if s.scene {
-        match ctx.scene(&plan, "render", &[], None) {
+        let frames = (plan.frames, DEFAULT_FRAMES);
+        match ctx.scene("render", &[], frames, None) {
             Ok(r) => m.scene = Some(r),
             Err(e) => attempt("default scene", Err(e)),
         }
-        match ctx.scene(&plan, "no-render", &["--no-render"], None) {
+        match ctx.scene("no-render", &["--no-render"], frames, None) {
             Ok(r) => m.scene_no_render = Some(r),
             Err(e) => attempt("default scene without frames", Err(e)),
         }
-        match ctx.scene(&plan, "render-1t", &[], Some(1)) {
+        match ctx.scene("render-1t", &[], frames, Some(1)) {
             Ok(r) => m.scene_1t = Some(r),
             Err(e) => attempt("default scene, one thread", Err(e)),
+        }
+    }
+    if s.d3 {
+        let ids = [FLUID_STEP_3D_ID.to_owned()];
+        let filter = format!("^{FLUID_STEP_3D_ID}$");
+        let run = CriterionRun {
+            package: "ff-fluid",
+            bench: "fluid",
+            filter: &filter,
+            ids: &ids,
+            one_thread: false,
+        };
+        let r = ctx.criterion(&plan, &run, &mut m.crit);
+        attempt("3D fluid bench", r);
+        let args = vec!["fluid3d".into(), FLUID_3D_N.to_string()];
+        match ctx.probe("bench-probe fluid3d (iterations, bytes per cell)", &args, false) {
+            Ok(v) => {
+                m.threads = m.threads.or(v["threads"].as_u64().map(|t| t as usize));
+                m.fluid_3d = Some(v);
+            }
+            Err(e) => attempt("3D fluid probe", Err(e)),
+        }
+        let ids = [spark_3d_id()];
+        let filter = format!("^{}$", ids[0]);
+        let run = CriterionRun {
+            package: "ff-sim",
+            bench: "sparks",
+            filter: &filter,
+            ids: &ids,
+            one_thread: false,
+        };
+        let r = ctx.criterion(&plan, &run, &mut m.crit);
+        attempt("3D spark bench", r);
+        let args = vec!["sparks3d".into(), SPARKS_3D_N.to_string(), plan.spark_steps.to_string()];
+        match ctx.probe("bench-probe sparks3d (phase shares)", &args, false) {
+            Ok(v) => {
+                m.threads = m.threads.or(v["threads"].as_u64().map(|t| t as usize));
+                m.sparks_3d = Some(v);
+            }
+            Err(e) => attempt("3D spark probe", Err(e)),
+        }
+        match ctx.scene("render-3d", &[SCENE_3D], (plan.frames_3d, DEFAULT_FRAMES_3D), None) {
+            Ok(r) => m.scene_3d = Some(r),
+            Err(e) => attempt("3D scene", Err(e)),
         }
     }
     m.measure_s = t0.elapsed().as_secs_f64();
@@ -568,6 +660,12 @@ const TARGET_STEP_RATIO: f64 = 20.0;
 const TARGET_SPARK_RATE: f64 = 30e6;
 /// The default scene, 300 frames rendered: at most this many seconds.
 const TARGET_SCENE_S: f64 = 15.0;
+/// The 128^3 fluid step: at most this many ms.
+const TARGET_STEP_3D_128_MS: f64 = 250.0;
+/// The 3D scene, 240 frames rendered: at most this many seconds.
+const TARGET_SCENE_3D_S: f64 = 120.0;
+/// The 128^3 flame: at most this many bytes per cell.
+const TARGET_BYTES_PER_CELL_3D: f64 = 120.0;
 
 /// Per-spark bytes `Simulation` keeps besides the spark columns and the force scratch:
 /// the cull mask and dispersed flags (`bool`), the pre-force velocities (`Vector`), the
@@ -594,6 +692,7 @@ fn entries(plan: &Plan, m: &Measured) -> Vec<Entry> {
     fluid_entries(plan, m, &limits, threads, &mut out);
     spark_entries(plan, m, &limits, threads, &mut out);
     scene_entries(plan, m, threads, &mut out);
+    entries_3d(plan, m, &limits, &mut out);
     out.push(Entry {
         value: None,
         unit: "",
@@ -844,49 +943,7 @@ fn spark_entries(plan: &Plan, m: &Measured, limits: &Limits, threads: usize, out
     }
 
     if let Some(runs) = m.sparks.as_ref().and_then(|v| v["runs"].as_array()) {
-        for r in runs {
-            let (Some(method), Some(n), Some(wall)) =
-                (r["method"].as_str(), r["n"].as_u64(), r["wall_s"].as_f64())
-            else {
-                continue;
-            };
-            let label = count_label(n as usize);
-            let steps = r["steps"].as_f64().unwrap_or(1.0);
-            let ph = |k: &str| r["phases_s"][k].as_f64().unwrap_or(0.0);
-            let mut shares: Vec<(String, f64)> = Vec::new();
-            for k in ["emission", "sort", "gather", "neighbours"] {
-                shares.push((k.to_owned(), ph(k)));
-            }
-            let mut per_force = 0.0;
-            if let Some(forces) = r["forces_s"].as_object() {
-                for (name, s) in forces {
-                    let s = s.as_f64().unwrap_or(0.0);
-                    per_force += s;
-                    shares.push((format!("force_{}", snake_case(name)), s));
-                }
-            }
-            shares.push(("force_other".into(), (ph("forces") - per_force).max(0.0)));
-            for k in ["chaos", "integrate", "cull"] {
-                shares.push((k.to_owned(), ph(k)));
-            }
-            let timed: f64 = shares.iter().map(|(_, s)| s).sum();
-            shares.push(("untimed".into(), (wall - timed).max(0.0)));
-            for (phase, s) in &shares {
-                out.push(
-                    Entry::new(format!("spark_share_{method}_{label}_{phase}"), s / wall, "fraction")
-                        .extra("phase", json!(phase))
-                        .extra("seconds_per_step", json!(s / steps)),
-                );
-            }
-            if n == 1_000_000 && ph("gather") > 0.0 {
-                let rate = n as f64 * steps / ph("gather");
-                out.push(
-                    Entry::new(format!("spark_gather_per_s_{method}_1m"), rate, "sparks/s")
-                        .vs(limits.of_gather(rate))
-                        .note("the step's gather (T, u, curl, 1/m) at 1M sorted sparks"),
-                );
-            }
-        }
+        spark_shares(runs, "", Some(limits), out);
     }
 
     if plan.sections.sparks {
@@ -911,27 +968,94 @@ fn spark_entries(plan: &Plan, m: &Measured, limits: &Limits, threads: usize, out
     }
 }
 
+/// The phase shares of the probe's spark runs, as `spark_share_<method><suffix>_<k>_<phase>`,
+/// and the step's own gather rate at 1M sparks (against the sorted gather limit where
+/// `limits` is given).
+fn spark_shares(runs: &[Value], suffix: &str, limits: Option<&Limits>, out: &mut Vec<Entry>) {
+    for r in runs {
+        let (Some(method), Some(n), Some(wall)) =
+            (r["method"].as_str(), r["n"].as_u64(), r["wall_s"].as_f64())
+        else {
+            continue;
+        };
+        let method = format!("{method}{suffix}");
+        let label = count_label(n as usize);
+        let steps = r["steps"].as_f64().unwrap_or(1.0);
+        let ph = |k: &str| r["phases_s"][k].as_f64().unwrap_or(0.0);
+        let mut shares: Vec<(String, f64)> = Vec::new();
+        for k in ["emission", "sort", "gather", "neighbours"] {
+            shares.push((k.to_owned(), ph(k)));
+        }
+        let mut per_force = 0.0;
+        if let Some(forces) = r["forces_s"].as_object() {
+            for (name, s) in forces {
+                let s = s.as_f64().unwrap_or(0.0);
+                per_force += s;
+                shares.push((format!("force_{}", snake_case(name)), s));
+            }
+        }
+        shares.push(("force_other".into(), (ph("forces") - per_force).max(0.0)));
+        for k in ["chaos", "integrate", "cull"] {
+            shares.push((k.to_owned(), ph(k)));
+        }
+        let timed: f64 = shares.iter().map(|(_, s)| s).sum();
+        shares.push(("untimed".into(), (wall - timed).max(0.0)));
+        for (phase, s) in &shares {
+            out.push(
+                Entry::new(format!("spark_share_{method}_{label}_{phase}"), s / wall, "fraction")
+                    .extra("phase", json!(phase))
+                    .extra("seconds_per_step", json!(s / steps)),
+            );
+        }
+        if n == 1_000_000 && ph("gather") > 0.0 {
+            let rate = n as f64 * steps / ph("gather");
+            out.push(
+                Entry::new(format!("spark_gather_per_s_{method}_1m"), rate, "sparks/s")
+                    .vs(limits.and_then(|l| l.of_gather(rate)))
+                    .note("the step's gather (T, u, curl, 1/m) at 1M sorted sparks"),
+            );
+        }
+    }
+}
+
+/// The note of a scene run: frames, the command, and run.json's shares of the wall
+/// clock (simulate, render, write) and of the steps (fluid, emission, the sparks).
+fn scene_summary(r: &SceneRun) -> String {
+    let t = &r.run_json["timings"];
+    let wall = t["wall"].as_f64().unwrap_or(f64::NAN);
+    let part = |k: &str| t[k].as_f64().map_or(String::new(), |v| format!(", {k} {:.0}%", 100.0 * v / wall));
+    let parts: f64 = ["simulate", "render", "write"].iter().filter_map(|k| t[*k].as_f64()).sum();
+    let overlap = if parts > wall * 1.01 { " (a frame is drawn while the next is simulated)" } else { "" };
+    let mut note = format!(
+        "{} frames, wall clock of `fireflake run{}`; run.json: wall {wall:.2} s{}{}{}{overlap}",
+        r.frames,
+        r.threads.map_or(String::new(), |t| format!(" --threads {t}")),
+        part("simulate"),
+        part("render"),
+        part("write")
+    );
+    if let Some(phases) = t["phases"].as_object() {
+        let total: f64 = phases.values().filter_map(Value::as_f64).sum();
+        let of = |k: &str| phases.get(k).and_then(Value::as_f64).unwrap_or(0.0);
+        let sparks = total - of("fluid") - of("emission");
+        if total > 0.0 {
+            let _ = write!(
+                note,
+                "; of the steps: fluid {:.0}%, emission {:.0}%, sparks {:.0}%",
+                100.0 * of("fluid") / total,
+                100.0 * of("emission") / total,
+                100.0 * sparks / total
+            );
+        }
+    }
+    note
+}
+
 fn scene_entries(plan: &Plan, m: &Measured, threads: usize, out: &mut Vec<Entry>) {
     let frames = plan.frames_label();
     let full = frames == DEFAULT_FRAMES;
     let timings = |r: &SceneRun| r.run_json["timings"].clone();
-    let summary = |r: &SceneRun| {
-        let t = &r.run_json["timings"];
-        let wall = t["wall"].as_f64().unwrap_or(f64::NAN);
-        let part =
-            |k: &str| t[k].as_f64().map_or(String::new(), |v| format!(", {k} {:.0}%", 100.0 * v / wall));
-        let parts: f64 = ["simulate", "render", "write"].iter().filter_map(|k| t[*k].as_f64()).sum();
-        let overlap =
-            if parts > wall * 1.01 { " (a frame is drawn while the next is simulated)" } else { "" };
-        format!(
-            "{} frames, wall clock of `fireflake run{}`; run.json: wall {wall:.2} s{}{}{}{overlap}",
-            r.frames,
-            r.threads.map_or(String::new(), |t| format!(" --threads {t}")),
-            part("simulate"),
-            part("render"),
-            part("write")
-        )
-    };
+    let summary = scene_summary;
     if let Some(r) = &m.scene {
         let mut target = Target::at_most(TARGET_SCENE_S);
         target.judged = full;
@@ -978,6 +1102,93 @@ fn scene_entries(plan: &Plan, m: &Measured, threads: usize, out: &mut Vec<Entry>
     }
 }
 
+/// The `3d` section: the 128^3 fluid step and its bytes per cell, the 1M 3D spark update
+/// and its phases, and the 3D scene.
+fn entries_3d(plan: &Plan, m: &Measured, limits: &Limits, out: &mut Vec<Entry>) {
+    let n = FLUID_3D_N;
+    let cells = n * n * n;
+    let probe = m.fluid_3d.as_ref();
+    if let Some(&t) = m.crit.get(FLUID_STEP_3D_ID) {
+        let mut note = format!("MGPCG step of the 3D rising flame, warm, {n}^3, to 1e-6");
+        if let Some(p) = probe {
+            let it = p["step_iterations"].as_f64().unwrap_or(f64::NAN);
+            let sub = p["step_substeps"].as_f64().unwrap_or(f64::NAN);
+            let _ = write!(note, "; {it:.1} pressure iterations over {sub:.1} substeps");
+        }
+        out.push(
+            Entry::new(format!("fluid_step_ms_3d_{n}"), t * 1e3, "ms")
+                .target(Target::at_most(TARGET_STEP_3D_128_MS))
+                .vs(limits.sweeps(t, cells))
+                .note(note),
+        );
+    }
+    if let Some(p) = probe {
+        if let Some(it) = p["step_iterations"].as_f64() {
+            out.push(
+                Entry::new(format!("fluid_step_iters_3d_{n}"), it, "iterations")
+                    .note("MGPCG, mean per step of 3 warm steps")
+                    .extra("substeps", p["step_substeps"].clone()),
+            );
+        }
+        if let Some(b) = p["bytes_per_cell"].as_f64() {
+            let mut note = format!("FluidSim::bytes / cells of the warm {n}^3 flame");
+            if let Some(est) = p["estimated_bytes_per_cell"].as_f64() {
+                let _ = write!(note, "; FluidConfig::estimated_bytes (every optional buffer): {est:.1}");
+            }
+            out.push(
+                Entry::new("bytes_per_cell_3d", b, "B")
+                    .target(Target::at_most(TARGET_BYTES_PER_CELL_3D))
+                    .note(note)
+                    .extra("bytes", p["bytes"].clone())
+                    .extra("cells", p["cells"].clone())
+                    .extra("estimated_bytes_per_cell", p["estimated_bytes_per_cell"].clone()),
+            );
+        }
+    }
+    if let Some(&t) = m.crit.get(&spark_3d_id()) {
+        let k = SPARKS_3D_N;
+        let held = m
+            .sparks_3d
+            .as_ref()
+            .and_then(|v| v["runs"][0]["grid"].as_u64())
+            .map_or(String::new(), |g| format!(" {g}^3"));
+        out.push(
+            Entry::new(
+                format!("spark_steps_per_s_paper_3d_{}", count_label(k)),
+                k as f64 / t,
+                "spark-steps/s",
+            )
+            .note(format!("paper, {k} 3D sparks over the held{held} 3D flame"))
+            .extra("step_ms", json!(t * 1e3)),
+        );
+    }
+    if let Some(runs) = m.sparks_3d.as_ref().and_then(|v| v["runs"].as_array()) {
+        spark_shares(runs, "_3d", None, out);
+    }
+    if let Some(r) = &m.scene_3d {
+        let full = plan.frames_3d_label() == DEFAULT_FRAMES_3D;
+        let mut target = Target::at_most(TARGET_SCENE_3D_S);
+        target.judged = full;
+        let mut note = format!("{SCENE_3D}, {}", scene_summary(r));
+        if !full {
+            let _ = write!(note, "; not judged: the target is for {DEFAULT_FRAMES_3D} frames");
+        }
+        out.push(
+            Entry::new("default_scene_3d_s", r.wall_s, "s")
+                .target(target)
+                .note(note)
+                .extra("frames", json!(r.frames))
+                .extra("timings", r.run_json["timings"].clone()),
+        );
+        if let Some(b) = r.run_json["timings"]["peak_rss_bytes"].as_f64() {
+            out.push(
+                Entry::new("peak_rss_mb_3d", b / 1e6, "MB")
+                    .note("peak resident memory of the rendered 3D run (run.json timings.peak_rss_bytes)"),
+            );
+        }
+    }
+}
+
 fn cpu_name() -> Option<String> {
     let info = std::fs::read_to_string("/proc/cpuinfo").ok()?;
     let line = info.lines().find(|l| l.starts_with("model name"))?;
@@ -987,7 +1198,8 @@ fn cpu_name() -> Option<String> {
 fn markdown(plan: &Plan, m: &Measured, entries: &[Entry]) -> String {
     let mut s = String::from("# fireflake benchmarks\n\n");
     let mode = if plan.quick {
-        "quick (`--quick`: short sampling, no 1024^2, Jacobi measured at 128^2 only, 60-frame scene)"
+        "quick (`--quick`: short sampling, no 1024^2, Jacobi measured at 128^2 only, 60-frame scene, \
+         24-frame 3D scene)"
     } else {
         "full"
     };
@@ -1000,10 +1212,16 @@ fn markdown(plan: &Plan, m: &Measured, entries: &[Entry]) -> String {
     s += "\n`by`: value / target for an upper bound, target / value for a lower bound; at most 1.00 passes. \
           `vs limit`: a rate as a fraction of this machine's limit measured in the same run, or a time as \
           the number of five-point stencil sweeps over the same cells that take as long. `~`: estimated.\n";
-    let columns: Vec<(String, String)> = ["paper", "kim2017"]
+    let mut columns: Vec<(String, String)> = ["paper", "kim2017"]
         .iter()
         .flat_map(|me| plan.spark_sizes.iter().map(move |&n| ((*me).to_owned(), count_label(n))))
         .collect();
+    columns.push(("paper_3d".to_owned(), count_label(SPARKS_3D_N)));
+    // Only the columns this run measured.
+    columns.retain(|(me, k)| {
+        let prefix = format!("spark_share_{me}_{k}_");
+        entries.iter().any(|e| e.name.starts_with(&prefix))
+    });
     let missed: Vec<&Entry> = entries.iter().filter(|e| e.pass() == Some(false)).collect();
     if !missed.is_empty() {
         s += "\n## Missed targets\n\nEach is profiled, with the reason and what would close it, in \
@@ -1081,7 +1299,35 @@ mod tests {
         m.scene = Some(run(12.0));
         m.scene_no_render = Some(run(9.0));
         m.scene_1t = Some(SceneRun { threads: Some(1), ..run(20.0) });
+        measured_3d(&mut m);
         (plan, m)
+    }
+
+    /// Synthetic measurements of the `3d` section, every target met.
+    fn measured_3d(m: &mut Measured) {
+        m.crit.insert(FLUID_STEP_3D_ID.to_owned(), 0.2);
+        m.crit.insert(spark_3d_id(), 1e6 / 10e6);
+        m.fluid_3d = Some(json!({
+            "threads": 2, "n": 128, "cells": 128 * 128 * 128, "bytes": 110 * 128 * 128 * 128,
+            "bytes_per_cell": 110.0, "estimated_bytes_per_cell": 115.0,
+            "step_iterations": 9.0, "step_substeps": 1.5,
+        }));
+        m.sparks_3d = Some(json!({"threads": 2, "runs": [{
+            "method": "paper", "n": 1_000_000, "grid": 64, "steps": 2, "wall_s": 0.2,
+            "phases_s": {"emission": 0.0, "sort": 0.01, "gather": 0.05, "neighbours": 0.06, "forces": 0.04,
+                          "chaos": 0.02, "integrate": 0.01, "cull": 0.01},
+            "forces_s": {"airflow": 0.01, "drag": 0.01},
+        }]}));
+        m.scene_3d = Some(SceneRun {
+            wall_s: 100.0,
+            frames: DEFAULT_FRAMES_3D,
+            threads: None,
+            run_json: json!({"timings": {"wall": 99.0, "simulate": 80.0, "render": 15.0, "write": 2.0,
+                                          "peak_rss_bytes": 900e6,
+                                          "phases": {"fluid": 60.0, "emission": 4.0, "sort": 1.0, "gather": 5.0,
+                                                     "neighbours": 4.0, "forces": 3.0, "chaos": 1.0,
+                                                     "integrate": 1.0, "cull": 1.0}}}),
+        });
     }
 
     fn find<'a>(entries: &'a [Entry], name: &str) -> &'a Entry {
@@ -1114,6 +1360,14 @@ mod tests {
             "fluid_step_jacobi_ms_1024",
             "projection_jacobi_iters_512",
             "no_alloc_warm_step",
+            "fluid_step_ms_3d_128",
+            "fluid_step_iters_3d_128",
+            "bytes_per_cell_3d",
+            "spark_steps_per_s_paper_3d_1m",
+            "spark_share_paper_3d_1m_gather",
+            "spark_gather_per_s_paper_3d_1m",
+            "default_scene_3d_s",
+            "peak_rss_mb_3d",
         ] {
             find(&e, name);
         }
@@ -1154,6 +1408,81 @@ mod tests {
             Some(VsLimit::Fraction { value, .. }) => assert!((value - 0.2).abs() < 1e-9),
             ref other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn the_3d_entries_come_from_their_measurements_and_targets() {
+        let (plan, mut m) = measured();
+        let e = entries(&plan, &m);
+        let v = |e: &[Entry], name: &str| find(e, name).value.unwrap();
+        assert!((v(&e, "fluid_step_ms_3d_128") - 200.0).abs() < 1e-9);
+        assert_eq!(find(&e, "fluid_step_ms_3d_128").pass(), Some(true));
+        assert!(find(&e, "fluid_step_ms_3d_128").note.contains("9.0 pressure iterations over 1.5 substeps"));
+        // The stencil limit is 1e9 cells/s: 0.2 s is 200 M cells, 95.4 sweeps of 128^3.
+        match find(&e, "fluid_step_ms_3d_128").vs_limit {
+            Some(VsLimit::Sweeps(s)) => assert!((s - 0.2 * 1e9 / 2_097_152.0).abs() < 1e-9),
+            ref other => panic!("{other:?}"),
+        }
+        assert!((v(&e, "bytes_per_cell_3d") - 110.0).abs() < 1e-12);
+        assert_eq!(find(&e, "bytes_per_cell_3d").pass(), Some(true));
+        assert_eq!(find(&e, "bytes_per_cell_3d").extra["estimated_bytes_per_cell"], 115.0);
+        // No target for the 3D spark rate in this release: reported only.
+        let sparks = find(&e, "spark_steps_per_s_paper_3d_1m");
+        assert!((sparks.value.unwrap() - 10e6).abs() < 1e-3);
+        assert!(sparks.target.is_none() && sparks.pass().is_none());
+        assert!(sparks.note.contains("64^3"), "{}", sparks.note);
+        assert!((sparks.extra["step_ms"].as_f64().unwrap() - 100.0).abs() < 1e-9);
+        let scene = find(&e, "default_scene_3d_s");
+        assert!((scene.value.unwrap() - 100.0).abs() < 1e-12);
+        assert_eq!(scene.pass(), Some(true));
+        assert_eq!(scene.extra["frames"], 240);
+        assert_eq!(scene.extra["timings"]["phases"]["fluid"], 60.0);
+        // 60 of the steps' 80 s are the fluid's.
+        assert!(scene.note.contains("fluid 75%, emission 5%, sparks 20%"), "{}", scene.note);
+        assert!((v(&e, "peak_rss_mb_3d") - 900.0).abs() < 1e-9);
+        let shares: f64 = e
+            .iter()
+            .filter(|e| e.name.starts_with("spark_share_paper_3d_1m_"))
+            .map(|e| e.value.unwrap())
+            .sum();
+        assert!((shares - 1.0).abs() < 1e-9, "{shares}");
+        // The 3D gather is trilinear: not compared with the 2D gather limit.
+        assert!(find(&e, "spark_gather_per_s_paper_3d_1m").vs_limit.is_none());
+
+        // Missed: a 300 ms step (1.2x), 130 bytes per cell, a 150 s scene.
+        m.crit.insert(FLUID_STEP_3D_ID.to_owned(), 0.3);
+        m.fluid_3d.as_mut().unwrap()["bytes_per_cell"] = json!(130.0);
+        m.scene_3d.as_mut().unwrap().wall_s = 150.0;
+        let e = entries(&plan, &m);
+        for name in ["fluid_step_ms_3d_128", "bytes_per_cell_3d", "default_scene_3d_s"] {
+            assert_eq!(find(&e, name).pass(), Some(false), "{name}");
+        }
+        let md = markdown(&plan, &m, &e);
+        assert!(
+            md.contains("- `fluid_step_ms_3d_128`: missed by 1.20x (docs/bench.md#fluid_step_ms_3d_128)"),
+            "{md}"
+        );
+        assert!(md.contains("- `default_scene_3d_s`: missed by 1.25x"), "{md}");
+    }
+
+    #[test]
+    fn only_3d_reports_the_3d_entries_and_their_shares_column() {
+        let plan = Plan::new(false, Sections::parse("3d").unwrap(), false);
+        let mut m = Measured { threads: Some(2), ..Measured::default() };
+        measured_3d(&mut m);
+        let e = entries(&plan, &m);
+        for name in [
+            "fluid_step_ms_3d_128",
+            "bytes_per_cell_3d",
+            "spark_steps_per_s_paper_3d_1m",
+            "default_scene_3d_s",
+        ] {
+            find(&e, name);
+        }
+        assert!(e.iter().all(|e| e.name != "default_scene_s" && e.name != "bytes_per_spark"));
+        let md = markdown(&plan, &m, &e);
+        assert!(md.contains(" | paper_3d 1m |\n"), "{md}");
+        assert!(!md.contains("kim2017"), "no empty 2D columns: {md}");
     }
 
     #[test]
@@ -1199,6 +1528,16 @@ mod tests {
         assert_eq!(s.pass(), None);
         assert!(s.note.contains("not judged"));
         assert!(!plan.fluid_sizes.contains(&1024));
+        // The 3D scene is shortened too, and not judged either.
+        assert_eq!(plan.frames_3d, Some(QUICK_FRAMES_3D));
+        if let Some(r) = m.scene_3d.as_mut() {
+            r.frames = QUICK_FRAMES_3D;
+        }
+        let e = entries(&plan, &m);
+        let s3 = find(&e, "default_scene_3d_s");
+        assert_eq!(s3.pass(), None);
+        assert!(s3.note.contains("not judged: the target is for 240 frames"), "{}", s3.note);
+        assert!(s3.note.contains("24 frames"), "{}", s3.note);
         assert!(e.iter().all(|e| e.name != "fluid_step_ratio_1024_256"));
     }
 
@@ -1226,6 +1565,27 @@ mod tests {
         assert!(Plan::parse(&["--only".into(), "gpu".into()]).is_err());
         assert!(Plan::parse(&["--frobnicate".into()]).is_err());
         assert!(Plan::parse(&["--only=scene".into()]).unwrap().unwrap().sections.scene);
+        // 3d is in the default run, and alone under --only 3d.
+        assert!(Plan::parse(&[]).unwrap().unwrap().sections.d3);
+        let p = Plan::parse(&["--only".into(), "3d".into(), "--quick".into()]).unwrap().unwrap();
+        assert_eq!(p.sections, Sections { d3: true, ..Sections::NONE });
+        assert_eq!(p.frames_3d_label(), QUICK_FRAMES_3D);
+        assert!(!Plan::parse(&["--only".into(), "fluid".into()]).unwrap().unwrap().sections.d3);
+        assert_eq!(Plan::new(false, Sections::ALL, false).frames_3d_label(), DEFAULT_FRAMES_3D);
+        assert!(Plan::parse(&["--only".into(), ",".into()]).is_err());
+    }
+
+    #[test]
+    fn help_names_every_section_and_option() {
+        for section in ["limits", "fluid", "sparks", "scene", "3d"] {
+            assert!(Sections::parse(section).is_ok(), "{section}");
+            assert!(HELP.contains(&format!("\n  {section} ")), "--help lists `{section}`");
+        }
+        for option in ["--quick", "--only", "--verbose", "--help"] {
+            assert!(HELP.contains(option), "{option}");
+        }
+        assert!(HELP.contains(&format!("{DEFAULT_FRAMES_3D} frames")) && HELP.contains(SCENE_3D));
+        assert!(HELP.contains(&format!("{QUICK_FRAMES_3D}-frame 3D scene")));
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The measurements of `cargo xtask bench` that criterion does not give: pressure
 //! iteration counts, Jacobi's cost per sweep and its single solves, where a spark step
-//! spends its time (per phase and per force), and the memory a spark costs.
+//! spends its time (per phase and per force), the memory a spark costs, and the 3D
+//! flame's iterations and bytes per cell.
 //!
 //! Built and run in release by `cargo xtask bench`; prints one JSON object on stdout.
 //! Thread count: rayon's global pool, so `RAYON_NUM_THREADS` applies.
@@ -8,7 +9,9 @@
 //! ```text
 //! bench-probe fluid SIZES JACOBI_SIZES REPEATS   e.g. fluid 128,256,512 128 1
 //! bench-probe sparks SIZES STEPS                 e.g. sparks 10000,100000,1000000 16
+//! bench-probe sparks3d N STEPS                   e.g. sparks3d 1000000 8
 //! bench-probe memory N                           e.g. memory 1000000
+//! bench-probe fluid3d N                          e.g. fluid3d 128
 //! ```
 
 use std::time::{Duration, Instant};
@@ -17,7 +20,7 @@ use anyhow::{Context, Result, bail};
 use ff_fluid::{FluidSim, Jacobi, PressureSolver};
 use ff_forces::SparkSet;
 use ff_grid::MacGrid;
-use ff_sim::{Method, PhaseTimes};
+use ff_sim::{Dim, Method, PhaseTimes, Simulation};
 use serde_json::{Value, json};
 
 fn main() -> Result<()> {
@@ -35,8 +38,13 @@ fn main() -> Result<()> {
     let out = match args.first().map(String::as_str) {
         Some("fluid") => fluid(&sizes(1)?, &sizes(2)?, number(3)?),
         Some("sparks") => sparks(&sizes(1)?, number(2)?),
+        Some("sparks3d") => sparks_3d(number(1)?, number(2)?),
         Some("memory") => memory(number(1)?),
-        _ => bail!("usage: bench-probe fluid SIZES JACOBI_SIZES REPEATS | sparks SIZES STEPS | memory N"),
+        Some("fluid3d") => fluid_3d(number(1)?),
+        _ => bail!(
+            "usage: bench-probe fluid SIZES JACOBI_SIZES REPEATS | sparks SIZES STEPS | sparks3d N STEPS | \
+             memory N | fluid3d N"
+        ),
     };
     println!("{}", serde_json::to_string(&out)?);
     Ok(())
@@ -152,6 +160,49 @@ fn fluid(sizes: &[usize], jacobi_sizes: &[usize], repeats: usize) -> Value {
     json!({ "threads": rayon::current_num_threads(), "sizes": rows })
 }
 
+/// The 3D flame the `fluid_step_3d_128` benchmark measures, from the same file.
+#[path = "../../../crates/ff-fluid/benches/fixtures/flame3d.rs"]
+mod flame3d;
+
+/// The warm `n^3` flame of `fluid_step_3d_128`: its bytes per cell ([`FluidSim::bytes`]
+/// once every buffer a step uses exists, and [`ff_fluid::FluidConfig::estimated_bytes`]),
+/// then the pressure iterations and substeps of `COUNT_STEPS` further steps and their
+/// times.
+fn fluid_3d(n: usize) -> Value {
+    let t0 = Instant::now();
+    let mut sim = flame3d::warm_3d(n);
+    let setup_s = t0.elapsed().as_secs_f64();
+    let cells = sim.shape().n_cells();
+    let bytes = sim.bytes();
+    let estimated = sim.config().estimated_bytes();
+    let mut iters = 0;
+    let mut substeps = 0;
+    let mut step_s = Vec::new();
+    for _ in 0..COUNT_STEPS {
+        let t0 = Instant::now();
+        let s = sim.step();
+        step_s.push(t0.elapsed().as_secs_f64());
+        iters += s.pressure_iterations;
+        substeps += s.substeps;
+    }
+    eprintln!("    fluid {n}^3: done in {:.1} s", t0.elapsed().as_secs_f64());
+    json!({
+        "threads": rayon::current_num_threads(),
+        "n": n,
+        "cells": cells,
+        "warm_steps": flame3d::WARM_STEPS_3D,
+        "setup_s": setup_s,
+        "bytes": bytes,
+        "bytes_per_cell": bytes as f64 / cells as f64,
+        "estimated_bytes": estimated,
+        "estimated_bytes_per_cell": estimated.map(|b| b as f64 / cells as f64),
+        "step_iterations": iters as f64 / COUNT_STEPS as f64,
+        "step_substeps": substeps as f64 / COUNT_STEPS as f64,
+        "step_s": step_s,
+        "max_cfl": sim.cfl(),
+    })
+}
+
 // ---------------------------------------------------------------------------------------
 // Sparks: the same fixed sets over the same held flame as crates/ff-sim/benches/sparks.rs,
 // from the same file.
@@ -160,57 +211,76 @@ fn fluid(sizes: &[usize], jacobi_sizes: &[usize], repeats: usize) -> Value {
 mod spark_fixture;
 use spark_fixture::held_flame;
 
+/// Phase and per-force times of `steps` spark updates of `set` (sorted by cell first)
+/// in `sim`, after one untimed update; each update starts from the same set.
+fn spark_run<D: Dim>(sim: &mut Simulation<D>, set: SparkSet<D>, steps: usize) -> Value {
+    sim.replace_sparks(set);
+    sim.sort_sparks();
+    let initial = sim.replace_sparks(SparkSet::new());
+    let n = initial.len();
+    let mut times = PhaseTimes::default();
+    let names: Vec<String> = sim.forces().timings().forces.iter().map(|f| f.name.clone()).collect();
+    let mut per_force = vec![0.0f64; names.len()];
+    let mut wall = 0.0f64;
+    let mut live = 0usize;
+    // One untimed step first: buffers grow to the spark count.
+    sim.replace_sparks(initial.clone());
+    sim.advance_sparks();
+    for _ in 0..steps.max(1) {
+        sim.replace_sparks(initial.clone());
+        let t0 = Instant::now();
+        let report = sim.advance_sparks();
+        wall += t0.elapsed().as_secs_f64();
+        times.accumulate(&report.times);
+        live += report.live;
+        for (acc, f) in per_force.iter_mut().zip(&sim.forces().timings().forces) {
+            *acc += (f.update_state + f.accelerations).as_secs_f64();
+        }
+    }
+    let forces: serde_json::Map<String, Value> =
+        names.iter().cloned().zip(per_force.iter().map(|&s| json!(s))).collect();
+    json!({
+        "n": n,
+        "steps": steps.max(1),
+        "wall_s": wall,
+        "mean_live_after": live as f64 / steps.max(1) as f64,
+        "phases_s": {
+            "emission": times.emission,
+            "sort": times.sort,
+            "gather": times.gather,
+            "neighbours": times.neighbours,
+            "forces": times.forces,
+            "chaos": times.chaos,
+            "integrate": times.integrate,
+            "cull": times.cull,
+        },
+        "forces_s": forces,
+    })
+}
+
 fn sparks(sizes: &[usize], steps: usize) -> Value {
     let mut rows = Vec::new();
     for method in [Method::Paper, Method::Kim2017] {
         let mut sim = held_flame(method);
         for &n in sizes {
-            sim.replace_sparks(spark_fixture::sparks(n));
-            sim.sort_sparks();
-            let initial = sim.replace_sparks(SparkSet::new());
-            let mut times = PhaseTimes::default();
-            let names: Vec<String> = sim.forces().timings().forces.iter().map(|f| f.name.clone()).collect();
-            let mut per_force = vec![0.0f64; names.len()];
-            let mut wall = 0.0f64;
-            let mut live = 0usize;
-            // One untimed step first: buffers grow to the spark count.
-            sim.replace_sparks(initial.clone());
-            sim.advance_sparks();
-            for _ in 0..steps.max(1) {
-                sim.replace_sparks(initial.clone());
-                let t0 = Instant::now();
-                let report = sim.advance_sparks();
-                wall += t0.elapsed().as_secs_f64();
-                times.accumulate(&report.times);
-                live += report.live;
-                for (acc, f) in per_force.iter_mut().zip(&sim.forces().timings().forces) {
-                    *acc += (f.update_state + f.accelerations).as_secs_f64();
-                }
-            }
-            let forces: serde_json::Map<String, Value> =
-                names.iter().cloned().zip(per_force.iter().map(|&s| json!(s))).collect();
-            rows.push(json!({
-                "method": method.as_str(),
-                "n": n,
-                "steps": steps.max(1),
-                "wall_s": wall,
-                "mean_live_after": live as f64 / steps.max(1) as f64,
-                "phases_s": {
-                    "emission": times.emission,
-                    "sort": times.sort,
-                    "gather": times.gather,
-                    "neighbours": times.neighbours,
-                    "forces": times.forces,
-                    "chaos": times.chaos,
-                    "integrate": times.integrate,
-                    "cull": times.cull,
-                },
-                "forces_s": forces,
-            }));
+            let mut row = spark_run(&mut sim, spark_fixture::sparks(n), steps);
+            row["method"] = json!(method.as_str());
+            rows.push(row);
             eprintln!("    sparks {} {n}: done", method.as_str());
         }
     }
     json!({ "threads": rayon::current_num_threads(), "runs": rows })
+}
+
+/// The 3D form of [`sparks`]: `paper` at `n` 3D sparks over the held 3D flame of
+/// `benches/sparks.rs`'s `spark_update_3d`.
+fn sparks_3d(n: usize, steps: usize) -> Value {
+    let mut sim = spark_fixture::held_flame_3d(Method::Paper);
+    let mut row = spark_run(&mut sim, spark_fixture::sparks_3d(n), steps);
+    row["method"] = json!(Method::Paper.as_str());
+    row["grid"] = json!(spark_fixture::HELD_3D);
+    eprintln!("    sparks 3d paper {n}: done");
+    json!({ "threads": rayon::current_num_threads(), "runs": [row] })
 }
 
 // ---------------------------------------------------------------------------------------
