@@ -380,12 +380,13 @@ impl Emitter {
         let cfg = self.config;
         let nx = self.shape.nx();
         if self.shape.is_3d() {
+            // Each cell's energy depends on its own faces only: chunks in parallel, the
+            // same bits at any thread count.
             let t = temperature.as_slice();
-            let e = self.energy.as_mut_slice();
-            for (c, cell) in e.iter_mut().enumerate() {
+            ff_grid::par::for_each_item(self.energy.as_mut_slice(), |c, cell| {
                 let u = centre_velocity(velocity, c);
                 *cell = cfg.c_t * t[c] + 0.5 * cfg.rho * (u.x * u.x + u.y * u.y + u.z * u.z);
-            }
+            });
             return;
         }
         let u = velocity.u.as_slice();
