@@ -56,3 +56,41 @@ fn a_different_seed_changes_the_run() {
     }
     assert_ne!(hash_state(&a), hash_state(&b));
 }
+
+/// A 3D flame of 40^3 cells (64 000 > the fluid's 32k threshold), every candidate spawning.
+fn scene_3d(method: Method) -> Scene {
+    let mut s = Scene { method, seed: 7, ..Scene::default() };
+    (s.fluid.nx, s.fluid.ny, s.fluid.nz) = (40, 40, Some(40));
+    s.fluid.sources = vec![ff_fluid::Source::rising_flame_3d()];
+    s.emission.probability = 1.0;
+    s.emission.budget_per_step = 1500;
+    s.emission.max_live = 40_000;
+    s
+}
+
+fn run_3d(method: Method, steps: usize) -> u64 {
+    let mut sim = ff_sim::Simulation3::from_scene(scene_3d(method)).unwrap();
+    for _ in 0..steps {
+        sim.step().unwrap();
+    }
+    hash_state(&sim)
+}
+
+/// Committed hashes after 20 steps of [`scene_3d`], for the parallel and the sequential
+/// builds alike (CI runs this file with `--no-default-features` too).
+const GOLDEN_3D: [(Method, u64); 2] =
+    [(Method::Paper, 0xcc0c_1b5e_0995_2f0d), (Method::Kim2017, 0xc076_c196_874b_15f9)];
+
+#[test]
+fn three_d_is_bit_identical_across_runs_and_thread_counts_and_golden() {
+    for (method, golden) in GOLDEN_3D {
+        let one = in_pool(1, || run_3d(method, 20));
+        let two = in_pool(2, || run_3d(method, 20));
+        assert_eq!(one, two, "{method}: 1 and 2 threads differ in 3D");
+        if std::env::var_os("FF_UPDATE_GOLDEN").is_some() {
+            eprintln!("3d {method}: {one:#018x}");
+        } else {
+            assert_eq!(one, golden, "{method}: 3D golden hash changed, new value {one:#018x}");
+        }
+    }
+}

@@ -42,6 +42,38 @@ fn restored_simulation_continues_bit_for_bit() {
     }
 }
 
+/// A 3D simulation too: its `w` face velocities and its sparks' `z` and `vz` go through the
+/// checkpoint, and a 2D simulation refuses a 3D checkpoint (another scene).
+#[test]
+fn a_3d_simulation_is_checkpointed_and_resumed_bit_for_bit() {
+    let scene3 = || {
+        let mut s = scene(Method::Paper);
+        (s.fluid.nx, s.fluid.ny, s.fluid.nz) = (24, 32, Some(20));
+        s.fluid.sources = vec![ff_fluid::Source::rising_flame_3d()];
+        s.emission.probability = 1.0;
+        s
+    };
+    let mut straight = ff_sim::Simulation3::from_scene(scene3()).unwrap();
+    run_in(&mut straight, 40);
+    let mut first = ff_sim::Simulation3::from_scene(scene3()).unwrap();
+    run_in(&mut first, 27);
+    let saved = first.checkpoint();
+    assert!(first.sparks().len() > 10, "the checkpoint holds live sparks");
+    assert!(first.fluid().velocity().w.max_abs() > 0.0, "and a moving w");
+    let mut resumed = ff_sim::Simulation3::from_scene(scene3()).unwrap();
+    resumed.restore_checkpoint(&saved).unwrap();
+    run_in(&mut resumed, 13);
+    assert!(resumed.checkpoint() == straight.checkpoint(), "the whole 3D state is identical");
+    let mut flat = Simulation::new(scene(Method::Paper)).unwrap();
+    assert!(matches!(flat.restore_checkpoint(&saved), Err(CheckpointError::SceneMismatch { .. })));
+}
+
+fn run_in<D: ff_sim::Dim>(sim: &mut Simulation<D>, steps: usize) {
+    for _ in 0..steps {
+        sim.step().expect("the flame stays finite");
+    }
+}
+
 /// With `ember_cooling` on, every spark carries its own temperature in a named column: a
 /// run checkpointed and resumed continues bit for bit, that column included.
 #[test]
