@@ -541,7 +541,7 @@ fn gif_preview_and_no_render() {
 fn the_scene_docs_examples_are_the_built_in_scenes() {
     let md = fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/scenes.md")).unwrap();
     let blocks: Vec<&str> = md.split("```toml\n").skip(1).map(|b| b.split("```").next().unwrap()).collect();
-    assert_eq!(blocks.len(), 2);
+    assert_eq!(blocks.len(), 4);
     for b in blocks {
         let doc = fireflake::scene_file::parse(b).unwrap_or_else(|e| panic!("{e:?}\n{b}"));
         assert_eq!(
