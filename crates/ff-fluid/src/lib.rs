@@ -1,5 +1,5 @@
-//! A 2D Stable Fluids flame for fireflake: temperature, Boussinesq buoyancy, vorticity
-//! confinement and an exact pressure projection on a MAC grid.
+//! A 2D or 3D Stable Fluids flame for fireflake: temperature, Boussinesq buoyancy,
+//! vorticity confinement and an exact pressure projection on a MAC grid.
 //!
 //! # Design
 //!
@@ -38,6 +38,40 @@
 //! What is deliberately absent: a generic scalar type, adaptive grids, and any allocation
 //! inside a step once the simulation is built.
 //!
+//! # In three dimensions
+//!
+//! Setting [`FluidConfig::nz`] makes the same flame 3D: `nx x ny x nz` cubes of side
+//! `h = 1 / nx`, y up, `u`, `v`, `w` on the x-, y- and z-faces and `T` at cell centres
+//! ([`FluidConfig::shape`] is the grid). The step is the 2D one with a third axis, and
+//! every accessor works in both ([`FluidSim::velocity`]'s `w` is filled in 3D):
+//!
+//! - sources: [`SourceShape::Box`] and [`SourceShape::Sphere`] (the 2D `rect` and
+//!   `circle` are refused in 3D, and the 3D shapes in 2D), with the z component of the
+//!   inlet velocity in [`Source::velocity_z`] so that 2D files keep their `[x, y]`; the
+//!   seeded flicker varies over x and z;
+//! - buoyancy `alpha (T - T_amb) y_hat` on `v`; the wind ([`FluidSim::set_wind`]) a 3D
+//!   vector (a 2D flame ignores its z);
+//! - vorticity confinement `f = eps h (N x w)`, `N = grad|w| / |grad|w||`, with `w` the
+//!   3D curl of the cell-centred velocity (central differences, one-sided at the walls),
+//!   at cell centres, averaged onto the three face lattices, as in 2D;
+//! - advection by the same RK2 back-trace, each sample trilinear through ff-grid's one
+//!   sampler ([`ff_grid::sample::Sampler::sample3_lanes`], sixteen points at a time);
+//! - the six faces of the box ([`Boundary`]'s `front` at `z = 0` and `back` at
+//!   `z = nz h`, walls by default), solids indexed `(k ny + j) nx + i`, and the 7-point
+//!   pressure problem ([`PoissonProblem::new_3d`]) under the same solvers.
+//!
+//! Every 3D kernel runs over z slabs in parallel, each writing only its own slab. The key
+//! decision is memory: a 3D flame must fit where a 2D one of the same cells does, so the
+//! curl and the confinement force live in the advection's output fields (free until
+//! advection overwrites them) rather than in six fields of their own, and the default
+//! flame holds about 85-90 bytes per cell, pressure solve included
+//! ([`FluidSim::bytes`]). [`FluidConfig::validate`] refuses a grid whose flame would need
+//! more than [`MAX_FLUID_BYTES`] before anything is allocated.
+//!
+//! The 3D step restricted to a z-invariant flow is the 2D step: a 2D scene extruded along
+//! z (an inlet through the whole depth, walls in front and behind) gives the 2D fields on
+//! every slice to the pressure solve's tolerance (`tests/fluid3d.rs`).
+//!
 //! # Features
 //!
 //! - `parallel` (default): run the flame's kernels on the rayon thread pool (the same
@@ -61,6 +95,30 @@
 //! let t = flame.temperature();
 //! assert!(t.sample(ff_grid::Vector::new(0.5, 0.06)) > 1.0);
 //! assert!(flame.velocity().sample(ff_grid::Vector::new(0.5, 0.3)).y > 0.0);
+//! # Ok::<(), ff_fluid::FluidError>(())
+//! ```
+//!
+//! The 3D flame (a small grid here; the inlet is the 2D one turned into a square box):
+//!
+//! ```
+//! use ff_fluid::{FluidConfig, FluidSim, Source, Vector3};
+//!
+//! let config = FluidConfig {
+//!     nx: 24,
+//!     ny: 32,
+//!     nz: Some(24),
+//!     sources: vec![Source::rising_flame_3d()],
+//!     ..FluidConfig::default()
+//! };
+//! let mut flame = FluidSim::new(config, 1)?;
+//! for _ in 0..15 {
+//!     assert!(flame.step().converged);
+//! }
+//! assert_eq!(flame.temperature().depth(), 24);
+//! // The gas above the inlet is hot and rises.
+//! assert!(flame.temperature().sample3(Vector3::new(0.5, 0.1, 0.5)) > 1.0);
+//! assert!(flame.velocity().sample3(Vector3::new(0.5, 0.3, 0.5)).y > 0.0);
+//! assert!(flame.bytes_per_cell() < 120.0);
 //! # Ok::<(), ff_fluid::FluidError>(())
 //! ```
 

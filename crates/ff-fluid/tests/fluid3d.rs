@@ -151,7 +151,7 @@ fn slice_error(f3: &Field, f2: &Field, k: usize) -> (f32, f32) {
 /// fields on every z slice, to relative 1e-5 after 20 steps, and `w` stays zero; with
 /// buoyancy, vorticity confinement and cooling on.
 ///
-/// The default flame is held to that at the default solver tolerance (it stays below
+/// The default flame is held to that at the default solver tolerance (it stays near
 /// 1e-6). The 2D and 3D solves stop at different residuals of the same system, and
 /// MacCormack, which does not diffuse, lets that difference grow to about 1e-5 over 20
 /// steps at the default tolerance; with both solves tight (1e-9) every scheme agrees to
@@ -433,4 +433,37 @@ fn source_shapes_contain_their_points_in_3d() {
     assert!(r.contains3(Vector3::new(0.55, 0.22, 123.0)));
     assert!(r.bounds3().0.z.is_infinite() && r.bounds3().1.z.is_infinite());
     assert!(b.is_3d() && !r.is_3d());
+}
+
+/// Scene-file form (`--features serde`): a 2D configuration writes neither `nz` nor
+/// `velocity_z`, so 2D files read and write as before; a 3D one round-trips with its
+/// depth, its `box` and `sphere` inlets and their z velocity.
+#[cfg(feature = "serde")]
+#[test]
+fn configurations_round_trip_and_2d_files_keep_their_keys() {
+    let two = FluidConfig::default();
+    let json = serde_json::to_string(&two).unwrap();
+    assert!(!json.contains("nz") && !json.contains("velocity_z"), "{json}");
+    assert!(!json.contains("front") && !json.contains("back"), "{json}");
+    assert_eq!(serde_json::from_str::<FluidConfig>(&json).unwrap(), two);
+    let mut three = flame3(24);
+    three.sources[0].velocity_z = -0.05;
+    three.sources.push(Source {
+        region: SourceShape::Sphere { centre: [0.3, 0.2, 0.6], radius: 0.05 },
+        ..Source::rising_flame_3d()
+    });
+    let json = serde_json::to_string(&three).unwrap();
+    for key in ["\"nz\":24", "\"shape\":\"box\"", "\"shape\":\"sphere\"", "\"velocity_z\":-0.05"] {
+        assert!(json.contains(key), "`{key}` missing from {json}");
+    }
+    let back: FluidConfig = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, three);
+    assert_eq!(back.validate(), Ok(()));
+    // A file sets the depth and a 3D inlet by these keys.
+    let text = r#"{"nx": 16, "ny": 16, "nz": 8,
+        "sources": [{"region": {"shape": "box", "centre": [0.5, 0.1, 0.25], "size": [0.2, 0.1, 0.2]},
+                     "velocity_z": 0.1}]}"#;
+    let read: FluidConfig = serde_json::from_str(text).unwrap();
+    assert_eq!((read.nz, read.sources[0].velocity3()), (Some(8), Vector3::new(0.0, 0.25, 0.1)));
+    assert_eq!(read.validate(), Ok(()));
 }
