@@ -467,3 +467,43 @@ fn configurations_round_trip_and_2d_files_keep_their_keys() {
     assert_eq!((read.nz, read.sources[0].velocity3()), (Some(8), Vector3::new(0.0, 0.25, 0.1)));
     assert_eq!(read.validate(), Ok(()));
 }
+
+/// Every part of the 3D step runs on the smallest grids and odd shapes (rows shorter than
+/// a block of lanes, two cells along an axis), with every option on at once, and keeps the
+/// fields finite and the velocity divergence-free.
+#[test]
+fn tiny_and_odd_3d_grids_step_with_every_option() {
+    for (nx, ny, nz) in [(2, 2, 2), (3, 2, 5), (17, 3, 2), (2, 19, 33), (33, 18, 7)] {
+        for advection in [Advection::SemiLagrangian, Advection::MacCormack] {
+            let boundary = Boundary { left: Face::Open, back: Face::Open, ..Boundary::default() };
+            let config = FluidConfig {
+                nx,
+                ny,
+                nz: Some(nz),
+                advection,
+                viscosity: 1e-3,
+                boundary,
+                sources: vec![Source {
+                    region: SourceShape::Sphere { centre: [0.5, 0.1, 0.1], radius: 0.3 },
+                    velocity_z: 0.1,
+                    ..Source::rising_flame_3d()
+                }],
+                ..FluidConfig::default()
+            };
+            let mut sim = FluidSim::new(config, 9).unwrap();
+            let solid: Vec<bool> = (0..nx * ny * nz).map(|c| c % 11 == 5).collect();
+            sim.set_solid_mask(&solid).unwrap();
+            sim.set_wind(Some(Vector3::new(0.2, 0.0, -0.1)), 1.0);
+            for _ in 0..5 {
+                let stats = sim.step();
+                assert!(stats.converged, "{nx}x{ny}x{nz} {advection:?}: {stats:?}");
+            }
+            let vel = sim.velocity();
+            for f in [&vel.u, &vel.v, &vel.w, sim.temperature()] {
+                assert!(f.as_slice().iter().all(|x| x.is_finite()), "{nx}x{ny}x{nz} {advection:?}");
+            }
+            let rel = sim.max_divergence() * sim.shape().h() / vel.max_abs().max(f32::MIN_POSITIVE);
+            assert!(rel <= 1e-5, "{nx}x{ny}x{nz} {advection:?}: max|div| h / max|u| = {rel:e}");
+        }
+    }
+}
