@@ -4,6 +4,10 @@
 //! (pressure warm-started from the previous step, as in a run).
 //! `projection/<solver>/<n>`: one projection of the same divergent velocity from a zero
 //! starting pressure, to the same relative residual (1e-6).
+//! `poisson_3d_128/mgpcg_{cold,warm}`: one 3D pressure solve on `128^3` cells (walls, open
+//! top) to a relative residual of 1e-6, from zero and from the previous step's solution:
+//! a plume-like right-hand side (a rising column of divergence with seeded rough content)
+//! one step on, as a flame's would be.
 //!
 //! MGPCG runs at 128, 256, 512 and 1024; Jacobi needs ~n^2 sweeps (several seconds per
 //! solve at 128^2, minutes at 256^2), so it runs at 128 only. `cargo xtask bench`
@@ -18,8 +22,8 @@
 
 use std::sync::Mutex;
 
-use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use ff_fluid::{FluidSim, Jacobi, SolverKind};
+use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
+use ff_fluid::{Boundary, FluidSim, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolverKind};
 use ff_grid::MacGrid;
 
 #[path = "fixtures/flame.rs"]
@@ -104,5 +108,65 @@ fn bench_projection(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_step, bench_projection);
+/// The right-hand side of step `step` of a plume on `p`'s grid: a rising column of
+/// divergence around the vertical centre line, moving up by a cell a step, plus seeded
+/// rough content of a fifth of its size that changes every step.
+fn plume_rhs(p: &PoissonProblem, step: u64) -> Vec<f64> {
+    let (nx, ny, nz) = (p.nx(), p.ny(), p.nz());
+    let h = 1.0 / nx as f64;
+    let mut rng = ff_grid::seed::SplitMix64::new(step);
+    let mut b = vec![0.0; p.len()];
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                let (x, y, z) = ((i as f64 + 0.5) * h, (j as f64 + 0.5) * h, (k as f64 + 0.5) * h);
+                let r2 = (x - 0.5).powi(2) + (z - 0.5 * nz as f64 * h).powi(2);
+                let rise = y - step as f64 * h;
+                let column = (-r2 / 0.02).exp() * (6.0 * std::f64::consts::PI * rise).sin();
+                let noise = f64::from(rng.next_unit()) * 2.0 - 1.0;
+                let c = p.index3(i, j, k);
+                if p.is_unknown(c) {
+                    b[c] = h * h * (column + 0.2 * noise);
+                }
+            }
+        }
+    }
+    b
+}
+
+fn bench_poisson_3d(c: &mut Criterion) {
+    let mut g = c.benchmark_group("poisson_3d_128");
+    g.sample_size(10);
+    let n = 128;
+    let problem = PoissonProblem::new_3d(n, n, n, &[], Boundary::default());
+    let (b0, b1) = (plume_rhs(&problem, 0), plume_rhs(&problem, 1));
+    let mut solver = Mgpcg::new();
+    // The previous step's pressure, and a first solve that sizes the solver's storage.
+    let mut previous = vec![0.0; problem.len()];
+    let stats = solver.solve(&problem, &b0, &mut previous, 1e-6, 200);
+    assert!(stats.converged, "{stats:?}");
+    let mut probe = previous.clone();
+    let warm = solver.solve(&problem, &b1, &mut probe, 1e-6, 200);
+    let mut probe = vec![0.0; problem.len()];
+    let cold = solver.solve(&problem, &b1, &mut probe, 1e-6, 200);
+    eprintln!("poisson_3d_128: {} iterations cold, {} warm", cold.iterations, warm.iterations);
+    g.bench_function("mgpcg_cold", |bench| {
+        bench.iter_batched_ref(
+            || vec![0.0; problem.len()],
+            // On a worker of the pool, as `FluidSim::step` runs (see `ff_grid::par::in_pool`).
+            |x| ff_grid::par::in_pool(|| solver.solve(&problem, &b1, x, 1e-6, 200)),
+            BatchSize::LargeInput,
+        );
+    });
+    g.bench_function("mgpcg_warm", |bench| {
+        bench.iter_batched_ref(
+            || previous.clone(),
+            |x| ff_grid::par::in_pool(|| solver.solve(&problem, &b1, x, 1e-6, 200)),
+            BatchSize::LargeInput,
+        );
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_step, bench_projection, bench_poisson_3d);
 criterion_main!(benches);

@@ -19,7 +19,9 @@
 //! baseline, kept behind the same [`PressureSolver`] trait for comparison. The solve runs
 //! in `f64` over `f32` fields: pressure differences across a 256-cell domain lose too many
 //! digits in `f32` to meet the tolerance. Only MGPCG's preconditioner (the V-cycle, which
-//! merely approximates the inverse) runs in `f32`.
+//! merely approximates the inverse) runs in `f32`. The pressure problem and both solvers
+//! also work in 3D ([`PoissonProblem::new_3d`]; there MGPCG keeps its residual in `f32` too
+//! and checks the true residual in `f64` before it stops).
 //!
 //! A step whose fastest face would cross more than `max_cfl` cells is split into equal
 //! substeps ([`StepStats::substeps`]); semi-Lagrangian advection is stable at any CFL, the

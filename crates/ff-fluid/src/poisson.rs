@@ -49,13 +49,11 @@ pub enum CellKind {
 }
 
 /// How the row helpers of [`crate::par`] walk a padded vector: rows `1..=count` of
-/// `stride` values. In 2D those are exactly the interior rows; in 3D they are every row but
+/// `nx + 2` values. In 2D those are exactly the interior rows; in 3D they are every row but
 /// the first and the last, and [`Rows::interior`] tells the ghost rows (the first and last
 /// row of each plane, and the two ghost planes) apart, which the kernels leave alone.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Rows {
-    /// Values per row, `nx + 2`.
-    pub(crate) stride: usize,
     /// Rows the helpers visit, `1..=count`.
     pub(crate) count: usize,
     /// Rows per plane, `ny + 2` (3D).
@@ -66,9 +64,9 @@ pub(crate) struct Rows {
 }
 
 impl Rows {
-    fn new(nx: usize, ny: usize, nz: usize, three_d: bool) -> Self {
+    fn new(ny: usize, nz: usize, three_d: bool) -> Self {
         let count = if three_d { (ny + 2) * (nz + 2) - 2 } else { ny };
-        Self { stride: nx + 2, count, per_plane: ny + 2, ny, nz, three_d }
+        Self { count, per_plane: ny + 2, ny, nz, three_d }
     }
 
     /// Whether padded row `r` (as the helpers number it) holds cells.
@@ -136,7 +134,7 @@ impl Operator {
                 }
             }
         }
-        let rows = Rows::new(nx, ny, 1, false);
+        let rows = Rows::new(ny, 1, false);
         Self { nx, ny, nz: 1, stride, rows, mask, diag, inv_diag, code: Vec::new(), kinds, boundary }
     }
 
@@ -405,6 +403,15 @@ impl PoissonProblem {
     #[must_use]
     pub fn is_unknown(&self, c: usize) -> bool {
         self.op.is_unknown(c)
+    }
+
+    /// Bytes of the vectors this problem holds (its cell kinds and operator).
+    #[must_use]
+    pub fn storage_bytes(&self) -> usize {
+        let op = &self.op;
+        8 * (op.mask.len() + op.diag.len() + op.inv_diag.len())
+            + op.code.len()
+            + op.kinds.len() * std::mem::size_of::<CellKind>()
     }
 
     /// A number unique to this problem's structure; solvers cache work keyed on it.
@@ -719,26 +726,49 @@ impl Level {
 /// Conjugate gradient preconditioned with one multigrid cycle: the default solver.
 ///
 /// The cycle coarsens by two per axis down to at most 64 cells, restricts by summing the
-/// children (the transpose of piecewise-constant prolongation; in 3D half that sum, see
-/// below), re-discretises the operator on every level and smooths with `pre_smooth`
-/// damped-Jacobi sweeps before and as many after the coarse correction, so the
-/// preconditioner is symmetric and CG applies. In 2D it is a V-cycle; in 3D every coarse
-/// level is visited [`Mgpcg::cycle_index_3d`] times (2, a W-cycle, by default: the
-/// piecewise-constant transfers lose more per level in 3D, and the coarse levels cost an
-/// eighth of their parent each, so the extra visits cost a third of one fine-level pass
-/// and keep the iteration count flat). The cycle runs in `f32`: it only approximates the
-/// inverse, and CG, in `f64`, reaches the tolerance whatever it leaves (the
-/// preconditioner's rounding, about `1e-7` relative, is far below what it approximates).
-/// The iteration count to a relative residual stays nearly flat as the grid grows
-/// (measured in the crate's tests), which plain Jacobi or unpreconditioned CG cannot offer.
+/// children (the transpose of piecewise-constant prolongation), re-discretises the operator
+/// on every level and smooths with `pre_smooth` damped-Jacobi sweeps before and as many
+/// after the coarse correction, so the preconditioner is symmetric and CG applies. The
+/// cycle runs in `f32`: it only approximates the inverse, and CG, in `f64`, reaches the
+/// tolerance whatever it leaves (the preconditioner's rounding, about `1e-7` relative, is
+/// far below what it approximates). The iteration count to a relative residual stays
+/// nearly flat as the grid grows (measured in the crate's tests), which plain Jacobi or
+/// unpreconditioned CG cannot offer.
 ///
-/// In 3D the search direction is stored in `f32` and `A p` is recomputed rather than
-/// stored: the iteration is bound by memory traffic, and `x` and `r` stay consistent
-/// (both are updated with the same, rounded `p`, in `f64`). Storage per cell of a 3D
-/// problem: `r` (8 bytes) and `p` (4) for CG; on the finest level `x`, `b`, `t` and
-/// `1 / d` in `f32` and `d` in one byte (17), and the kinds (1); the coarser levels add
-/// an eighth of that each, so about 32 bytes a cell in all, besides the caller's `x` and
-/// `b`.
+/// # In three dimensions
+///
+/// The same design with three changes, each measured (iterations to `1e-6` from zero on
+/// `32^3 .. 128^3`, walls and an open top: 10, 11, 13 for the plain 3D V-cycle; 7, 7, 7
+/// with all three):
+///
+/// - *Restriction* is half the sum of the eight children: piecewise-constant transfers
+///   with the re-discretised coarse operator then over-correct by the same factor 2 as in
+///   2D (where the plain sum of four is the consistent scaling).
+/// - *Smoothing*: the `pre_smooth` sweeps of each smoothing take the weights of the
+///   Chebyshev polynomial of that degree on `[0.4, 2]` of the spectrum of `D^-1 A` instead
+///   of one damping (for two sweeps, `0.57` and `1.58`): at the same cost per sweep, it
+///   damps the modes the coarse levels cannot see (eigenvalues in `[1/3, 2]`) by at most
+///   `0.39` per two sweeps instead of `0.51`. The sweeps before and after a coarse correction are the same polynomial, so the
+///   preconditioner stays symmetric. The coarsest level takes `coarse_sweeps` Jacobi sweeps
+///   damped by `6/7`.
+/// - Every coarse level is visited [`Mgpcg::cycle_index_3d`] times, a *W-cycle* by default:
+///   a coarse level has an eighth of its parent's cells, so the extra visits cost about a
+///   third of the finest level's work.
+///
+/// The 3D iteration is bound by memory traffic, so it keeps its vectors lean: the search
+/// direction `p` and the residual `r` live in `f32` (`r` is the finest level's right-hand
+/// side itself), `A p` is recomputed rather than stored (in `f64`, where it is exact for
+/// `f32` values of `p`), and only `x` is `f64`. `x` and `r` are updated with the same `p`
+/// and `A p`, so they drift apart only by the rounding of `r`, about `1e-7` of the residual
+/// a run starts from; a run stops at `0.8 tol` and the true residual `b - A x`, formed in
+/// `f64`, decides (below a tolerance of about `1e-7` CG restarts from it, down to the
+/// smallest one the configuration accepts). Each kernel walks the rows of the padded
+/// vectors and reduces in fixed blocks of rows, so the bits are the same at any thread
+/// count. Storage per cell of a 3D problem ([`Mgpcg::storage_bytes`]): `p` (4 bytes); on
+/// the finest level `x`, `b`, `t` and `1 / d` in `f32` and `d` in a byte (17); the coarser
+/// levels add an eighth of that each (about 2.4): about 23.5 bytes a cell (25 with the
+/// ghost layers at `128^3`), besides the caller's `x` and `b` (16) and the problem's
+/// ([`PoissonProblem::storage_bytes`], 2).
 #[derive(Debug, Clone)]
 pub struct Mgpcg {
     /// Damped-Jacobi sweeps before (and after) each coarse correction.
@@ -788,6 +818,21 @@ impl Mgpcg {
         Self::default()
     }
 
+    /// Bytes of the vectors this solver holds (its multigrid levels and CG vectors, sized
+    /// for the last problem it solved; the caller's `x` and `b` are not counted).
+    #[must_use]
+    pub fn storage_bytes(&self) -> usize {
+        let levels: usize = self
+            .levels
+            .iter()
+            .map(|l| {
+                let f32s = l.mask.len() + l.diag.len() + l.inv_diag.len() + l.x.len() + l.b.len() + l.t.len();
+                4 * f32s + l.code.len() + l.kinds.len() * std::mem::size_of::<CellKind>()
+            })
+            .sum();
+        levels + 8 * (self.r.len() + self.p.len() + self.q.len()) + 4 * self.p32.len()
+    }
+
     fn prepare(&mut self, problem: &PoissonProblem) {
         if self.generation == problem.generation() && !self.levels.is_empty() {
             return;
@@ -802,16 +847,18 @@ impl Mgpcg {
                 None => break,
             }
         }
+        // Only coarsening reads a level's kinds.
+        for level in &mut self.levels {
+            level.kinds = Vec::new();
+        }
         let len = problem.len();
-        self.r.clear();
-        self.r.resize(len, 0.0);
         if problem.is_3d() {
-            self.p = Vec::new();
-            self.q = Vec::new();
+            // The 3D iteration keeps `r` in `levels[0].b` and recomputes `A p`.
+            (self.r, self.p, self.q) = (Vec::new(), Vec::new(), Vec::new());
             self.p32.clear();
             self.p32.resize(len, 0.0);
         } else {
-            for v in [&mut self.p, &mut self.q] {
+            for v in [&mut self.r, &mut self.p, &mut self.q] {
                 v.clear();
                 v.resize(len, 0.0);
             }
@@ -829,7 +876,8 @@ impl Mgpcg {
     }
 
     /// `z = M r` by one cycle from a zero guess, with `levels[0].b` already holding `r`
-    /// in `f32`. `z` is left in `levels[0].x`; returns `r . z`.
+    /// in `f32`. `z` is left in `levels[0].x`; returns `r . z` (in 3D with the `f32` `r`
+    /// of `levels[0].b`; `r` is then not read).
     fn precondition(&mut self, r: &[f64]) -> f64 {
         let three_d = self.levels[0].is_3d();
         let omega = if three_d { OMEGA_COARSEST_3D } else { self.omega };
@@ -842,31 +890,24 @@ impl Mgpcg {
             // The last sweep of the finest level computes `r . z` as it goes.
             return self.levels[0].sweep_dot(visits.weight(nu - 1), r, &mut self.partials);
         }
+        if three_d {
+            return self.levels[0].dot_x_b3(&mut self.partials);
+        }
         let lvl = &mut self.levels[0];
-        let (rows, x) = (lvl.rows, &lvl.x);
-        let s = rows.stride;
+        let (s, ny, x) = (lvl.stride, lvl.ny, &lvl.x);
         blocks(
             &mut lvl.t,
             s,
-            rows.count,
+            ny,
             &mut self.partials,
             |a, b| a + b,
-            |j, _| {
-                if rows.interior(j) {
-                    dot_row(&x[j * s + 1..(j + 1) * s - 1], &r[j * s + 1..(j + 1) * s - 1])
-                } else {
-                    0.0
-                }
-            },
+            |j, _| dot_row(&x[j * s + 1..(j + 1) * s - 1], &r[j * s + 1..(j + 1) * s - 1]),
         )
     }
 
     /// `p . A p`; in 2D `q = A p` is kept for [`Mgpcg::update_residual`], in 3D that pass
     /// recomputes it (one vector less to store and stream).
     fn p_dot_ap(&mut self) -> f64 {
-        if self.levels[0].is_3d() {
-            return self.p_dot_ap3();
-        }
         let (s, ny) = (self.levels[0].stride, self.levels[0].ny);
         let p = &self.p;
         let (mask, diag) = (&self.levels[0].mask, &self.levels[0].diag);
@@ -891,9 +932,6 @@ impl Mgpcg {
 
     /// `r -= alpha A p`, `levels[0].b = r` narrowed, and `max |r|`, in one pass.
     fn update_residual(&mut self, alpha: f64) -> f64 {
-        if self.levels[0].is_3d() {
-            return self.update_residual3(alpha);
-        }
         let (s, ny) = (self.levels[0].stride, self.levels[0].ny);
         let q = &self.q;
         blocks2(&mut self.r, &mut self.levels[0].b, s, ny, &mut self.partials, f64::max, |j, rr, br| {
@@ -908,9 +946,6 @@ impl Mgpcg {
 
     /// `levels[0].b = r`, narrowed.
     fn narrow_residual(&mut self) {
-        if self.levels[0].is_3d() {
-            return self.narrow_residual3();
-        }
         for (o, &r) in self.levels[0].b.iter_mut().zip(&self.r) {
             *o = r as f32;
         }
@@ -918,67 +953,43 @@ impl Mgpcg {
 
     /// `p = z` (the first search direction).
     fn start_direction(&mut self) {
-        if self.levels[0].is_3d() {
-            self.start_direction3();
-        } else {
-            for (p, &z) in self.p.iter_mut().zip(&self.levels[0].x) {
-                *p = f64::from(z);
-            }
+        for (p, &z) in self.p.iter_mut().zip(&self.levels[0].x) {
+            *p = f64::from(z);
         }
     }
 
     /// `x += alpha p`.
     fn add_direction(&self, x: &mut [f64], alpha: f64) {
-        let rows = self.levels[0].rows;
-        let s = rows.stride;
-        if rows.three_d {
-            let p = &self.p32;
-            for_rows(x, s, rows.count, |j, row| {
-                if rows.interior(j) {
-                    let pr = &p[j * s..(j + 1) * s];
-                    for i in 1..s - 1 {
-                        row[i] += alpha * f64::from(pr[i]);
-                    }
-                }
-            });
-        } else {
-            let p = &self.p;
-            for_rows(x, s, rows.count, |j, row| {
-                let pr = &p[j * s..(j + 1) * s];
-                for i in 1..s - 1 {
-                    row[i] += alpha * pr[i];
-                }
-            });
-        }
+        let (s, ny) = (self.levels[0].stride, self.levels[0].ny);
+        let p = &self.p;
+        for_rows(x, s, ny, |j, row| {
+            let pr = &p[j * s..(j + 1) * s];
+            for i in 1..s - 1 {
+                row[i] += alpha * pr[i];
+            }
+        });
     }
 
     /// `x += alpha p`, then `p = z + beta p`, in one pass.
     fn advance(&mut self, x: &mut [f64], alpha: f64, beta: f64) {
-        let rows = self.levels[0].rows;
-        let s = rows.stride;
+        let (s, ny) = (self.levels[0].stride, self.levels[0].ny);
         let z = &self.levels[0].x;
-        let add = |a: f64, b: f64| a + b;
-        if rows.three_d {
-            blocks2(x, &mut self.p32, s, rows.count, &mut self.partials, add, |j, xr, pr| {
-                if rows.interior(j) {
-                    let zr = &z[j * s..(j + 1) * s];
-                    for i in 1..s - 1 {
-                        xr[i] += alpha * f64::from(pr[i]);
-                        pr[i] = (f64::from(zr[i]) + beta * f64::from(pr[i])) as f32;
-                    }
-                }
-                0.0
-            });
-        } else {
-            blocks2(x, &mut self.p, s, rows.count, &mut self.partials, add, |j, xr, pr| {
+        blocks2(
+            x,
+            &mut self.p,
+            s,
+            ny,
+            &mut self.partials,
+            |a, b| a + b,
+            |j, xr, pr| {
                 let zr = &z[j * s..(j + 1) * s];
                 for i in 1..s - 1 {
                     xr[i] += alpha * pr[i];
                     pr[i] = f64::from(zr[i]) + beta * pr[i];
                 }
                 0.0
-            });
-        }
+            },
+        );
     }
 }
 
@@ -1120,6 +1131,9 @@ impl PressureSolver for Mgpcg {
         max_iters: usize,
     ) -> SolveStats {
         self.prepare(problem);
+        if problem.is_3d() {
+            return self.solve3(problem.op.max_abs(b), b, x, tol, max_iters);
+        }
         let (b_max, mut rel) = match start(problem, b, x, &mut self.r, tol) {
             Ok(started) => started,
             Err(done) => return done,

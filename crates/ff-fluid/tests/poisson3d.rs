@@ -330,3 +330,22 @@ fn depth_faces_serialize_only_when_open() {
     assert!(text.contains(r#""front":"open""#) && !text.contains("back"), "{text}");
     assert_eq!(serde_json::from_str::<Boundary>(&text).unwrap(), open);
 }
+
+/// The 3D solver stays lean: at most 27 bytes a cell of its own (`f32` levels and search
+/// direction, no `f64` work vectors; the ghost layers add a tenth at `64^3`) and 2.2 for
+/// the problem.
+#[test]
+fn the_3d_solver_stores_about_25_bytes_a_cell() {
+    let n = 64;
+    let p = PoissonProblem::new_3d(n, n, n, &[], Boundary::default());
+    let b = rhs(&p, 3, 0.3);
+    let mut x = vec![0.0; p.len()];
+    let mut solver = Mgpcg::new();
+    assert!(solver.solve(&p, &b, &mut x, 1e-6, 200).converged);
+    let cells = (n * n * n) as f64;
+    let (solver_bytes, problem_bytes) =
+        (solver.storage_bytes() as f64 / cells, p.storage_bytes() as f64 / cells);
+    eprintln!("bytes per cell at {n}^3: solver {solver_bytes:.2}, problem {problem_bytes:.2}");
+    assert!(solver_bytes <= 27.0, "the solver holds {solver_bytes:.2} bytes a cell");
+    assert!(problem_bytes <= 2.2, "the problem holds {problem_bytes:.2} bytes a cell");
+}

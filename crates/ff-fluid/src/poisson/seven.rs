@@ -8,6 +8,7 @@
 //! kernel writes each value from inputs nobody else writes, and reductions sum fixed
 //! blocks of rows in order, so the bits do not depend on the thread count.
 
+use super::SolveStats;
 use super::{CellKind, Level, Mgpcg, Operator, Rows};
 use crate::config::{Boundary, Face};
 use crate::par::{blocks, blocks2, for_rows, max_abs_row};
@@ -74,7 +75,7 @@ impl Operator {
             ny,
             nz,
             stride,
-            rows: Rows::new(nx, ny, nz, true),
+            rows: Rows::new(ny, nz, true),
             mask: Vec::new(),
             diag: Vec::new(),
             inv_diag: Vec::new(),
@@ -249,6 +250,24 @@ impl Level {
     }
 }
 
+impl Level {
+    /// `x . b`, reduced in fixed blocks of rows.
+    pub(super) fn dot_x_b3(&mut self, partials: &mut Vec<f64>) -> f64 {
+        let (rows, nx, s) = (self.rows, self.nx, self.stride);
+        let (x, b) = (&self.x, &self.b);
+        blocks(
+            &mut self.t,
+            s,
+            rows.count,
+            partials,
+            |a, b| a + b,
+            |r, _| {
+                if rows.interior(r) { dot32(interior(x, r, nx, s), interior(b, r, nx, s)) } else { 0.0 }
+            },
+        )
+    }
+}
+
 /// `out = b - A x` at the `out.len()` cells from padded index `base` on (one row's span),
 /// zero (of either sign) where `d = 0`. The mask multiplies rather than selects: that keeps
 /// the loop vectorised.
@@ -355,19 +374,6 @@ pub(super) fn prolong_add3(coarse: &Level, fine: &mut Level) {
 }
 
 impl Mgpcg {
-    /// `levels[0].b = r` narrowed to `f32`.
-    pub(super) fn narrow_residual3(&mut self) {
-        let lvl = &mut self.levels[0];
-        let (rows, s, r) = (lvl.rows, lvl.stride, &self.r);
-        for_rows(&mut lvl.b, s, rows.count, |j, row| {
-            if rows.interior(j) {
-                for (o, &v) in row.iter_mut().zip(&r[j * s..(j + 1) * s]) {
-                    *o = v as f32;
-                }
-            }
-        });
-    }
-
     /// `p = z`, the first search direction.
     pub(super) fn start_direction3(&mut self) {
         let lvl = &self.levels[0];
@@ -412,30 +418,179 @@ impl Mgpcg {
         )
     }
 
-    /// `r -= alpha A p` (7-point, `A p` in `f64`, exact for `f32` values of `p` in any
-    /// common range, so `r` stays `b - A x`), `levels[0].b = r` narrowed, and `max |r|`, in
-    /// one pass.
+    /// `r -= alpha A p` for the `f32` residual `r` in `levels[0].b` (7-point, `A p` in
+    /// `f64`, exact for the `f32` values of `p` in any common range, each new `r` rounded
+    /// once), and `max |r|`, in one pass.
     pub(super) fn update_residual3(&mut self, alpha: f64) -> f64 {
         let lvl = &mut self.levels[0];
         let (rows, nx, s, pl) = (lvl.rows, lvl.nx, lvl.stride, lvl.plane());
         let (p, code) = (&self.p32, &lvl.code);
-        blocks2(&mut self.r, &mut lvl.b, s, rows.count, &mut self.partials, f64::max, |r, rr, br| {
+        blocks(&mut lvl.b, s, rows.count, &mut self.partials, f64::max, |r, br| {
             if !rows.interior(r) {
                 return 0.0;
             }
             let [c, xm, xp, ym, yp, zm, zp] = star(p, r, nx, s, pl);
             let d = interior(code, r, nx, s);
-            let (rr, br) = (&mut rr[1..=nx], &mut br[1..=nx]);
+            let br = &mut br[1..=nx];
             for i in 0..nx {
                 let w = |v: &[f32]| f64::from(v[i]);
                 let nb = ((w(xm) + w(xp)) + (w(ym) + w(yp))) + (w(zm) + w(zp));
                 let ap = f64::from(d[i].min(1)) * (f64::from(d[i]) * w(c) - nb);
-                rr[i] -= alpha * ap;
-                br[i] = rr[i] as f32;
+                br[i] = (f64::from(br[i]) - alpha * ap) as f32;
             }
-            max_abs_row(rr)
+            f64::from(max_abs32(br))
         })
     }
+
+    /// The true residual `r = b - A x` (in `f64`, from the `f64` `x`) into `levels[0].b`,
+    /// narrowed; returns `max |r|` (of the `f64` values).
+    fn true_residual3(&mut self, b: &[f64], x: &[f64]) -> f64 {
+        let lvl = &mut self.levels[0];
+        let (rows, nx, s, pl) = (lvl.rows, lvl.nx, lvl.stride, lvl.plane());
+        let code = &lvl.code;
+        blocks(&mut lvl.b, s, rows.count, &mut self.partials, f64::max, |r, row| {
+            if !rows.interior(r) {
+                return 0.0;
+            }
+            let mut max = 0.0;
+            let mut first = 0;
+            while first < nx {
+                let n = (2 * TILE).min(nx - first);
+                let base = r * s + 1 + first;
+                let span = |o: usize| &x[o..o + n];
+                let (c, xm, xp, ym, yp) =
+                    (span(base), span(base - 1), span(base + 1), span(base - s), span(base + s));
+                let (zm, zp) = (span(base - pl), span(base + pl));
+                let (d, bb) = (&code[base..base + n], &b[base..base + n]);
+                let mut res = [0.0f64; 2 * TILE];
+                for i in 0..n {
+                    let lap = f64::from(d[i]) * c[i] - neighbours!(xm, xp, ym, yp, zm, zp, i);
+                    res[i] = f64::from(d[i].min(1)) * (bb[i] - lap);
+                }
+                for (o, &v) in row[1 + first..1 + first + n].iter_mut().zip(&res[..n]) {
+                    *o = v as f32;
+                }
+                max = f64::max(max, max_abs_row(&res[..n]));
+                first += n;
+            }
+            max
+        })
+    }
+
+    /// `x += alpha p`.
+    fn add_direction3(&self, x: &mut [f64], alpha: f64) {
+        let lvl = &self.levels[0];
+        let (rows, s, p) = (lvl.rows, lvl.stride, &self.p32);
+        for_rows(x, s, rows.count, |j, row| {
+            if rows.interior(j) {
+                for (x, &p) in row[1..s - 1].iter_mut().zip(&p[j * s + 1..(j + 1) * s - 1]) {
+                    *x += alpha * f64::from(p);
+                }
+            }
+        });
+    }
+
+    /// `x += alpha p`, then `p = z + beta p` (rounded to `f32`), in one pass.
+    fn advance3(&mut self, x: &mut [f64], alpha: f64, beta: f64) {
+        let lvl = &self.levels[0];
+        let (rows, s, z) = (lvl.rows, lvl.stride, &lvl.x);
+        blocks2(
+            x,
+            &mut self.p32,
+            s,
+            rows.count,
+            &mut self.partials,
+            |a, b| a + b,
+            |j, xr, pr| {
+                if rows.interior(j) {
+                    let zr = &z[j * s..(j + 1) * s];
+                    for i in 1..s - 1 {
+                        xr[i] += alpha * f64::from(pr[i]);
+                        pr[i] = (f64::from(zr[i]) + beta * f64::from(pr[i])) as f32;
+                    }
+                }
+                0.0
+            },
+        );
+    }
+
+    /// MGPCG on a 3D problem (see [`Mgpcg`]): CG in mixed precision, whose residual lives
+    /// in `f32` beside the `f64` `x`, checked against the true residual before it stops.
+    ///
+    /// Each update rounds the residual once, so the recursive residual drifts from
+    /// `b - A x` by about `1e-7` of the residual the run started from (the `f32` rounding
+    /// summed over a geometric decrease). A run therefore stops at [`RECURSION_MARGIN`]
+    /// times the tolerance, or at [`RESTART_FLOOR`] times its starting residual if that is
+    /// larger; then the true residual is formed in `f64`, and if it still exceeds the
+    /// tolerance (a tolerance near the drift, below `1e-7`) CG restarts from it.
+    pub(super) fn solve3(
+        &mut self,
+        b_max: f64,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+        max_iters: usize,
+    ) -> SolveStats {
+        if b_max == 0.0 {
+            x.fill(0.0);
+            return SolveStats { iterations: 0, relative_residual: 0.0, converged: true };
+        }
+        let mut rel = self.true_residual3(b, x) / b_max;
+        let mut iterations = 0;
+        while rel > tol {
+            if iterations == max_iters {
+                return SolveStats { iterations, relative_residual: rel, converged: false };
+            }
+            let target = (RECURSION_MARGIN * tol).max(RESTART_FLOOR * rel);
+            let mut rz = self.precondition(&[]);
+            self.start_direction3();
+            loop {
+                iterations += 1;
+                let pq = self.p_dot_ap3();
+                if !(pq > 0.0 && rz.is_finite()) {
+                    return SolveStats { iterations, relative_residual: rel, converged: false };
+                }
+                let alpha = rz / pq;
+                let estimate = self.update_residual3(alpha) / b_max;
+                if estimate <= target || iterations == max_iters {
+                    self.add_direction3(x, alpha);
+                    break;
+                }
+                let rz_new = self.precondition(&[]);
+                let beta = rz_new / rz;
+                rz = rz_new;
+                self.advance3(x, alpha, beta);
+            }
+            rel = self.true_residual3(b, x) / b_max;
+        }
+        SolveStats { iterations, relative_residual: rel, converged: true }
+    }
+}
+
+/// A run of 3D CG stops when its recursive residual is this fraction of the tolerance, so
+/// that the true residual (within the drift, `~1e-7` relative, of it) meets the tolerance
+/// without a restart for tolerances of `1e-6` and above.
+const RECURSION_MARGIN: f64 = 0.8;
+
+/// A run of 3D CG does not chase a residual below this fraction of the one it started
+/// from: the `f32` recursion cannot vouch for it (the drift is `~1e-7` of the start), so it
+/// restarts from the true residual instead.
+const RESTART_FLOOR: f64 = 5e-7;
+
+/// Largest `|x|` of an `f32` slice (0 for an empty one), in eight lanes (max is exact).
+#[inline]
+fn max_abs32(a: &[f32]) -> f32 {
+    let mut m = [0.0f32; 8];
+    let chunks = a.chunks_exact(8);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for k in 0..8 {
+            let x = c[k].abs();
+            m[k] = if x > m[k] { x } else { m[k] };
+        }
+    }
+    let lanes = m.iter().fold(0.0f32, |acc, &x| if x > acc { x } else { acc });
+    tail.iter().fold(lanes, |acc, &x| if x.abs() > acc { x.abs() } else { acc })
 }
 
 /// `sum a_i b_i` in `f64` (each product exact) in the order of [`dot_row`]: four
