@@ -759,10 +759,11 @@ impl Level {
 /// direction `p` and the residual `r` live in `f32` (`r` is the finest level's right-hand
 /// side itself), `A p` is recomputed rather than stored (in `f64`, where it is exact for
 /// `f32` values of `p`), and only `x` is `f64`. `x` and `r` are updated with the same `p`
-/// and `A p`, so they drift apart only by the rounding of `r`, about `1e-7` of the residual
-/// a run starts from; a run stops at `0.8 tol` and the true residual `b - A x`, formed in
-/// `f64`, decides (below a tolerance of about `1e-7` CG restarts from it, down to the
-/// smallest one the configuration accepts). Each kernel walks the rows of the padded
+/// and `A p`, so they drift apart only by the rounding of `r`, at most `2^-24` times the
+/// sum of the residuals so far (about `1e-7` of the one a run starts from); a run stops
+/// when its residual plus that bound meets the tolerance, and the true residual `b - A x`,
+/// formed in `f64`, decides (below a tolerance of about `1e-7` CG restarts from it, down to
+/// the smallest one the configuration accepts). Each kernel walks the rows of the padded
 /// vectors and reduces in fixed blocks of rows, so the bits are the same at any thread
 /// count. Storage per cell of a 3D problem ([`Mgpcg::storage_bytes`]): `p` (4 bytes); on
 /// the finest level `x`, `b`, `t` and `1 / d` in `f32` and `d` in a byte (17); the coarser

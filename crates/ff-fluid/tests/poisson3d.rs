@@ -199,6 +199,7 @@ fn mgpcg_reaches_the_smallest_tolerance_in_3d() {
     let b: Vec<f64> = (0..p.len()).map(|c| if p.is_unknown(c) { rng.next() } else { 0.0 }).collect();
     let mut x = vec![0.0; p.len()];
     let stats = Mgpcg::new().solve(&p, &b, &mut x, MIN_TOLERANCE, FluidConfig::default().max_iterations);
+    eprintln!("{stats:?}");
     assert!(stats.converged && stats.relative_residual <= MIN_TOLERANCE, "{stats:?}");
     let mut scratch = vec![0.0; p.len()];
     let true_rel = p.residual_max(&b, &x, &mut scratch) / max_abs(&b);

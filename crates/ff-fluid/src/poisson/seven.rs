@@ -517,12 +517,13 @@ impl Mgpcg {
     /// MGPCG on a 3D problem (see [`Mgpcg`]): CG in mixed precision, whose residual lives
     /// in `f32` beside the `f64` `x`, checked against the true residual before it stops.
     ///
-    /// Each update rounds the residual once, so the recursive residual drifts from
-    /// `b - A x` by about `1e-7` of the residual the run started from (the `f32` rounding
-    /// summed over a geometric decrease). A run therefore stops at [`RECURSION_MARGIN`]
-    /// times the tolerance, or at [`RESTART_FLOOR`] times its starting residual if that is
-    /// larger; then the true residual is formed in `f64`, and if it still exceeds the
-    /// tolerance (a tolerance near the drift, below `1e-7`) CG restarts from it.
+    /// Each update rounds every residual value once, by at most `2^-24` of the largest, and
+    /// `x` follows the same `A p` exactly, so the true residual `b - A x` differs from the
+    /// recursive one by at most `drift = 2^-24` times the sum of the maxima so far. A run
+    /// stops once `max |r| + drift` meets the tolerance, or once `max |r|` is within a
+    /// factor [`DRIFT_FACTOR`] of the drift (the recursion then no longer says much); the
+    /// true residual, formed in `f64`, decides, and if it exceeds the tolerance (which
+    /// only happens for tolerances near the drift, below about `1e-7`) CG restarts from it.
     pub(super) fn solve3(
         &mut self,
         b_max: f64,
@@ -541,7 +542,7 @@ impl Mgpcg {
             if iterations == max_iters {
                 return SolveStats { iterations, relative_residual: rel, converged: false };
             }
-            let target = (RECURSION_MARGIN * tol).max(RESTART_FLOOR * rel);
+            let mut drift = 0.0;
             let mut rz = self.precondition(&[]);
             self.start_direction3();
             loop {
@@ -552,7 +553,8 @@ impl Mgpcg {
                 }
                 let alpha = rz / pq;
                 let estimate = self.update_residual3(alpha) / b_max;
-                if estimate <= target || iterations == max_iters {
+                drift += F32_ROUNDING * estimate;
+                if estimate + drift <= tol || estimate <= DRIFT_FACTOR * drift || iterations == max_iters {
                     self.add_direction3(x, alpha);
                     break;
                 }
@@ -567,15 +569,13 @@ impl Mgpcg {
     }
 }
 
-/// A run of 3D CG stops when its recursive residual is this fraction of the tolerance, so
-/// that the true residual (within the drift, `~1e-7` relative, of it) meets the tolerance
-/// without a restart for tolerances of `1e-6` and above.
-const RECURSION_MARGIN: f64 = 0.8;
+/// The largest relative rounding error of an `f32` value, `2^-24`.
+const F32_ROUNDING: f64 = 1.0 / (1u64 << 24) as f64;
 
-/// A run of 3D CG does not chase a residual below this fraction of the one it started
-/// from: the `f32` recursion cannot vouch for it (the drift is `~1e-7` of the start), so it
-/// restarts from the true residual instead.
-const RESTART_FLOOR: f64 = 5e-7;
+/// A run of 3D CG whose recursive residual falls within this factor of its drift bound
+/// restarts from the true residual rather than chase a residual the recursion can no
+/// longer vouch for.
+const DRIFT_FACTOR: f64 = 4.0;
 
 /// Largest `|x|` of an `f32` slice (0 for an empty one), in eight lanes (max is exact).
 #[inline]
