@@ -980,21 +980,21 @@ fn solver_bytes(shape: &GridShape, kind: SolverKind) -> u64 {
     let is_3d = shape.is_3d();
     let (nx, ny, nz) = (shape.nx() as u64, shape.ny() as u64, shape.nz() as u64);
     let padded = |nx: u64, ny: u64, nz: u64| (nx + 2) * (ny + 2) * if is_3d { nz + 2 } else { 1 };
-    // The operator: a kind per cell, and per padded value three `f64` (2D) or one byte
-    // (3D).
-    let op = |nx: u64, ny: u64, nz: u64, value: u64| nx * ny * nz + padded(nx, ny, nz) * value;
     let p = padded(nx, ny, nz);
-    let problem = op(nx, ny, nz, if is_3d { 1 } else { 24 });
+    // The problem's operator: a kind per cell, and per padded value three `f64` (2D) or
+    // one byte (3D).
+    let problem = nx * ny * nz + p * if is_3d { 1 } else { 24 };
     let solver = match kind {
         SolverKind::Jacobi => 2 * p * 8,
         SolverKind::Mgpcg => {
-            // `r` and `p` in `f64` and `q = A p` (2D), or `r` in `f64` and `p` in `f32`
-            // (3D); then per level its operator in `f32` (2D: mask, diagonal and inverse;
-            // 3D: the one-byte code and the inverse) and `x`, `b`, `t`.
-            let mut bytes = if is_3d { p * (8 + 4) } else { 3 * p * 8 };
+            // `r`, `p` and `q = A p` in `f64` (2D), or `p` alone in `f32` (3D, whose `r`
+            // lives in the finest level's `b`); then per level `x`, `b`, `t` and the
+            // operator in `f32` (2D: mask, diagonal and inverse; 3D: the inverse and the
+            // one-byte code).
+            let mut bytes = if is_3d { p * 4 } else { 3 * p * 8 };
             let (mut a, mut b, mut c) = (nx, ny, nz);
             loop {
-                bytes += op(a, b, c, if is_3d { 1 + 4 } else { 12 }) + 3 * padded(a, b, c) * 4;
+                bytes += padded(a, b, c) * if is_3d { 12 + 4 + 1 } else { 12 + 12 };
                 if a * b * c <= 64 {
                     break;
                 }

@@ -230,7 +230,7 @@ fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
 /// FNV-1a over their bits). Changes only when the numerics change on purpose; regenerate
 /// with `FF_UPDATE_GOLDEN=1 cargo test -p ff-fluid --test fluid3d flame_3d` and commit the
 /// value the failure printed.
-const GOLDEN_FLAME_3D_HASH: u64 = 0xd607_963c_7ed0_1580;
+const GOLDEN_FLAME_3D_HASH: u64 = 0x8c13_c4df_e0c0_2963;
 
 /// A 32^3 flame stays finite, rises, gives the same bits on one and two threads and
 /// matches its golden hash.
@@ -390,21 +390,20 @@ fn invalid_3d_configurations_name_their_fields() {
     assert_eq!(paths(&e), ["nx, ny, nz"]);
     let f = FluidConfig { nz: Some(1 << 20), ..flame3(64) };
     assert_eq!(paths(&f), ["nx, ny, nz"], "past MAX_CELLS");
-    // A grid of at most MAX_CELLS cells whose flame with every option needs more than
-    // MAX_FLUID_BYTES.
-    let big = FluidConfig {
-        advection: Advection::MacCormack,
-        viscosity: 1e-4,
-        ..FluidConfig { ny: 256, nz: Some(256), ..flame3(256) }
-    };
-    let bytes = big.estimated_bytes().unwrap();
+    // A grid of MAX_CELLS cells whose flame needs more than MAX_FLUID_BYTES: a thin one,
+    // whose padded pressure vectors hold twice as many values as it has cells.
+    let thin = FluidConfig { nx: 2, ny: 128, nz: Some(1 << 16), ..flame3(2) };
+    let bytes = thin.estimated_bytes().unwrap();
     assert!(bytes > MAX_FLUID_BYTES, "{bytes}");
-    let problems = big.validate().unwrap_err();
+    let problems = thin.validate().unwrap_err();
     assert_eq!(problems.len(), 1, "{problems:?}");
     assert_eq!(problems[0].path, "nz");
     assert!(problems[0].message.contains(&bytes.to_string()), "{}", problems[0].message);
-    // The default 3D flame of that many cells fits.
-    assert_eq!(FluidConfig { ny: 256, nz: Some(256), ..flame3(256) }.validate(), Ok(()));
+    assert!(FluidSim::new(thin, 1).is_err());
+    // The default 3D flame of that many cells in a cube fits, MacCormack too.
+    let cube = FluidConfig { ny: 256, nz: Some(256), ..flame3(256) };
+    assert_eq!(cube.validate(), Ok(()));
+    assert_eq!(FluidConfig { advection: Advection::MacCormack, ..cube }.validate(), Ok(()));
     // In 2D the guard names `nx`: 4096^2 cells is within MAX_CELLS but not within the
     // bytes; 2048^2 fits with every option.
     let wide = FluidConfig { nx: 4096, ny: 4096, ..FluidConfig::default() };
