@@ -196,13 +196,15 @@ impl FluidSim {
     /// ```
     pub fn new(config: FluidConfig, seed: u64) -> Result<Self, FluidError> {
         config.validate().map_err(FluidError::Invalid)?;
+        // `validate` has checked the grid: this cannot fail.
+        let path = if config.is_3d() { "nx, ny, nz" } else { "nx, ny" };
         let shape =
-            config.shape().map_err(|e| FluidError::Invalid(vec![Problem::new("nx, ny", e.to_string())]))?;
+            config.shape().map_err(|e| FluidError::Invalid(vec![Problem::new(path, e.to_string())]))?;
         let solver: Box<dyn PressureSolver> = match config.solver {
             SolverKind::Mgpcg => Box::new(Mgpcg::new()),
             SolverKind::Jacobi => Box::new(Jacobi::new()),
         };
-        let problem = poisson_problem(&shape, &[], config.boundary);
+        let problem = PoissonProblem::from_shape(&shape, &[], config.boundary);
         let centre = |v: Real| Field::filled(shape, Lattice::Centre, v);
         let pair = |l: Lattice| (Field::zeros(shape, l), Field::zeros(shape, l));
         let aux = (config.advection == Advection::MacCormack).then(|| {
@@ -289,7 +291,7 @@ impl FluidSim {
             });
         }
         self.solid = solid.to_vec();
-        self.problem = poisson_problem(&self.shape, &self.solid, self.config.boundary);
+        self.problem = PoissonProblem::from_shape(&self.shape, &self.solid, self.config.boundary);
         self.pressure.fill(0.0);
         self.enforce_boundaries();
         Ok(())
@@ -410,10 +412,12 @@ impl FluidSim {
     /// ```
     /// use ff_fluid::{FluidConfig, FluidSim, Source};
     ///
-    /// let config = FluidConfig { nx: 32, ny: 32, nz: Some(32), sources: vec![Source::rising_flame_3d()], ..Default::default() };
+    /// let sources = vec![Source::rising_flame_3d()];
+    /// let config = FluidConfig { nx: 32, ny: 32, nz: Some(32), sources, ..Default::default() };
     /// let flame = FluidSim::new(config.clone(), 1)?;
     /// assert!(flame.bytes() <= config.estimated_bytes().unwrap());
-    /// assert!(flame.bytes_per_cell() < 150.0);
+    /// // Padding of the pressure vectors weighs more on a small grid (76 a cell at 128^3).
+    /// assert!(flame.bytes_per_cell() < 100.0);
     /// # Ok::<(), ff_fluid::FluidError>(())
     /// ```
     #[must_use]
@@ -1009,9 +1013,9 @@ fn solver_bytes(shape: &GridShape, kind: SolverKind) -> u64 {
     problem + solver
 }
 
-/// `out = d(row)/dx` in cell units times `inv2h * 2` per cell of span: central
-/// differences `(row[i + 1] - row[i - 1]) inv2h` inside, one-sided `(row[1] - row[0]) inv2h
-/// 2` at the edges (the arithmetic of the 2D vorticity).
+/// `out = d(row)/dx` for a row of cell values, `inv2h = 1 / 2h`: central differences
+/// `(row[i + 1] - row[i - 1]) inv2h` inside and one-sided ones `(row[1] - row[0]) inv2h 2`
+/// at the two edge cells, the arithmetic of the 2D vorticity (which scales by `2 / span`).
 fn x_derivative(row: &[Real], out: &mut [Real], inv2h: Real) {
     let n = row.len();
     for (o, w) in out[1..n - 1].iter_mut().zip(row.windows(3)) {
@@ -1019,11 +1023,6 @@ fn x_derivative(row: &[Real], out: &mut [Real], inv2h: Real) {
     }
     out[0] = (row[1] - row[0]) * inv2h * 2.0;
     out[n - 1] = (row[n - 1] - row[n - 2]) * inv2h * 2.0;
-}
-
-/// The Poisson problem of `shape` (2D or 3D) with cells solid where `solid` says.
-fn poisson_problem(shape: &GridShape, solid: &[bool], boundary: crate::Boundary) -> PoissonProblem {
-    PoissonProblem::from_shape(shape, solid, boundary)
 }
 
 /// The 3D forms of the step's passes (the 2D ones above, with a third axis): each kernel
