@@ -409,9 +409,10 @@ pub const MAX_ITERATIONS: usize = 20_000_000;
 
 /// Largest memory a flame may need, in bytes (2 GiB): [`FluidConfig::validate`] refuses a
 /// grid whose flame would need more ([`FluidConfig::estimated_bytes`]) before anything is
-/// allocated. A default 3D flame of [`ff_grid::MAX_CELLS`] cells (256^3, about 100 bytes
-/// per cell) fits; with MacCormack it does not, nor does a 2D flame of that many cells
-/// (4096^2, about 144 bytes per cell); 2D flames up to 2048^2 fit with every option.
+/// allocated. A 3D flame of [`ff_grid::MAX_CELLS`] cells fits as a cube (256^3: about 84
+/// bytes per cell, 116 with MacCormack), not when thin axes make its padded pressure
+/// vectors dominate (2 x 128 x 65536: 140 bytes per cell); a 2D flame of that many cells
+/// does not fit (4096^2: 142 bytes per cell); 2D flames up to 2048^2 fit with every option.
 pub const MAX_FLUID_BYTES: u64 = 2 << 30;
 
 impl FluidConfig {

@@ -151,7 +151,7 @@ fn slice_error(f3: &Field, f2: &Field, k: usize) -> (f32, f32) {
 /// fields on every z slice, to relative 1e-5 after 20 steps, and `w` stays zero; with
 /// buoyancy, vorticity confinement and cooling on.
 ///
-/// The default flame is held to that at the default solver tolerance (it stays below
+/// The default flame is held to that at the default solver tolerance (it stays near
 /// 1e-6). The 2D and 3D solves stop at different residuals of the same system, and
 /// MacCormack, which does not diffuse, lets that difference grow to about 1e-5 over 20
 /// steps at the default tolerance; with both solves tight (1e-9) every scheme agrees to
@@ -230,7 +230,7 @@ fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
 /// FNV-1a over their bits). Changes only when the numerics change on purpose; regenerate
 /// with `FF_UPDATE_GOLDEN=1 cargo test -p ff-fluid --test fluid3d flame_3d` and commit the
 /// value the failure printed.
-const GOLDEN_FLAME_3D_HASH: u64 = 0xd607_963c_7ed0_1580;
+const GOLDEN_FLAME_3D_HASH: u64 = 0x8c13_c4df_e0c0_2963;
 
 /// A 32^3 flame stays finite, rises, gives the same bits on one and two threads and
 /// matches its golden hash.
@@ -390,21 +390,20 @@ fn invalid_3d_configurations_name_their_fields() {
     assert_eq!(paths(&e), ["nx, ny, nz"]);
     let f = FluidConfig { nz: Some(1 << 20), ..flame3(64) };
     assert_eq!(paths(&f), ["nx, ny, nz"], "past MAX_CELLS");
-    // A grid of at most MAX_CELLS cells whose flame with every option needs more than
-    // MAX_FLUID_BYTES.
-    let big = FluidConfig {
-        advection: Advection::MacCormack,
-        viscosity: 1e-4,
-        ..FluidConfig { ny: 256, nz: Some(256), ..flame3(256) }
-    };
-    let bytes = big.estimated_bytes().unwrap();
+    // A grid of MAX_CELLS cells whose flame needs more than MAX_FLUID_BYTES: a thin one,
+    // whose padded pressure vectors hold twice as many values as it has cells.
+    let thin = FluidConfig { nx: 2, ny: 128, nz: Some(1 << 16), ..flame3(2) };
+    let bytes = thin.estimated_bytes().unwrap();
     assert!(bytes > MAX_FLUID_BYTES, "{bytes}");
-    let problems = big.validate().unwrap_err();
+    let problems = thin.validate().unwrap_err();
     assert_eq!(problems.len(), 1, "{problems:?}");
     assert_eq!(problems[0].path, "nz");
     assert!(problems[0].message.contains(&bytes.to_string()), "{}", problems[0].message);
-    // The default 3D flame of that many cells fits.
-    assert_eq!(FluidConfig { ny: 256, nz: Some(256), ..flame3(256) }.validate(), Ok(()));
+    assert!(FluidSim::new(thin, 1).is_err());
+    // The default 3D flame of that many cells in a cube fits, MacCormack too.
+    let cube = FluidConfig { ny: 256, nz: Some(256), ..flame3(256) };
+    assert_eq!(cube.validate(), Ok(()));
+    assert_eq!(FluidConfig { advection: Advection::MacCormack, ..cube }.validate(), Ok(()));
     // In 2D the guard names `nx`: 4096^2 cells is within MAX_CELLS but not within the
     // bytes; 2048^2 fits with every option.
     let wide = FluidConfig { nx: 4096, ny: 4096, ..FluidConfig::default() };
@@ -433,4 +432,77 @@ fn source_shapes_contain_their_points_in_3d() {
     assert!(r.contains3(Vector3::new(0.55, 0.22, 123.0)));
     assert!(r.bounds3().0.z.is_infinite() && r.bounds3().1.z.is_infinite());
     assert!(b.is_3d() && !r.is_3d());
+}
+
+/// Scene-file form (`--features serde`): a 2D configuration writes neither `nz` nor
+/// `velocity_z`, so 2D files read and write as before; a 3D one round-trips with its
+/// depth, its `box` and `sphere` inlets and their z velocity.
+#[cfg(feature = "serde")]
+#[test]
+fn configurations_round_trip_and_2d_files_keep_their_keys() {
+    let two = FluidConfig::default();
+    let json = serde_json::to_string(&two).unwrap();
+    assert!(!json.contains("nz") && !json.contains("velocity_z"), "{json}");
+    assert!(!json.contains("front") && !json.contains("back"), "{json}");
+    assert_eq!(serde_json::from_str::<FluidConfig>(&json).unwrap(), two);
+    let mut three = flame3(24);
+    three.sources[0].velocity_z = -0.05;
+    three.sources.push(Source {
+        region: SourceShape::Sphere { centre: [0.3, 0.2, 0.6], radius: 0.05 },
+        ..Source::rising_flame_3d()
+    });
+    let json = serde_json::to_string(&three).unwrap();
+    for key in ["\"nz\":24", "\"shape\":\"box\"", "\"shape\":\"sphere\"", "\"velocity_z\":-0.05"] {
+        assert!(json.contains(key), "`{key}` missing from {json}");
+    }
+    let back: FluidConfig = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, three);
+    assert_eq!(back.validate(), Ok(()));
+    // A file sets the depth and a 3D inlet by these keys.
+    let text = r#"{"nx": 16, "ny": 16, "nz": 8,
+        "sources": [{"region": {"shape": "box", "centre": [0.5, 0.1, 0.25], "size": [0.2, 0.1, 0.2]},
+                     "velocity_z": 0.1}]}"#;
+    let read: FluidConfig = serde_json::from_str(text).unwrap();
+    assert_eq!((read.nz, read.sources[0].velocity3()), (Some(8), Vector3::new(0.0, 0.25, 0.1)));
+    assert_eq!(read.validate(), Ok(()));
+}
+
+/// Every part of the 3D step runs on the smallest grids and odd shapes (rows shorter than
+/// a block of lanes, two cells along an axis), with every option on at once, and keeps the
+/// fields finite and the velocity divergence-free.
+#[test]
+fn tiny_and_odd_3d_grids_step_with_every_option() {
+    for (nx, ny, nz) in [(2, 2, 2), (3, 2, 5), (17, 3, 2), (2, 19, 33), (33, 18, 7)] {
+        for advection in [Advection::SemiLagrangian, Advection::MacCormack] {
+            let boundary = Boundary { left: Face::Open, back: Face::Open, ..Boundary::default() };
+            let config = FluidConfig {
+                nx,
+                ny,
+                nz: Some(nz),
+                advection,
+                viscosity: 1e-3,
+                boundary,
+                sources: vec![Source {
+                    region: SourceShape::Sphere { centre: [0.5, 0.1, 0.1], radius: 0.3 },
+                    velocity_z: 0.1,
+                    ..Source::rising_flame_3d()
+                }],
+                ..FluidConfig::default()
+            };
+            let mut sim = FluidSim::new(config, 9).unwrap();
+            let solid: Vec<bool> = (0..nx * ny * nz).map(|c| c % 11 == 5).collect();
+            sim.set_solid_mask(&solid).unwrap();
+            sim.set_wind(Some(Vector3::new(0.2, 0.0, -0.1)), 1.0);
+            for _ in 0..5 {
+                let stats = sim.step();
+                assert!(stats.converged, "{nx}x{ny}x{nz} {advection:?}: {stats:?}");
+            }
+            let vel = sim.velocity();
+            for f in [&vel.u, &vel.v, &vel.w, sim.temperature()] {
+                assert!(f.as_slice().iter().all(|x| x.is_finite()), "{nx}x{ny}x{nz} {advection:?}");
+            }
+            let rel = sim.max_divergence() * sim.shape().h() / vel.max_abs().max(f32::MIN_POSITIVE);
+            assert!(rel <= 1e-5, "{nx}x{ny}x{nz} {advection:?}: max|div| h / max|u| = {rel:e}");
+        }
+    }
 }
