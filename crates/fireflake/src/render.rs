@@ -489,4 +489,59 @@ mod tests {
         assert!(total(hot_ember) > 3 * total(cold_ember) / 2, "hot {hot_ember:?} vs cold {cold_ember:?}");
         assert!(hot_ember[1] > 2 * cold_ember[1], "hot {hot_ember:?} vs cold {cold_ember:?}");
     }
+
+    /// A synthetic frame: a warm column of gas and sparks of both kinds, of every age, hot
+    /// and cold, some with an ember temperature, one with none set.
+    fn synthetic_frame(color_by: ColorBy, scale: u32) -> RgbImage {
+        let shape = GridShape::new(40, 48).unwrap();
+        let temperature = Field::from_fn(shape, Lattice::Centre, |p| {
+            let dx = (p.x - 0.5) / (0.12 + 0.1 * p.y);
+            5.0 * (-dx * dx).exp() * (1.0 - 0.5 * p.y)
+        });
+        let mut s = SparkSet::new();
+        for id in 0..60u64 {
+            let a = id as Real * 0.61;
+            s.push(NewSpark {
+                id,
+                position: Vector::new(0.5 + 0.35 * a.sin(), 0.1 + 0.019 * id as Real),
+                velocity: Vector::new(0.3 * a.cos(), 0.05 * id as Real),
+                radius: 0.002 + 0.0001 * id as Real,
+                eta: 1.0,
+            });
+        }
+        let c = s.columns_mut();
+        for i in 0..60 {
+            c.age[i] = 0.13 * i as Real;
+            c.temperature[i] = (i as Real / 59.0).min(1.0);
+            if i % 3 == 0 {
+                c.kind[i] = SparkKind::Dispersed;
+            }
+        }
+        let ember: Vec<Real> =
+            (0..60).map(|i| if i == 7 { Real::NAN } else { 1.0 - i as Real / 60.0 }).collect();
+        if color_by == ColorBy::Glow && scale == 2 {
+            s.set_column(EMBER_TEMPERATURE, 0.0, ember);
+        }
+        let input = FrameInput { temperature: &temperature, sparks: &s, t_max: 5.0, dt: 0.1, max_age: 7.0 };
+        let settings = RenderSettings { scale, color_by, ..RenderSettings::default() };
+        Renderer::new(shape, settings).render(&input)
+    }
+
+    fn fnv(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+    }
+
+    /// The frames of [`synthetic_frame`] keep their bits: a change to the 2D renderer
+    /// that moves a pixel shows here.
+    #[test]
+    fn frames_keep_their_bits() {
+        let got: Vec<u64> = [(ColorBy::Glow, 1), (ColorBy::Glow, 2), (ColorBy::Kind, 1), (ColorBy::Speed, 3)]
+            .into_iter()
+            .map(|(c, s)| fnv(synthetic_frame(c, s).as_raw()))
+            .collect();
+        assert_eq!(got, GOLDEN_FRAMES);
+    }
+
+    const GOLDEN_FRAMES: [u64; 4] =
+        [0x3b07_21d1_e810_b3c2, 0x4788_08fb_fb9d_3f1b, 0x3e4a_d2c2_a3a0_c99f, 0x91a1_c1bf_5f6a_8240];
 }
