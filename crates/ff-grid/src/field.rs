@@ -87,8 +87,7 @@ impl GridShape {
     /// ```
     pub fn new_3d(nx: usize, ny: usize, nz: usize) -> Result<Self, GridError> {
         let axis_ok = |n: usize| (2..=MAX_CELLS_PER_AXIS).contains(&n);
-        let total_ok =
-            nx.checked_mul(ny).and_then(|c| c.checked_mul(nz)).is_some_and(|c| c <= MAX_CELLS);
+        let total_ok = nx.checked_mul(ny).and_then(|c| c.checked_mul(nz)).is_some_and(|c| c <= MAX_CELLS);
         if !(axis_ok(nx) && axis_ok(ny) && axis_ok(nz) && total_ok) {
             return Err(GridError::BadSize { nx, ny, nz });
         }
