@@ -7,7 +7,7 @@ use ff_forces::{
     Airflow, Buoyancy, Drag, EmberCooling, Lift, SparkForce, SparkVorticity, VaryingBuoyancy, Wind,
 };
 use ff_grid::problem::{Problem, check_non_negative, check_positive, check_range, into_result, nest};
-use ff_grid::{MAX_COEFFICIENT, Real};
+use ff_grid::{MAX_COEFFICIENT, Real, Vector3};
 
 /// The scene format version this build reads and writes.
 pub const SCENE_VERSION: u32 = 1;
@@ -120,14 +120,11 @@ pub struct ForceParams {
 
 /// The perspective camera of 3D frames (2D frames are drawn flat and ignore it).
 ///
-/// Absent from a scene, [`Camera::framing`] places one that sees the whole domain from
-/// the front, a little above the flame's middle.
+/// Absent from a scene, [`Camera::framing`] places one that sees the whole domain in a
+/// three-quarter view: from the front, a little to the side and above, looking at the
+/// box's centre.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize),
-    serde(deny_unknown_fields)
-)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(deny_unknown_fields))]
 pub struct Camera {
     /// Eye position `[x, y, z]`, domain units (y up).
     pub position: [Real; 3],
@@ -147,24 +144,52 @@ impl Camera {
     /// The default vertical field of view, degrees.
     pub const DEFAULT_FOV: Real = 40.0;
 
-    /// A camera that frames a domain of size `extent` (`[x, y, z]`, domain units): on the
-    /// front axis (`-z`), looking at the box's centre, far enough back that the whole box
-    /// fits the vertical field of view [`Camera::DEFAULT_FOV`] with a margin.
+    /// How far the default view turns from the front axis toward `-x`, degrees.
+    pub const FRAMING_AZIMUTH: Real = 25.0;
+    /// How far the default view looks down from the horizontal, degrees.
+    pub const FRAMING_ELEVATION: Real = 12.0;
+
+    /// A camera that frames a domain of size `extent` (`[x, y, z]`, domain units): a
+    /// three-quarter view from the front (`-z`) side, turned [`Camera::FRAMING_AZIMUTH`]
+    /// toward `-x` and raised [`Camera::FRAMING_ELEVATION`], looking at the box's centre
+    /// from just far enough that every corner of the box lies within 90% of the vertical
+    /// field of view [`Camera::DEFAULT_FOV`] up and down, and within 90% of a 16:9 frame
+    /// across (the widest frame a renderer is expected to give a wide box).
     ///
     /// ```
     /// let cam = ff_sim::Camera::framing([1.0, 1.5, 1.0]);
     /// assert_eq!(cam.target, [0.5, 0.75, 0.5]);
     /// assert!(cam.position[2] < 0.0);
+    /// // From the front-left and a little above.
+    /// assert!(cam.position[0] < 0.5 && cam.position[1] > 0.75);
     /// ```
     #[must_use]
     pub fn framing(extent: [Real; 3]) -> Self {
         let [ex, ey, ez] = extent;
-        let target = [0.5 * ex, 0.5 * ey, 0.5 * ez];
-        let half = (Self::DEFAULT_FOV.to_radians() * 0.5).tan();
-        // The taller of the box's height and (for a wide frame) its width, with 10% margin.
-        let reach = 0.55 * ey.max(ex);
-        let distance = reach / half + 0.5 * ez;
-        Self { position: [target[0], target[1], target[2] - distance], target, fov: Self::DEFAULT_FOV }
+        let target = Vector3::new(0.5 * ex, 0.5 * ey, 0.5 * ez);
+        let (az, el) = (Self::FRAMING_AZIMUTH.to_radians(), Self::FRAMING_ELEVATION.to_radians());
+        // From the target toward the eye, and the camera's axes.
+        let back = Vector3::new(-az.sin() * el.cos(), el.sin(), -az.cos() * el.cos());
+        let forward = -back;
+        let right = Vector3::Y.cross(forward).normalize();
+        let up = forward.cross(right);
+        let reach = 0.9 * (Self::DEFAULT_FOV.to_radians() * 0.5).tan();
+        let across = reach * 16.0 / 9.0;
+        // The eye at distance `d` sees a corner at `c` (relative to the target) within
+        // the margins where `|c.up| <= reach (d + c.forward)` and
+        // `|c.right| <= across (d + c.forward)`.
+        let mut distance: Real = 0.0;
+        for corner in 0..8 {
+            let c = Vector3::new(
+                if corner & 1 == 0 { -0.5 * ex } else { 0.5 * ex },
+                if corner & 2 == 0 { -0.5 * ey } else { 0.5 * ey },
+                if corner & 4 == 0 { -0.5 * ez } else { 0.5 * ez },
+            );
+            let side = (c.dot(right).abs() / across).max(c.dot(up).abs() / reach);
+            distance = distance.max(side - c.dot(forward));
+        }
+        let position = target + back * distance;
+        Self { position: position.to_array(), target: target.to_array(), fov: Self::DEFAULT_FOV }
     }
 
     /// Every problem of the camera, each naming its field.
@@ -176,7 +201,10 @@ impl Camera {
             }
         }
         if self.position == self.target {
-            out.push(Problem::new("target", "must differ from position (the camera looks from position at target)"));
+            out.push(Problem::new(
+                "target",
+                "must differ from position (the camera looks from position at target)",
+            ));
         }
         check_range(&mut out, "fov", self.fov, 1e-3, 170.0);
         into_result(out)
