@@ -3,8 +3,8 @@
 //! The binary is a thin shell over [`cli::execute`]. The modules here are what it is made
 //! of and what the project's figure task and tests drive directly: scene files
 //! ([`scene_file`]), the built-in scenes ([`scenes`]), the output folder rules
-//! ([`output`]), frame rendering ([`render`]), particle and field exports ([`export`]),
-//! and the `run`, `compare` and `trace` commands.
+//! ([`output`]), frame rendering ([`render`]; [`render3d`] for 3D grids), particle and
+//! field exports ([`export`]), and the `run`, `compare` and `trace` commands.
 //!
 //! # Design
 //!
@@ -54,6 +54,7 @@ pub mod output;
 pub mod plot;
 mod preview;
 pub mod render;
+pub mod render3d;
 pub mod resume;
 pub mod run;
 pub mod scene_file;

@@ -4,6 +4,10 @@
 //! Rendering is deterministic at any thread count: the image is cut into bands of rows,
 //! each band adds every spark that touches it in the sparks' order, and each pixel's
 //! colour depends on nothing else.
+//!
+//! The pieces that do not depend on the dimension (the colour ramps, a spark's colour and
+//! fade, the streak splat, the glow's blur, the final composite) are shared with the 3D
+//! frames of [`crate::render3d`].
 
 use ff_forces::{SparkKind, SparkSet};
 use ff_grid::{Field, GridShape, Real, Vector};
@@ -48,13 +52,13 @@ impl Default for RenderSettings {
 }
 
 /// Rows per band of the parallel spark pass.
-const BAND: usize = 16;
+pub(crate) const BAND: usize = 16;
 /// Entries of the flame colour table.
-const LUT: usize = 1024;
+pub(crate) const LUT: usize = 1024;
 
 /// The blackbody-like ramp of the flame: `(normalised temperature, colour)`, display
 /// values.
-const FLAME_RAMP: &[(f32, [f32; 3])] = &[
+pub(crate) const FLAME_RAMP: &[(f32, [f32; 3])] = &[
     (0.00, [0.010, 0.008, 0.016]),
     (0.06, [0.060, 0.012, 0.010]),
     (0.16, [0.300, 0.035, 0.004]),
@@ -66,7 +70,7 @@ const FLAME_RAMP: &[(f32, [f32; 3])] = &[
 ];
 
 /// Blue (slow) to red (fast), through cyan, green and yellow.
-const SPEED_RAMP: &[(f32, [f32; 3])] = &[
+pub(crate) const SPEED_RAMP: &[(f32, [f32; 3])] = &[
     (0.00, [0.10, 0.25, 1.00]),
     (0.25, [0.10, 0.80, 1.00]),
     (0.50, [0.25, 1.00, 0.35]),
@@ -80,7 +84,9 @@ pub fn flame_color(t: f32) -> [f32; 3] {
     ramp(FLAME_RAMP, t)
 }
 
-fn ramp(table: &[(f32, [f32; 3])], t: f32) -> [f32; 3] {
+/// The colour of `table` at `t` (clamped to `[0, 1]`; NaN reads as 0), linear between
+/// its entries.
+pub(crate) fn ramp(table: &[(f32, [f32; 3])], t: f32) -> [f32; 3] {
     let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
     for w in table.windows(2) {
         let ((t0, c0), (t1, c1)) = (w[0], w[1]);
@@ -92,10 +98,105 @@ fn ramp(table: &[(f32, [f32; 3])], t: f32) -> [f32; 3] {
     table[table.len() - 1].1
 }
 
+/// The flame's colour table: [`LUT`] entries of [`FLAME_RAMP`] from 0 to 1.
+pub(crate) fn flame_lut() -> Vec<[f32; 3]> {
+    (0..LUT).map(|k| ramp(FLAME_RAMP, k as f32 / (LUT - 1) as f32)).collect()
+}
+
+/// The entry of a [`flame_lut`] for normalised temperature `t` (in `[0, 1]`) heated by
+/// `heat`.
+#[inline]
+pub(crate) fn lut_index(t: f32, heat: f32) -> usize {
+    (t * heat * (LUT - 1) as f32).round() as usize
+}
+
+/// How the flame steps back under a colouring: `(gain, heat)`. Under kind and speed
+/// colours it is cooler and dimmer, so the sparks' colours read against it.
+pub(crate) fn flame_look(color_by: ColorBy) -> (f32, f32) {
+    match color_by {
+        ColorBy::Glow => (1.0, 1.0),
+        ColorBy::Kind | ColorBy::Speed => (0.5, 0.6),
+    }
+}
+
+/// The temperature a spark glows by under [`ColorBy::Glow`]: its ember's own where a force
+/// keeps one (`ember`), else (or where the ember's is unset, NaN) the gas temperature at
+/// the spark; clamped to `[0, 1]`, NaN reads as 0.
+#[inline]
+pub(crate) fn glow_temperature(gas: Real, ember: Option<Real>) -> f32 {
+    let t = ember.unwrap_or(gas);
+    let t = if t.is_nan() { gas } else { t };
+    if t.is_nan() { 0.0 } else { t.clamp(0.0, 1.0) }
+}
+
+/// A spark's brightness by age: fading in over its first 0.15 s (from a quarter) and out
+/// over its last `fade` seconds before `max_age`. 0 for a NaN age.
+#[inline]
+pub(crate) fn age_brightness(age: Real, max_age: Real, fade: Real) -> f32 {
+    let life = if fade > 0.0 { ((max_age - age) / fade).clamp(0.0, 1.0) } else { 1.0 };
+    let birth = (age / 0.15).clamp(0.25, 1.0);
+    let k = life * birth;
+    if k.is_nan() { 0.0 } else { k }
+}
+
+/// A streak of `len` pixels spreads the light of a spark of width `sigma` over more
+/// pixels: the factor its brightness takes.
+#[inline]
+pub(crate) fn streak_spread(len: f32, sigma: f32) -> f32 {
+    1.0 / (1.0 + len / (2.5 * sigma))
+}
+
+/// A spark's width in pixels (the core's Gaussian sigma) for a radius of `r_px` pixels.
+#[inline]
+pub(crate) fn spark_sigma(r_px: f32) -> f32 {
+    (0.45 * r_px).clamp(0.5, 4.0)
+}
+
+/// The light of one spark: its hot core (whiter than its colour) and the halo of its
+/// colour around it, each scaled by `k`. `glow_t` is its [`glow_temperature`], `speed`
+/// its speed in domain units per second.
+pub(crate) fn spark_light(
+    settings: &RenderSettings,
+    glow_t: f32,
+    kind: SparkKind,
+    speed: Real,
+    k: f32,
+) -> ([f32; 3], [f32; 3]) {
+    let base = match settings.color_by {
+        ColorBy::Glow => {
+            let t = glow_t;
+            let cool = [1.0, 0.36, 0.06];
+            let hot = [1.0, 0.86, 0.55];
+            let k = 0.9 + 0.9 * t;
+            [
+                k * (cool[0] + t * (hot[0] - cool[0])),
+                k * (cool[1] + t * (hot[1] - cool[1])),
+                k * (cool[2] + t * (hot[2] - cool[2])),
+            ]
+        }
+        ColorBy::Kind => match kind {
+            SparkKind::Dispersed => [1.6, 0.42, 0.95],
+            SparkKind::NearFlame => [0.2, 0.55, 2.4],
+        },
+        ColorBy::Speed => {
+            let c = ramp(SPEED_RAMP, speed / settings.speed_max.max(1e-6));
+            [1.5 * c[0], 1.5 * c[1], 1.5 * c[2]]
+        }
+    };
+    // A hot core, whiter than the spark's colour, inside a glow of that colour.
+    let white = match settings.color_by {
+        ColorBy::Glow => 0.12 + 0.4 * glow_t,
+        ColorBy::Kind | ColorBy::Speed => 0.25,
+    };
+    let core = base.map(|c| k * (c + white * (1.4 - c)));
+    let halo = base.map(|c| k * 0.18 * c);
+    (core, halo)
+}
+
 /// One spark, ready to splat: the streak from `a` to `b` in pixels, its colour and
 /// width, its pixel bounds.
 #[derive(Debug, Clone, Copy)]
-struct Splat {
+pub(crate) struct Splat {
     a: Vector,
     b: Vector,
     core: [f32; 3],
@@ -106,6 +207,67 @@ struct Splat {
     x1: i32,
     y0: i32,
     y1: i32,
+}
+
+impl Splat {
+    /// A splat that draws nothing.
+    pub(crate) const NONE: Self = Self {
+        a: Vector::ZERO,
+        b: Vector::ZERO,
+        core: [0.0; 3],
+        halo: [0.0; 3],
+        inv_2s2: 0.0,
+        inv_2h2: 0.0,
+        x0: 0,
+        x1: -1,
+        y0: 0,
+        y1: -1,
+    };
+
+    /// The streak from `a` to `b` (pixels) of core width `sigma` and the light
+    /// `(core, halo)` of [`spark_light`], clipped to a `width` x `height` frame; `None`
+    /// where it misses the frame.
+    pub(crate) fn new(
+        a: Vector,
+        b: Vector,
+        sigma: f32,
+        (core, halo): ([f32; 3], [f32; 3]),
+        (width, height): (i32, i32),
+    ) -> Option<Self> {
+        let halo_sigma = 3.2 * sigma;
+        let reach = halo_sigma * 2.2;
+        let x0 = (a.x.min(b.x) - reach).floor() as i32;
+        let x1 = (a.x.max(b.x) + reach).ceil() as i32;
+        let y0 = (a.y.min(b.y) - reach).floor() as i32;
+        let y1 = (a.y.max(b.y) + reach).ceil() as i32;
+        if x1 < 0 || y1 < 0 || x0 >= width || y0 >= height {
+            return None;
+        }
+        Some(Self {
+            a,
+            b,
+            core,
+            halo,
+            inv_2s2: 1.0 / (2.0 * sigma * sigma),
+            inv_2h2: 1.0 / (2.0 * halo_sigma * halo_sigma),
+            x0: x0.max(0),
+            x1: x1.min(width - 1),
+            y0: y0.max(0),
+            y1: y1.min(height - 1),
+        })
+    }
+
+    /// Whether the splat touches a row of `row0..=row1`.
+    #[inline]
+    pub(crate) fn touches(&self, row0: i32, row1: i32) -> bool {
+        self.y1 >= row0 && self.y0 <= row1 && self.x0 <= self.x1
+    }
+
+    /// Whether the splat draws nothing.
+    #[inline]
+    pub(crate) fn is_none(&self) -> bool {
+        self.x0 > self.x1 || self.y0 > self.y1
+    }
 }
 
 /// What a frame shows.
@@ -134,7 +296,7 @@ pub struct Renderer {
     lut: Vec<[f32; 3]>,
     splats: Vec<Splat>,
     glow: Vec<[f32; 3]>,
-    scratch: Vec<[f32; 3]>,
+    scratch: BlurScratch,
 }
 
 impl Renderer {
@@ -143,7 +305,7 @@ impl Renderer {
     pub fn new(shape: GridShape, settings: RenderSettings) -> Self {
         let s = settings.scale.max(1) as usize;
         let (width, height) = (shape.nx() * s, shape.ny() * s);
-        let lut = (0..LUT).map(|k| ramp(FLAME_RAMP, k as f32 / (LUT - 1) as f32)).collect();
+        let lut = flame_lut();
         Self {
             settings,
             shape,
@@ -153,7 +315,7 @@ impl Renderer {
             lut,
             splats: Vec::new(),
             glow: Vec::new(),
-            scratch: Vec::new(),
+            scratch: BlurScratch::default(),
         }
     }
 
@@ -176,12 +338,7 @@ impl Renderer {
         let scale = self.settings.scale.max(1) as f32;
         let cell = self.shape.h();
         let to_domain = cell / scale;
-        // Under kind and speed colours the flame steps back: cooler and dimmer, so the
-        // sparks' colours read against it.
-        let (flame_gain, flame_heat) = match self.settings.color_by {
-            ColorBy::Glow => (1.0, 1.0),
-            ColorBy::Kind | ColorBy::Speed => (0.5, 0.6),
-        };
+        let (flame_gain, flame_heat) = flame_look(self.settings.color_by);
         let inv_tmax = if input.t_max > 0.0 { 1.0 / input.t_max } else { 0.0 };
         self.prepare_glow(input.temperature, inv_tmax, flame_heat);
         let splats = &self.splats;
@@ -192,14 +349,7 @@ impl Renderer {
             // Bilinear in cell units, row 0 at the bottom.
             let gx = ((x as f32 + 0.5) / scale - 0.5).clamp(0.0, (gw - 1) as f32);
             let gy = (((h - y) as f32 - 0.5) / scale - 0.5).clamp(0.0, (gh - 1) as f32);
-            let (i0, j0) = (gx as usize, gy as usize);
-            let (i1, j1) = ((i0 + 1).min(gw - 1), (j0 + 1).min(gh - 1));
-            let (fx, fy) = (gx - i0 as f32, gy - j0 as f32);
-            let g = |i: usize, j: usize| glow[j * gw + i];
-            let (a, b, c, d) = (g(i0, j0), g(i1, j0), g(i0, j1), g(i1, j1));
-            std::array::from_fn(|k| {
-                (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy
-            })
+            bilinear(glow, gw, gh, gx, gy)
         };
         let mut out = vec![0u8; w * h * 3];
         self.hdr.par_chunks_mut(BAND * w).zip(out.par_chunks_mut(BAND * w * 3)).enumerate().for_each(
@@ -208,10 +358,9 @@ impl Renderer {
                 let row0 = (band * BAND) as i32;
                 let row1 = row0 + (hdr.len() / w) as i32 - 1;
                 for s in splats {
-                    if s.y1 < row0 || s.y0 > row1 {
-                        continue;
+                    if s.touches(row0, row1) {
+                        splat(hdr, w, row0, row1, s);
                     }
-                    splat(hdr, w, row0, row1, s);
                 }
                 for (k, (px, out)) in hdr.iter().zip(rgb.chunks_exact_mut(3)).enumerate() {
                     let (x, y) = (k % w, row0 as usize + k / w);
@@ -221,15 +370,9 @@ impl Renderer {
                     );
                     let t = input.temperature.sample(p) * inv_tmax;
                     let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
-                    let f = lut[(t * flame_heat * (LUT - 1) as f32).round() as usize];
+                    let f = lut[lut_index(t, flame_heat)];
                     let g = glow_at(x, y);
-                    for c in 0..3 {
-                        let flame = (f[c] + g[c]) * flame_gain;
-                        // exp(-0) is exactly 1: most pixels hold no spark light.
-                        let dark = if px[c] == 0.0 { 1.0 } else { (-px[c]).exp() };
-                        let v = 1.0 - (1.0 - flame) * dark;
-                        out[c] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-                    }
+                    out.copy_from_slice(&compose(std::array::from_fn(|c| (f[c] + g[c]) * flame_gain), *px));
                 }
             },
         );
@@ -245,7 +388,7 @@ impl Renderer {
         self.glow.extend(temperature.as_slice().iter().take(nx * ny).map(|&t| {
             let t = (t * inv_tmax).clamp(0.0, 1.0);
             let t = if t.is_finite() { t } else { 0.0 };
-            let c = lut[(t * heat * (LUT - 1) as f32).round() as usize];
+            let c = lut[lut_index(t, heat)];
             let k = GLOW * t;
             [k * c[0], k * c[1], k * c[2]]
         }));
@@ -265,14 +408,9 @@ impl Renderer {
         let streak = input.dt * settings.shutter;
         let fade = settings.fade;
         let max_age = input.max_age;
-        let speed_max = settings.speed_max.max(1e-6);
         // `glow` colours by the ember's own temperature where a force keeps one
         // (`ember_cooling`), else by the gas temperature at the spark.
         let ember = s.column(ff_forces::EMBER_TEMPERATURE);
-        let glow_t = |i: usize| {
-            let t = ember.map_or(s.temperatures()[i], |e| e[i]);
-            if t.is_nan() { s.temperatures()[i] } else { t }.clamp(0.0, 1.0)
-        };
         let n = s.len();
         self.splats.clear();
         self.splats.par_extend((0..n).into_par_iter().filter_map(|i| {
@@ -284,63 +422,14 @@ impl Renderer {
             let b = to_px(p);
             let a = to_px(p - v * streak);
             let r_px = s.radii()[i] * px_per_unit;
-            let sigma = (0.45 * r_px).clamp(0.5, 4.0);
-            let halo_sigma = 3.2 * sigma;
-            let age = s.ages()[i];
-            let life = if fade > 0.0 { ((max_age - age) / fade).clamp(0.0, 1.0) } else { 1.0 };
-            let birth = (age / 0.15).clamp(0.25, 1.0);
+            let sigma = spark_sigma(r_px);
             let len = (b - a).length();
             // Longer streaks spread the same light over more pixels.
-            let spread = 1.0 / (1.0 + len / (2.5 * sigma));
-            let base = match settings.color_by {
-                ColorBy::Glow => {
-                    let t = glow_t(i);
-                    let cool = [1.0, 0.36, 0.06];
-                    let hot = [1.0, 0.86, 0.55];
-                    let k = 0.9 + 0.9 * t;
-                    [
-                        k * (cool[0] + t * (hot[0] - cool[0])),
-                        k * (cool[1] + t * (hot[1] - cool[1])),
-                        k * (cool[2] + t * (hot[2] - cool[2])),
-                    ]
-                }
-                ColorBy::Kind => match s.kinds()[i] {
-                    SparkKind::Dispersed => [1.6, 0.42, 0.95],
-                    SparkKind::NearFlame => [0.2, 0.55, 2.4],
-                },
-                ColorBy::Speed => {
-                    let c = ramp(SPEED_RAMP, v.length() / speed_max);
-                    [1.5 * c[0], 1.5 * c[1], 1.5 * c[2]]
-                }
-            };
-            let k = life * birth * spread * r_px.clamp(0.6, 1.6);
-            // A hot core, whiter than the spark's colour, inside a glow of that colour.
-            let white = match settings.color_by {
-                ColorBy::Glow => 0.12 + 0.4 * glow_t(i),
-                ColorBy::Kind | ColorBy::Speed => 0.25,
-            };
-            let core = base.map(|c| k * (c + white * (1.4 - c)));
-            let halo = base.map(|c| k * 0.18 * c);
-            let reach = halo_sigma * 2.2;
-            let x0 = (a.x.min(b.x) - reach).floor() as i32;
-            let x1 = (a.x.max(b.x) + reach).ceil() as i32;
-            let y0 = (a.y.min(b.y) - reach).floor() as i32;
-            let y1 = (a.y.max(b.y) + reach).ceil() as i32;
-            if x1 < 0 || y1 < 0 || x0 >= wi || y0 >= hi {
-                return None;
-            }
-            Some(Splat {
-                a,
-                b,
-                core,
-                halo,
-                inv_2s2: 1.0 / (2.0 * sigma * sigma),
-                inv_2h2: 1.0 / (2.0 * halo_sigma * halo_sigma),
-                x0: x0.max(0),
-                x1: x1.min(wi - 1),
-                y0: y0.max(0),
-                y1: y1.min(hi - 1),
-            })
+            let k =
+                age_brightness(s.ages()[i], max_age, fade) * streak_spread(len, sigma) * r_px.clamp(0.6, 1.6);
+            let glow_t = glow_temperature(s.temperatures()[i], ember.map(|e| e[i]));
+            let light = spark_light(&settings, glow_t, s.kinds()[i], v.length(), k);
+            Splat::new(a, b, sigma, light, (wi, hi))
         }));
     }
 }
@@ -348,8 +437,41 @@ impl Renderer {
 /// Strength of the flame's glow on the air around it.
 const GLOW: f32 = 1.0;
 
+/// The buffers of [`box_blur`], kept between frames.
+#[derive(Debug, Default)]
+pub(crate) struct BlurScratch {
+    rows: Vec<[f32; 3]>,
+    sums: Vec<[f32; 3]>,
+}
+
+/// Bilinear read of a `gw` x `gh` image at `(gx, gy)` (pixel units, in range).
+#[inline]
+pub(crate) fn bilinear(img: &[[f32; 3]], gw: usize, gh: usize, gx: f32, gy: f32) -> [f32; 3] {
+    let (i0, j0) = (gx as usize, gy as usize);
+    let (i1, j1) = ((i0 + 1).min(gw - 1), (j0 + 1).min(gh - 1));
+    let (fx, fy) = (gx - i0 as f32, gy - j0 as f32);
+    let g = |i: usize, j: usize| img[j * gw + i];
+    let (a, b, c, d) = (g(i0, j0), g(i1, j0), g(i0, j1), g(i1, j1));
+    std::array::from_fn(|k| {
+        (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy
+    })
+}
+
+/// A pixel's display colour: the flame's light `flame` (display values) under the
+/// sparks' additive light `spark` (exposure: `1 - exp(-spark)`), screened together.
+#[inline]
+pub(crate) fn compose(flame: [f32; 3], spark: [f32; 3]) -> [u8; 3] {
+    std::array::from_fn(|c| {
+        // exp(-0) is exactly 1: most pixels hold no spark light.
+        let dark = if spark[c] == 0.0 { 1.0 } else { (-spark[c]).exp() };
+        let v = 1.0 - (1.0 - flame[c]) * dark;
+        (v.clamp(0.0, 1.0) * 255.0).round() as u8
+    })
+}
+
 /// A box blur of radius `r` along rows, then columns (three make a near-Gaussian).
-fn box_blur(img: &mut [[f32; 3]], w: usize, h: usize, r: usize, scratch: &mut Vec<[f32; 3]>) {
+pub(crate) fn box_blur(img: &mut [[f32; 3]], w: usize, h: usize, r: usize, scratch: &mut BlurScratch) {
+    let BlurScratch { rows: scratch, sums } = scratch;
     scratch.clear();
     scratch.resize(img.len(), [0.0; 3]);
     let norm = 1.0 / (2 * r + 1) as f32;
@@ -376,7 +498,8 @@ fn box_blur(img: &mut [[f32; 3]], w: usize, h: usize, r: usize, scratch: &mut Ve
         let j = k.clamp(0, h as isize - 1) as usize;
         &scratch[j * w..(j + 1) * w]
     };
-    let mut sums = vec![[0.0f32; 3]; w];
+    sums.clear();
+    sums.resize(w, [0.0f32; 3]);
     for k in -(r as isize)..=(r as isize) {
         for (s, v) in sums.iter_mut().zip(row(k)) {
             add3(s, *v);
@@ -402,7 +525,20 @@ fn add3(sum: &mut [f32; 3], v: [f32; 3]) {
 }
 
 /// Adds one spark's light to the rows `row0..=row1` held in `hdr`.
-fn splat(hdr: &mut [[f32; 3]], w: usize, row0: i32, row1: i32, s: &Splat) {
+pub(crate) fn splat(hdr: &mut [[f32; 3]], w: usize, row0: i32, row1: i32, s: &Splat) {
+    splat_with(hdr, w, row0, row1, s, f32::exp);
+}
+
+/// [`splat`] with the exponential `exp` (for arguments `<= 0`) of the Gaussian falloff.
+#[inline]
+pub(crate) fn splat_with(
+    hdr: &mut [[f32; 3]],
+    w: usize,
+    row0: i32,
+    row1: i32,
+    s: &Splat,
+    exp: impl Fn(f32) -> f32,
+) {
     let ab = s.b - s.a;
     let len2 = ab.length_squared();
     let inv_len2 = if len2 > 1e-12 { 1.0 / len2 } else { 0.0 };
@@ -416,11 +552,11 @@ fn splat(hdr: &mut [[f32; 3]], w: usize, row0: i32, row1: i32, s: &Splat) {
             let d2 = (p - (s.a + ab * t)).length_squared();
             let head = 0.35 + 0.65 * t;
             // A pixel the halo leaves dark is skipped before the core's exponential.
-            let glow = (-d2 * s.inv_2h2).exp() * head;
+            let glow = exp(-d2 * s.inv_2h2) * head;
             if glow < 1e-3 {
                 continue;
             }
-            let core = (-d2 * s.inv_2s2).exp() * head;
+            let core = exp(-d2 * s.inv_2s2) * head;
             let px = &mut row[x as usize];
             for ((v, c), h) in px.iter_mut().zip(s.core).zip(s.halo) {
                 *v += c * core + h * glow;
@@ -489,7 +625,6 @@ mod tests {
         assert!(total(hot_ember) > 3 * total(cold_ember) / 2, "hot {hot_ember:?} vs cold {cold_ember:?}");
         assert!(hot_ember[1] > 2 * cold_ember[1], "hot {hot_ember:?} vs cold {cold_ember:?}");
     }
-
     /// A synthetic frame: a warm column of gas and sparks of both kinds, of every age, hot
     /// and cold, some with an ember temperature, one with none set.
     fn synthetic_frame(color_by: ColorBy, scale: u32) -> RgbImage {

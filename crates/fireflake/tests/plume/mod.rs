@@ -1,0 +1,138 @@
+//! A synthetic 3D flame and its sparks, shared by the 3D frame tests, the 3D frame
+//! benchmark and the `plume3d` example: a hot column rising from a burner, widening,
+//! cooling and breaking into tongues, with sparks climbing it on helices and some thrown
+//! out of it.
+#![allow(dead_code, reason = "each target uses its own subset of these helpers")]
+
+use ff_forces::SparkKind;
+use ff_grid::{Field, GridShape, Lattice, Real, Vector3};
+
+/// The plume's hottest gas, in units of `T_MAX`.
+pub(crate) const T_MAX: Real = 5.0;
+
+/// Smooth value noise in `[-1, 1]`: hashed values on the integer lattice, blended with a
+/// smoothstep.
+fn noise(p: Vector3) -> Real {
+    let f = p.floor();
+    let t = p - f;
+    let t = t * t * (Vector3::splat(3.0) - 2.0 * t);
+    let (i, j, k) = (f.x as i64, f.y as i64, f.z as i64);
+    let v = |a: i64, b: i64, c: i64| {
+        let h = (a.wrapping_mul(73_856_093) ^ b.wrapping_mul(19_349_663) ^ c.wrapping_mul(83_492_791)) as u64;
+        2.0 * unit(h) - 1.0
+    };
+    let lerp = |a: Real, b: Real, t: Real| a + (b - a) * t;
+    let x00 = lerp(v(i, j, k), v(i + 1, j, k), t.x);
+    let x10 = lerp(v(i, j + 1, k), v(i + 1, j + 1, k), t.x);
+    let x01 = lerp(v(i, j, k + 1), v(i + 1, j, k + 1), t.x);
+    let x11 = lerp(v(i, j + 1, k + 1), v(i + 1, j + 1, k + 1), t.x);
+    lerp(lerp(x00, x10, t.y), lerp(x01, x11, t.y), t.z)
+}
+
+/// Four octaves of [`noise`], stretched along y as rising gas is.
+fn turbulence(p: Vector3) -> Real {
+    let mut sum = 0.0;
+    let (mut amp, mut freq) = (0.55, 7.0);
+    for o in 0..4 {
+        let q = Vector3::new(p.x * freq, p.y * freq * 0.55, p.z * freq) + Vector3::splat(17.3 * o as Real);
+        sum += amp * noise(q);
+        amp *= 0.5;
+        freq *= 2.1;
+    }
+    sum
+}
+
+/// The flame's temperature on a grid of `shape` (3D, y up), well above [`T_MAX`] in the
+/// core over the burner.
+pub(crate) fn plume_temperature(shape: GridShape) -> Field {
+    let e = shape.extent3();
+    let (cx, cz) = (0.5 * e.x, 0.5 * e.z);
+    Field::from_fn3(shape, Lattice::Centre, |p| {
+        // Height above the burner, in domain units.
+        let y = p.y - 0.05;
+        if y < -0.05 {
+            return 0.0;
+        }
+        let y = y.max(0.0);
+        // The gas is pushed around as it rises: the column sways, and each point is read
+        // from a warped place.
+        let warp =
+            Vector3::new(turbulence(p + Vector3::splat(3.1)), 0.0, turbulence(p + Vector3::splat(7.9)));
+        let q = p + warp * (0.02 + 0.1 * y);
+        let (ox, oz) = (cx + 0.04 * (6.0 * y + 0.4).sin() * y, cz + 0.03 * (4.5 * y + 1.1).cos() * y);
+        let (dx, dz) = (q.x - ox, q.z - oz);
+        let r2 = dx * dx + dz * dz;
+        // The base spreads over a wide burner; the column narrows into tongues, then
+        // widens as it cools.
+        let width = 0.1 - 0.08 * y + 0.16 * y * y;
+        let radial = (-r2 / (2.0 * width * width)).exp();
+        // Hot at the base (after a short ignition), cooling with height.
+        let along = (1.0 - (-(y + 0.05) / 0.05).exp()) * (-y / 0.36).exp();
+        // Tongues: lobes that turn as they rise, stronger higher up.
+        let angle = dz.atan2(dx);
+        let tongues = 1.0 + (0.2 + 1.2 * y) * (3.0 * angle - 9.0 * y).sin();
+        let detail = 1.0 + (0.35 + 1.2 * y) * turbulence(q * 1.3);
+        (1.5 * T_MAX * radial * along * tongues.max(0.0) * detail).max(0.0)
+    })
+}
+
+/// `n` sparks of the plume in a 3D grid of `shape`.
+#[derive(Debug, Clone)]
+pub(crate) struct PlumeSparks {
+    /// Positions.
+    pub(crate) positions: Vec<Vector3>,
+    /// Velocities.
+    pub(crate) velocities: Vec<Vector3>,
+    /// Radii.
+    pub(crate) radii: Vec<Real>,
+    /// Normalised gas temperature at each spark.
+    pub(crate) temperatures: Vec<Real>,
+    /// Kinds: those thrown far out of the column dispersed.
+    pub(crate) kinds: Vec<SparkKind>,
+    /// Ages.
+    pub(crate) ages: Vec<Real>,
+}
+
+/// A small deterministic generator (SplitMix64) for the sparks' parameters.
+fn unit(seed: u64) -> Real {
+    let mut z = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    ((z ^ (z >> 31)) >> 40) as Real / (1u64 << 24) as Real
+}
+
+/// `n` sparks climbing the plume of `temperature` on helices that open as they rise.
+pub(crate) fn plume_sparks(temperature: &Field, n: usize) -> PlumeSparks {
+    let e = temperature.shape().extent3();
+    let mut s = PlumeSparks {
+        positions: Vec::with_capacity(n),
+        velocities: Vec::with_capacity(n),
+        radii: Vec::with_capacity(n),
+        temperatures: Vec::with_capacity(n),
+        kinds: Vec::with_capacity(n),
+        ages: Vec::with_capacity(n),
+    };
+    for i in 0..n as u64 {
+        let u = |k: u64| unit(i * 8 + k);
+        let rise = 0.12 + 0.16 * u(0);
+        let age = 0.05 + 4.0 * u(1);
+        let y = 0.06 + rise * age;
+        let thrown = u(2) < 0.25;
+        let r0 = 0.02 + 0.06 * u(3) + if thrown { 0.08 * age } else { 0.02 * age };
+        let turn = (2.0 + 3.0 * u(4)) * if u(5) < 0.5 { 1.0 } else { -1.0 };
+        let phase = std::f32::consts::TAU * u(6) + turn * age;
+        let (sn, cs) = phase.sin_cos();
+        let p = Vector3::new(0.5 * e.x + r0 * cs, y, 0.5 * e.z + r0 * sn);
+        let vy = rise;
+        let out = if thrown { 0.08 } else { 0.02 };
+        let v = Vector3::new(-r0 * turn * sn + out * cs, vy, r0 * turn * cs + out * sn);
+        let t = (temperature.sample3(p) / T_MAX).clamp(0.0, 1.0);
+        s.positions.push(p);
+        s.velocities.push(v);
+        s.radii.push(0.002 + 0.004 * u(7));
+        s.temperatures.push(t);
+        s.kinds.push(if thrown { SparkKind::Dispersed } else { SparkKind::NearFlame });
+        s.ages.push(age);
+    }
+    s
+}
