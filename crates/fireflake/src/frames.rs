@@ -6,12 +6,16 @@ use ff_sim::{Camera, Simulation};
 use image::RgbImage;
 
 use crate::render::{FrameInput, RenderSettings, Renderer, SparkView};
+use crate::render3d::{FrameInput3, Renderer3};
 
 /// Draws the frames of one simulation; keeps its buffers between frames.
 #[derive(Debug)]
 pub enum FrameRenderer {
     /// A 2D grid: the flame's temperature as an image, sparks as streaks on it.
     Flat(Renderer),
+    /// A 3D grid: the flame ray-marched through a perspective camera, sparks as streaks
+    /// in depth.
+    Volume(Box<Renderer3>),
 }
 
 impl FrameRenderer {
@@ -19,7 +23,11 @@ impl FrameRenderer {
     /// domain when the scene has none).
     #[must_use]
     pub fn new(shape: GridShape, camera: Option<Camera>, settings: RenderSettings) -> Self {
-        let _ = camera;
+        if shape.is_3d() {
+            let e = shape.extent3();
+            let camera = camera.unwrap_or_else(|| Camera::framing([e.x, e.y, e.z]));
+            return FrameRenderer::Volume(Box::new(Renderer3::new(shape, camera, settings)));
+        }
         FrameRenderer::Flat(Renderer::new(shape, settings))
     }
 
@@ -34,6 +42,7 @@ impl FrameRenderer {
     pub fn size(&self) -> (u32, u32) {
         match self {
             FrameRenderer::Flat(r) => r.size(),
+            FrameRenderer::Volume(r) => r.size(),
         }
     }
 
@@ -42,6 +51,7 @@ impl FrameRenderer {
     pub fn settings(&self) -> &RenderSettings {
         match self {
             FrameRenderer::Flat(r) => r.settings(),
+            FrameRenderer::Volume(r) => r.settings(),
         }
     }
 
@@ -65,6 +75,26 @@ impl FrameRenderer {
                     dt: frame.dt,
                     max_age: frame.max_age,
                 })
+            }
+            FrameRenderer::Volume(r) => {
+                let sparks = frame.sparks.as_3d();
+                let input = match sparks {
+                    Some(s) => FrameInput3 {
+                        temperature: frame.temperature,
+                        positions: s.positions,
+                        velocities: s.velocities,
+                        radii: s.radii,
+                        temperatures: s.temperatures,
+                        kinds: s.kinds,
+                        ages: s.ages,
+                        ember: s.ember,
+                        t_max: frame.t_max,
+                        dt: frame.dt,
+                        max_age: frame.max_age,
+                    },
+                    None => FrameInput3::flame_only(frame.temperature, frame.t_max),
+                };
+                r.render(&input)
             }
         }
     }
