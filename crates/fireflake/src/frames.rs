@@ -12,7 +12,7 @@ use crate::render3d::{FrameInput3, Renderer3};
 #[derive(Debug)]
 pub enum FrameRenderer {
     /// A 2D grid: the flame's temperature as an image, sparks as streaks on it.
-    Flat(Renderer),
+    Flat(Box<Renderer>),
     /// A 3D grid: the flame ray-marched through a perspective camera, sparks as streaks
     /// in depth.
     Volume(Box<Renderer3>),
@@ -28,7 +28,7 @@ impl FrameRenderer {
             let camera = camera.unwrap_or_else(|| Camera::framing([e.x, e.y, e.z]));
             return FrameRenderer::Volume(Box::new(Renderer3::new(shape, camera, settings)));
         }
-        FrameRenderer::Flat(Renderer::new(shape, settings))
+        FrameRenderer::Flat(Box::new(Renderer::new(shape, settings)))
     }
 
     /// The renderer of `sim`'s frames.

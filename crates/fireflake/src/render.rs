@@ -739,7 +739,13 @@ mod tests {
         if color_by == ColorBy::Glow && scale == 2 {
             s.set_column(EMBER_TEMPERATURE, 0.0, ember);
         }
-        let input = FrameInput { temperature: &temperature, sparks: SparkView::of(&s), t_max: 5.0, dt: 0.1, max_age: 7.0 };
+        let input = FrameInput {
+            temperature: &temperature,
+            sparks: SparkView::of(&s),
+            t_max: 5.0,
+            dt: 0.1,
+            max_age: 7.0,
+        };
         let settings = RenderSettings { scale, color_by, ..RenderSettings::default() };
         Renderer::new(shape, settings).render(&input)
     }
