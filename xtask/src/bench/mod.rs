@@ -41,17 +41,18 @@ Sections (all by default):
 
 Options:
   --quick          a shorter run (under two minutes of measuring on two cores without
-                   3d, about two more with it): short criterion sampling, no 1024^2
+                   3d, about 1.5 more with it): short criterion sampling, no 1024^2
                    grid, Jacobi measured at 128^2 only, a 60-frame scene and a
                    24-frame 3D scene (neither judged against its full-length target)
   --only LIST      comma-separated sections, e.g. --only fluid,limits or --only 3d
   --verbose        show the output of every bench and run as it happens
   -h, --help       this text
 
-The 256^2 fluid step, the 1M paper spark update and the default scene also run on one
-thread (RAYON_NUM_THREADS=1, --threads 1), for the speed-up of all threads. Timings are wall clock on a machine that may be
-doing other work: rerun for steadier numbers. A full run takes about six minutes on two
-cores without 3d, half of it Jacobi at 256^2, and 3d adds about five.";
+The 256^2 fluid step, the 1M paper spark update and the default scene (2D) also run
+on one thread (RAYON_NUM_THREADS=1, --threads 1), for the speed-up of all threads.
+Timings are wall clock on a machine that may be doing other work: rerun for steadier
+numbers. A full run takes about six minutes on two cores without 3d, half of it Jacobi
+at 256^2; 3d adds about three.";
 
 /// Criterion benchmark ids (`group/function/parameter`).
 fn id(group: &str, function: &str, param: impl std::fmt::Display) -> String {
