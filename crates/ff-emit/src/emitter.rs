@@ -383,9 +383,31 @@ impl Emitter {
             // Each cell's energy depends on its own faces only: chunks in parallel, the
             // same bits at any thread count.
             let t = temperature.as_slice();
-            ff_grid::par::for_each_item(self.energy.as_mut_slice(), |c, cell| {
-                let u = centre_velocity(velocity, c);
-                *cell = cfg.c_t * t[c] + 0.5 * cfg.rho * (u.x * u.x + u.y * u.y + u.z * u.z);
+            let (u, v, w) = (velocity.u.as_slice(), velocity.v.as_slice(), velocity.w.as_slice());
+            let ny = self.shape.ny();
+            let chunk = ff_grid::par::CHUNK;
+            ff_grid::par::for_each_chunk(self.energy.as_mut_slice(), |c, cells| {
+                // Walk the chunk's cells in order, x fastest, from the first one's (i, j, k).
+                let base = c * chunk;
+                let (mut i, mut j, mut k) = (base % nx, (base / nx) % ny, base / (nx * ny));
+                for (n, cell) in cells.iter_mut().enumerate() {
+                    let iu = (k * ny + j) * (nx + 1) + i;
+                    let iv = (k * (ny + 1) + j) * nx + i;
+                    let iw = (k * ny + j) * nx + i;
+                    let uc = 0.5 * (u[iu] + u[iu + 1]);
+                    let vc = 0.5 * (v[iv] + v[iv + nx]);
+                    let wc = 0.5 * (w[iw] + w[iw + nx * ny]);
+                    *cell = cfg.c_t * t[base + n] + 0.5 * cfg.rho * (uc * uc + vc * vc + wc * wc);
+                    i += 1;
+                    if i == nx {
+                        i = 0;
+                        j += 1;
+                        if j == ny {
+                            j = 0;
+                            k += 1;
+                        }
+                    }
+                }
             });
             return;
         }

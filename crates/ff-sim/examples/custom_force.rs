@@ -7,7 +7,7 @@
 //! ```
 
 use ff_forces::{ForceContext, SparkForce};
-use ff_sim::{D2, Dim, Scene, Simulation};
+use ff_sim::{D2, D3, Dim, Scene, Simulation};
 
 /// A cross-wind gusting with `period` seconds, `strength` domain units/s^2 at its peak.
 struct Gust {
@@ -55,5 +55,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut scene = Scene::default();
     scene.fluid.nx = 128;
     scene.fluid.ny = 128;
-    run::<D2>(scene, 120)
+    run::<D2>(scene, 120)?;
+    // The same force in a 3D flame: a scene with `fluid.nz` and a 3D inlet.
+    let mut scene = Scene::default();
+    (scene.fluid.nx, scene.fluid.ny, scene.fluid.nz) = (48, 64, Some(48));
+    scene.fluid.sources = vec![ff_fluid::Source::rising_flame_3d()];
+    run::<D3>(scene, 60)
 }
