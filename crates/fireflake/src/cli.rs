@@ -306,8 +306,15 @@ pub const MAX_FRAME_PIXELS: u64 = 4096 * 4096;
 /// side by side (2 under `compare`).
 fn check_frame_size(doc: &ff_sim::Scene, render: Option<&RenderSettings>, panels: u64) -> CliResult<()> {
     let Some(r) = render else { return Ok(()) };
-    let (w, h) =
-        (doc.fluid.nx as u64 * u64::from(r.scale) * panels, doc.fluid.ny as u64 * u64::from(r.scale));
+    let (w, h) = match doc.fluid.shape() {
+        Ok(shape) if shape.is_3d() => {
+            let e = shape.extent3();
+            let camera = doc.camera.unwrap_or_else(|| ff_sim::Camera::framing([e.x, e.y, e.z]));
+            let (w, h) = crate::render3d::Renderer3::frame_size(shape, &camera, r.scale);
+            (u64::from(w) * panels, u64::from(h))
+        }
+        _ => (doc.fluid.nx as u64 * u64::from(r.scale) * panels, doc.fluid.ny as u64 * u64::from(r.scale)),
+    };
     if w.saturating_mul(h) > MAX_FRAME_PIXELS {
         return Err(CliError::usage(format!(
             "--scale {} makes {w} x {h} pixel frames of this {} x {} grid; frames are at most {MAX_FRAME_PIXELS} \

@@ -276,6 +276,18 @@ pub struct Renderer3 {
 }
 
 impl Renderer3 {
+    /// The width and height of the frames [`Renderer3::new`] would draw, computed without
+    /// allocating anything (for refusing a frame size before a run starts).
+    #[must_use]
+    pub fn frame_size(shape: GridShape, camera: &Camera, scale: u32) -> (u32, u32) {
+        let extent = shape.extent3();
+        let width = (MIN_WIDTH.max(shape.nx() as u32).saturating_mul(scale.max(1))).min(MAX_WIDTH);
+        let width = width & !1;
+        let aspect = frame_aspect(camera, extent);
+        let height = ((((width as f32 / aspect) as u32).max(2)) + 1) & !1;
+        (width, height)
+    }
+
     /// A renderer for a 3D grid of `shape` seen through `camera`.
     ///
     /// Frames are `max(384, nx) * scale` pixels wide (at most [`MAX_WIDTH`]), so
@@ -288,10 +300,8 @@ impl Renderer3 {
     pub fn new(shape: GridShape, camera: Camera, settings: RenderSettings) -> Self {
         let extent = shape.extent3();
         let camera = if camera.validate().is_ok() { camera } else { Camera::framing(extent.to_array()) };
-        let width = (MIN_WIDTH.max(shape.nx() as u32).saturating_mul(settings.scale.max(1))).min(MAX_WIDTH);
-        let width = (width & !1) as usize;
-        let aspect = frame_aspect(&camera, extent);
-        let height = (((width as f32 / aspect) as usize).max(2) + 1) & !1;
+        let (width, height) = Self::frame_size(shape, &camera, settings.scale);
+        let (width, height) = (width as usize, height as usize);
         let view = View::new(&camera, width as f32, height as f32);
         let (gain, heat) = flame_look(settings.color_by);
         let lut = flame_lut();
