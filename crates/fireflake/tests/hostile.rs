@@ -63,16 +63,24 @@ fn check_text(text: &str) -> Result<Vec<String>, Vec<String>> {
 /// builds it, and a step then fails only by diverging (when the step is cheap enough to
 /// take: substeps and solver iterations may be set to millions).
 fn assert_valid_is_within_limits(doc: &Scene) {
-    let (nx, ny) = (doc.fluid.nx, doc.fluid.ny);
-    assert!(nx.checked_mul(ny).is_some_and(|c| c <= MAX_CELLS), "{nx} x {ny}");
+    let (nx, ny, nz) = (doc.fluid.nx, doc.fluid.ny, doc.fluid.nz.unwrap_or(1));
+    let cells = nx.checked_mul(ny).and_then(|c| c.checked_mul(nz));
+    assert!(cells.is_some_and(|c| c <= MAX_CELLS), "{nx} x {ny} x {nz}");
     assert!(doc.frames <= Scene::MAX_FRAMES && doc.emission.max_live <= MAX_LIVE);
     assert!(doc.chaos.zeta <= MAX_ZETA);
     assert_eq!(doc.validate(), Ok(()));
     let mut small = doc.clone();
+    // 16 cells across, the depth in proportion (a 3D scene's sources keep their place).
+    small.fluid.nz = doc.fluid.nz.map(|nz| ((16 * nz).div_ceil(nx)).max(2));
     (small.fluid.nx, small.fluid.ny) = (16, 16);
     assert_eq!(scene_file::problems(&small, None), []);
-    let mut sim =
-        Simulation::new(small.clone()).unwrap_or_else(|e| panic!("a validated scene does not build: {e}"));
+    if small.dim() == 3 { step_small::<ff_sim::D3>(&small) } else { step_small::<ff_sim::D2>(&small) }
+}
+
+/// Builds `small` as `fireflake run` does and takes a step when that is cheap enough.
+fn step_small<D: ff_sim::Dim>(small: &Scene) {
+    let mut sim = Simulation::<D>::from_scene(small.clone())
+        .unwrap_or_else(|e| panic!("a validated scene does not build: {e}"));
     let f = &small.fluid;
     let work = f.max_substeps.saturating_mul(f.max_iterations).saturating_mul(f.sources.len().max(1));
     if work <= 20_000 && small.chaos.zeta <= 64 {
