@@ -79,7 +79,7 @@ fn run_3d(method: Method, steps: usize) -> u64 {
 /// Committed hashes after 20 steps of [`scene_3d`], for the parallel and the sequential
 /// builds alike (CI runs this file with `--no-default-features` too).
 const GOLDEN_3D: [(Method, u64); 2] =
-    [(Method::Paper, 0xcc0c_1b5e_0995_2f0d), (Method::Kim2017, 0xc076_c196_874b_15f9)];
+    [(Method::Paper, 0x9dc1_02f8_136c_4478), (Method::Kim2017, 0x4367_9fdc_e251_b98f)];
 
 #[test]
 fn three_d_is_bit_identical_across_runs_and_thread_counts_and_golden() {

@@ -3,14 +3,14 @@
 //! count levels off under the emission cap, no spark outruns `sparks.speed_limit`, and
 //! memory stays flat once the run is warm (a counting global allocator).
 //!
-//! `cargo test` runs 10 000 steps of each scene at 64 cells across (the `--size 64`
-//! override); `cargo test -- --ignored` runs 10 000 steps at the scenes' own sizes.
+//! `cargo test` runs 10 000 steps of each 2D scene at 64 cells across (the `--size 64`
+//! override) and 2000 steps of each 3D scene at 24 cells across; `cargo test --
+//! --ignored` runs the 2D scenes at their own sizes and the 3D ones at 48 across.
 
 use std::time::Instant;
 
 use ff_forces::{ForceSet, SparkSet};
-use ff_sim::Scene;
-use ff_sim::Simulation;
+use ff_sim::{Dim, Scene, Simulation};
 use fireflake::Overrides;
 use fireflake::scene_file;
 use fireflake::scenes::{self, BUILTINS};
@@ -25,17 +25,19 @@ fn counters() -> (isize, u64) {
     (c.live_bytes, c.allocations)
 }
 
-/// Steps of every long run.
+/// Steps of every long run of a 2D scene (3D: [`STEPS_3D`]). The first quarter is the
+/// warm-up: 25 spark lifetimes (`sparks.max_age` is 8 s, 80 steps) and hundreds of flame
+/// turnovers, by when every buffer has met the live counts the run keeps meeting.
 const STEPS: usize = 10_000;
-/// Steps before memory is taken as warm: 25 spark lifetimes (`sparks.max_age` is 8 s,
-/// 80 steps) and hundreds of flame turnovers, by when every buffer has met the live
-/// counts the run keeps meeting.
-const WARM_UP: usize = STEPS / 4;
+/// Steps of every long run of a 3D scene: its first quarter is six spark lifetimes.
+const STEPS_3D: usize = 2000;
 
 /// What one long run measured.
 #[derive(Debug)]
 struct Report {
     name: &'static str,
+    steps: usize,
+    cells: usize,
     nx: usize,
     ny: usize,
     cap: usize,
@@ -67,29 +69,38 @@ fn scene(name: &str, size: Option<usize>) -> Scene {
 }
 
 /// The simulation `fireflake run` builds.
-fn build(doc: &Scene) -> Simulation {
-    Simulation::new(doc.clone()).unwrap()
+fn build<D: Dim>(doc: &Scene) -> Simulation<D> {
+    Simulation::<D>::from_scene(doc.clone()).unwrap()
 }
 
 /// `STEPS` steps of `name` on a one-thread rayon pool of its own (so that every
 /// allocation of the run is this thread's; a run is bit-identical at any thread count),
 /// asserting at every step what must hold at every step.
-fn long_run(name: &'static str, size: Option<usize>) -> Report {
+fn long_run(name: &'static str, size: Option<usize>, steps: usize) -> Report {
+    if scene(name, size).dim() == 3 {
+        long_run_in::<ff_sim::D3>(name, size, steps)
+    } else {
+        long_run_in::<ff_sim::D2>(name, size, steps)
+    }
+}
+
+fn long_run_in<D: Dim>(name: &'static str, size: Option<usize>, steps: usize) -> Report {
+    let warm_up = steps / 4;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     pool.install(|| {
         let started = Instant::now();
         let doc = scene(name, size);
         let (cap, speed_limit) = (doc.emission.max_live, doc.sparks.speed_limit);
-        let mut sim = build(&doc);
+        let mut sim = build::<D>(&doc);
         let mut sums = [0.0f64; 4];
         let (mut max_live, mut max_speed, mut max_face_speed) = (0, 0.0f32, 0.0f32);
         let (mut bytes_warm, mut allocations_warm, mut allocations_q4) = (0, 0, 0);
         let mut new_highs = 0;
-        for step in 0..STEPS {
-            if step == WARM_UP {
+        for step in 0..steps {
+            if step == warm_up {
                 (bytes_warm, allocations_warm) = counters();
             }
-            if step == 3 * STEPS / 4 {
+            if step == 3 * steps / 4 {
                 allocations_q4 = counters().1;
             }
             let r = sim.step().unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -97,9 +108,16 @@ fn long_run(name: &'static str, size: Option<usize>) -> Report {
             assert_eq!(r.removed.non_finite, 0, "{name} step {step}: a spark went non-finite");
             assert!(r.fluid.converged, "{name} step {step}: the pressure solve did not converge");
             let f = sim.fluid();
-            let (u, v, t) =
-                (f.velocity().u.as_slice(), f.velocity().v.as_slice(), f.temperature().as_slice());
-            assert!(u.iter().chain(v).chain(t).all(|x| x.is_finite()), "{name} step {step}: a field value");
+            let (u, v, w, t) = (
+                f.velocity().u.as_slice(),
+                f.velocity().v.as_slice(),
+                f.velocity().w.as_slice(),
+                f.temperature().as_slice(),
+            );
+            assert!(
+                u.iter().chain(v).chain(w).chain(t).all(|x| x.is_finite()),
+                "{name} step {step}: a field value"
+            );
             max_face_speed = max_face_speed.max(f.velocity().max_abs());
             let s = sim.sparks();
             for i in 0..s.len() {
@@ -109,21 +127,23 @@ fn long_run(name: &'static str, size: Option<usize>) -> Report {
             }
             // The clamp is `v *= limit / |v|`: a few ulps of rounding at most.
             assert!(max_speed <= speed_limit * (1.0 + 1e-6), "{name} step {step}: speed {max_speed}");
-            if step >= WARM_UP && r.live > max_live {
+            if step >= warm_up && r.live > max_live {
                 new_highs += 1;
             }
             max_live = max_live.max(r.live);
-            sums[4 * step / STEPS] += r.live as f64;
+            sums[4 * step / steps] += r.live as f64;
         }
         let (bytes_end, allocations_end) = counters();
         let shape = *sim.fluid().shape();
         Report {
             name,
+            steps,
+            cells: shape.n_cells(),
             nx: shape.nx(),
             ny: shape.ny(),
             cap,
             speed_limit,
-            quarter_means: sums.map(|s| s / (STEPS / 4) as f64),
+            quarter_means: sums.map(|s| s / (steps / 4) as f64),
             max_live,
             max_speed,
             max_face_speed,
@@ -142,11 +162,12 @@ fn long_run(name: &'static str, size: Option<usize>) -> Report {
 fn check(r: &Report) {
     let name = r.name;
     eprintln!(
-        "{name}: {} x {}, {STEPS} steps in {:.1} s; live per quarter {:.1?}, max {} (cap {}); \
+        "{name}: {} x {}, {} steps in {:.1} s; live per quarter {:.1?}, max {} (cap {}); \
          max spark speed {} (limit {}), max gas speed {}; {} emitted; {} bytes held when warm, \
          {} at the end; {} allocations after warm-up, {} in the last quarter, {} new live highs",
         r.nx,
         r.ny,
+        r.steps,
         r.seconds,
         r.quarter_means,
         r.max_live,
@@ -183,10 +204,11 @@ fn check(r: &Report) {
     // candidate list (at most one `u32` per cell). A leak of a few bytes a step over the
     // 7500 warm steps would exceed this.
     let growth = r.bytes_end - r.bytes_warm;
+    // (The 3D sizes, the larger, bound both dimensions.)
     let per_spark =
-        SparkSet::<ff_sim::D2>::BYTES_PER_SPARK + ForceSet::<ff_sim::D2>::SCRATCH_BYTES_PER_SPARK + 64;
+        SparkSet::<ff_sim::D3>::BYTES_PER_SPARK + ForceSet::<ff_sim::D3>::SCRATCH_BYTES_PER_SPARK + 64;
     let spark_slack = if r.new_highs_after_warm_up > 0 { r.max_live * per_spark } else { 0 };
-    let slack = (spark_slack + 4 * r.nx * r.ny + 4096) as isize;
+    let slack = (spark_slack + 4 * r.cells + 4096) as isize;
     assert!(growth <= slack, "{name}: {growth} bytes more after warm-up (slack {slack})");
     // Allocations after warm-up come only from buffers growing at a new high of the live
     // count (some two dozen per-spark buffers, each at most once per high) and the odd
@@ -206,9 +228,16 @@ fn check(r: &Report) {
     );
 }
 
-fn all_scenes(size: Option<usize>) {
+fn all_scenes(size: Option<usize>, size_3d: usize) {
     let reports: Vec<Report> = std::thread::scope(|s| {
-        let runs: Vec<_> = BUILTINS.iter().map(|b| s.spawn(move || long_run(b.name, size))).collect();
+        let runs: Vec<_> = BUILTINS
+            .iter()
+            .map(|b| {
+                let three_d = scenes::builtin(b.name).is_some_and(|d| d.dim() == 3);
+                let (size, steps) = if three_d { (Some(size_3d), STEPS_3D) } else { (size, STEPS) };
+                s.spawn(move || long_run(b.name, size, steps))
+            })
+            .collect();
         runs.into_iter().map(|r| r.join().unwrap()).collect()
     });
     for r in &reports {
@@ -219,12 +248,12 @@ fn all_scenes(size: Option<usize>) {
 /// 10 000 steps (1000 s of simulated time) of every built-in scene at 64 cells across.
 #[test]
 fn ten_thousand_steps_of_every_built_in_scene_at_64_across() {
-    all_scenes(Some(64));
+    all_scenes(Some(64), 24);
 }
 
 /// The same at the scenes' own sizes (256 x 256, 384 x 256, 256 x 256): some minutes.
 #[test]
 #[ignore = "full resolution: minutes; run with `cargo test -p fireflake --test long_run -- --ignored`"]
 fn ten_thousand_steps_of_every_built_in_scene_at_full_size() {
-    all_scenes(None);
+    all_scenes(None, 48);
 }

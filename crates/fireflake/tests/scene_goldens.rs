@@ -29,8 +29,8 @@ const GOLDEN: [(&str, u64); 5] = [
     ("rising-flame", 0x8e7d_6a9b_74b6_076a),
     ("campfire", 0x4bd9_aff8_7955_b3c0),
     ("torch-in-crosswind", 0x899e_8cf8_9b23_8b45),
-    ("rising-flame-3d", 0xe16f_c8bf_7dc7_09de),
-    ("campfire-3d", 0xe785_37f4_4d5d_4b99),
+    ("rising-flame-3d", 0x79eb_7eb0_9f56_c626),
+    ("campfire-3d", 0x7d1a_cf7d_fe0d_55d2),
 ];
 
 /// Cells across for each scene: the scenes' own flames, sources, winds, methods and
