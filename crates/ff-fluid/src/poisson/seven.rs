@@ -1,15 +1,15 @@
 //! The 3D forms of the Poisson kernels, beside the 2D ones of the parent module: the
 //! 7-point operator in `f64` (the problem's and the Jacobi solver's), the `f32` multigrid
-//! levels (smoothers, residual, coarsening by 2 per axis, restriction, prolongation) and the
-//! two stencil passes of the conjugate-gradient iteration.
+//! levels (smoothers, fused residual and restriction, coarsening by 2 per axis,
+//! prolongation) and the mixed-precision conjugate-gradient iteration
+//! ([`Mgpcg::solve3`]).
 //!
 //! Rows are walked through the parent's [`Rows`]: every padded row but the first and the
 //! last, skipping the ghost rows of each plane and the ghost planes, which stay zero. Each
 //! kernel writes each value from inputs nobody else writes, and reductions sum fixed
 //! blocks of rows in order, so the bits do not depend on the thread count.
 
-use super::SolveStats;
-use super::{CellKind, Level, Mgpcg, Operator, Rows};
+use super::{CellKind, Level, Mgpcg, Operator, Rows, SolveStats};
 use crate::config::{Boundary, Face};
 use crate::par::{blocks, blocks2, for_rows, max_abs_row};
 
@@ -593,7 +593,7 @@ fn max_abs32(a: &[f32]) -> f32 {
     tail.iter().fold(lanes, |acc, &x| if x.abs() > acc { x.abs() } else { acc })
 }
 
-/// `sum a_i b_i` in `f64` (each product exact) in the order of [`dot_row`]: four
+/// `sum a_i b_i` in `f64` (each product exact) in the order of [`crate::par::dot_row`]: four
 /// interleaved partial sums combined pairwise, then the tail in order.
 #[inline(always)]
 fn dot32(a: &[f32], b: &[f32]) -> f64 {
