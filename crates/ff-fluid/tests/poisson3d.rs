@@ -260,6 +260,34 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 8, ..ProptestConfig::default() })]
+
+    /// On random grids large enough that the finest level's kernels take their parallel
+    /// path (at least `34^3` cells), with random solids and faces, MGPCG gives the same bits
+    /// at 1 and 2 threads.
+    #[test]
+    fn random_3d_solves_are_bit_identical_at_one_and_two_threads(
+        nx in 34usize..=48,
+        ny in 34usize..=48,
+        nz in 34usize..=48,
+        solid_fraction in prop_oneof![Just(0.0f64), 0.0f64..0.25],
+        faces in any::<[bool; 6]>(),
+        seed in any::<u64>(),
+    ) {
+        let run = || {
+            let (p, b) = random_problem((nx, ny, nz), solid_fraction, faces, seed);
+            let mut x = vec![0.0; p.len()];
+            let stats = Mgpcg::new().solve(&p, &b, &mut x, 1e-7, 200);
+            (x.iter().map(|v| v.to_bits()).collect::<Vec<u64>>(), stats)
+        };
+        let (one, two) = (in_pool(1, run), in_pool(2, run));
+        prop_assert!(one.1.converged, "{:?}", one.1);
+        prop_assert_eq!(one.1, two.1);
+        prop_assert!(one.0 == two.0, "solutions differ between 1 and 2 threads");
+    }
+}
+
 /// The same problem gives the same bits at 1 and 2 threads, warm or cold, on grids large
 /// enough that every kernel takes its parallel path, with solids and open faces.
 #[test]
