@@ -21,8 +21,9 @@
 //! the others' setup.
 
 use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
-use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use ff_fluid::{Boundary, FluidSim, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolverKind};
 use ff_grid::MacGrid;
 
@@ -150,21 +151,23 @@ fn bench_poisson_3d(c: &mut Criterion) {
     let mut probe = vec![0.0; problem.len()];
     let cold = solver.solve(&problem, &b1, &mut probe, 1e-6, 200);
     eprintln!("poisson_3d_128: {} iterations cold, {} warm", cold.iterations, warm.iterations);
-    g.bench_function("mgpcg_cold", |bench| {
-        bench.iter_batched_ref(
-            || vec![0.0; problem.len()],
+    // One pressure vector throughout, as a simulation keeps one: the start (zero, or the
+    // previous step's pressure) is written outside the timed solve.
+    let mut x = vec![0.0; problem.len()];
+    let mut timed = |start: &[f64], iters: u64| {
+        let mut total = Duration::ZERO;
+        for _ in 0..iters {
+            x.copy_from_slice(start);
+            let t = Instant::now();
             // On a worker of the pool, as `FluidSim::step` runs (see `ff_grid::par::in_pool`).
-            |x| ff_grid::par::in_pool(|| solver.solve(&problem, &b1, x, 1e-6, 200)),
-            BatchSize::LargeInput,
-        );
-    });
-    g.bench_function("mgpcg_warm", |bench| {
-        bench.iter_batched_ref(
-            || previous.clone(),
-            |x| ff_grid::par::in_pool(|| solver.solve(&problem, &b1, x, 1e-6, 200)),
-            BatchSize::LargeInput,
-        );
-    });
+            ff_grid::par::in_pool(|| solver.solve(&problem, &b1, &mut x, 1e-6, 200));
+            total += t.elapsed();
+        }
+        total
+    };
+    let zero = vec![0.0; problem.len()];
+    g.bench_function("mgpcg_cold", |bench| bench.iter_custom(|iters| timed(&zero, iters)));
+    g.bench_function("mgpcg_warm", |bench| bench.iter_custom(|iters| timed(&previous, iters)));
     g.finish();
 }
 
