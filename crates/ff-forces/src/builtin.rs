@@ -164,7 +164,7 @@ impl<D: Dim> SparkForce<D> for Drag {
 /// Eq. 6 of Kim 2023: lift, `a = -k_lift V_i T_i (d x w_i) / m_i`, with `V_i = 4/3 pi r^3`
 /// the spark volume, `d = v_i - u_i` and `w_i` the air's curl at the spark.
 ///
-/// In 2D, `d x (w_z z_hat) = w_z (d_y, -d_x)` ([`cross_curl`]): the force is
+/// In 2D, `d x (w_z z_hat) = w_z (d_y, -d_x)` ([`Dim::cross_curl`](ff_grid::Dim::cross_curl)): the force is
 /// perpendicular to the relative velocity, of magnitude `k_lift V_i T_i |d| |w_i| / m_i`,
 /// and turns `d` at the rate `k_lift V_i T_i w_i`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -17,7 +17,7 @@ pub type Vector3 = glam::Vec3;
 /// (`D::Curl` in code written for both dimensions).
 pub type Curl = Real;
 
-/// Number of spatial dimensions of the 2D kernels ([`Dim::DIM`](crate::Dim::DIM) in
+/// Number of spatial dimensions of the 2D kernels ([`SpaceVector::DIM`](crate::SpaceVector::DIM) in
 /// generic code).
 pub const DIM: usize = 2;
 
