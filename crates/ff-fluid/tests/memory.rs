@@ -3,63 +3,19 @@
 //! `FluidConfig::estimated_bytes`, which `validate` holds to `MAX_FLUID_BYTES`), and
 //! warm steps, 2D or 3D, allocate nothing.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use ff_fluid::{Advection, FluidConfig, FluidSim, Source, SourceShape};
+use fireflake_tests::alloc::{CountingAlloc, counters};
 
-/// Counts, per thread, the allocations and the bytes live.
-struct CountingAlloc;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-    static LIVE_BYTES: Cell<i64> = const { Cell::new(0) };
-}
-
-fn note(new: usize, freed: usize) {
-    // `try_with`: a thread being torn down has no cells left, and must not panic.
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-    let _ = LIVE_BYTES.try_with(|c| c.set(c.get() + new as i64 - freed as i64));
-}
-
-#[expect(unsafe_code, reason = "a global allocator is an unsafe trait; this one only counts and forwards")]
-// SAFETY: every call forwards to the system allocator with the caller's arguments; the
-// thread-local cells neither allocate nor lock.
-unsafe impl GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note(layout.size(), 0);
-        // SAFETY: forwarded unchanged.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note(layout.size(), 0);
-        // SAFETY: forwarded unchanged.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        let _ = LIVE_BYTES.try_with(|c| c.set(c.get() - layout.size() as i64));
-        // SAFETY: forwarded unchanged.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note(new_size, layout.size());
-        // SAFETY: forwarded unchanged.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+// The workspace's one counting allocator.
 #[global_allocator]
 static GLOBAL: CountingAlloc = CountingAlloc;
 
 fn live() -> i64 {
-    LIVE_BYTES.with(Cell::get)
+    counters().live_bytes as i64
 }
 
 fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
+    counters().allocations
 }
 
 /// Builds and steps the flame of `config` on this thread and returns it with the bytes it
