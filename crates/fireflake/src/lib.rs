@@ -3,8 +3,9 @@
 //! The binary is a thin shell over [`cli::execute`]. The modules here are what it is made
 //! of and what the project's figure task and tests drive directly: scene files
 //! ([`scene_file`]), the built-in scenes ([`scenes`]), the output folder rules
-//! ([`output`]), frame rendering ([`render`]; [`render3d`] for 3D grids), particle and
-//! field exports ([`export`]), and the `run`, `compare` and `trace` commands.
+//! ([`output`]), frame rendering ([`render`]; [`render3d`] for 3D grids), and the `run`,
+//! `compare` and `trace` commands. The export formats are written by the `ff-export`
+//! crate; this crate decides which files a run writes and puts them on disk.
 //!
 //! # Design
 //!
@@ -47,7 +48,6 @@
 pub mod cli;
 pub mod compare;
 pub mod error;
-pub mod export;
 pub mod figure;
 pub mod font;
 pub mod frames;

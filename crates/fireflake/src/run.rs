@@ -8,7 +8,6 @@ use image::RgbImage;
 use serde::Serialize;
 
 use crate::error::{CliError, CliResult};
-use crate::export;
 use crate::frames::{Frame, FrameRenderer};
 use crate::output::{FolderLock, OutDir, Policy};
 use crate::preview::Preview;
@@ -533,19 +532,19 @@ fn write_exports<D: Dim>(
     let t0 = Instant::now();
     if plan.particles {
         let s = sim.sparks();
-        out.write(&format!("particles/frame_{k:05}.csv"), export::sparks_csv(s).as_bytes())?;
+        out.write(&format!("particles/frame_{k:05}.csv"), ff_export::points::sparks_csv(s).as_bytes())?;
         let comment =
             format!("fireflake {VERSION} scene {} frame {k} time {}", sim.scene().name, sim.fluid().time());
-        out.write(&format!("particles/frame_{k:05}.ply"), &export::sparks_ply(s, &comment))?;
+        out.write(&format!("particles/frame_{k:05}.ply"), &ff_export::points::sparks_ply(s, &comment))?;
     }
     if plan.fields {
         let f = sim.fluid();
-        out.write(&format!("fields/frame_{k:05}_u.npy"), &export::field_npy(&f.velocity().u))?;
-        out.write(&format!("fields/frame_{k:05}_v.npy"), &export::field_npy(&f.velocity().v))?;
+        out.write(&format!("fields/frame_{k:05}_u.npy"), &ff_export::npy::field_npy(&f.velocity().u))?;
+        out.write(&format!("fields/frame_{k:05}_v.npy"), &ff_export::npy::field_npy(&f.velocity().v))?;
         if f.shape().is_3d() {
-            out.write(&format!("fields/frame_{k:05}_w.npy"), &export::field_npy(&f.velocity().w))?;
+            out.write(&format!("fields/frame_{k:05}_w.npy"), &ff_export::npy::field_npy(&f.velocity().w))?;
         }
-        out.write(&format!("fields/frame_{k:05}_T.npy"), &export::field_npy(f.temperature()))?;
+        out.write(&format!("fields/frame_{k:05}_T.npy"), &ff_export::npy::field_npy(f.temperature()))?;
     }
     stats.times.write += secs(t0.elapsed());
     Ok(())

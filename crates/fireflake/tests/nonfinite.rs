@@ -1,10 +1,10 @@
 //! A spark whose state stops being finite is removed in the step that made it so,
 //! counted as `non_finite`, and never drawn or exported.
 
+use ff_export::points::{CSV_HEADER, sparks_csv, sparks_ply};
 use ff_forces::{ForceContext, NewSpark, SparkForce, SparkSet};
 use ff_grid::{Real, Vector};
 use ff_sim::{Method, Scene, Simulation};
-use fireflake::export::{CSV_HEADER, sparks_csv, sparks_ply};
 use fireflake::render::{FrameInput, RenderSettings, Renderer};
 use fireflake::run::render_now;
 

@@ -1,9 +1,9 @@
-//! Particle and field exports: CSV and binary PLY per frame, `.npy` fields.
+//! Sparks as CSV (one row per spark) and as a binary PLY point cloud.
 
 use std::fmt::Write as _;
 
 use ff_forces::{SparkKind, SparkSet};
-use ff_grid::{Dim, Field};
+use ff_grid::Dim;
 
 /// The CSV header row of the built-in columns of 2D sparks (the sparks' named columns
 /// follow `kind`).
@@ -105,15 +105,6 @@ pub fn sparks_ply<D: Dim>(s: &SparkSet<D>, comment: &str) -> Vec<u8> {
         out.extend_from_slice(&id.to_le_bytes());
         out.push(s.kinds()[i] as u8);
     }
-    out
-}
-
-/// A field as `.npy` bytes (ff-grid's layout: `(height, width)` `float32`, row 0 at the
-/// bottom; `(depth, height, width)` in 3D, z slowest).
-#[must_use]
-pub fn field_npy(f: &Field) -> Vec<u8> {
-    let mut out = Vec::with_capacity(128 + f.as_slice().len() * 4);
-    ff_grid::npy::write_npy(&mut out, f).expect("writing into memory does not fail");
     out
 }
 
