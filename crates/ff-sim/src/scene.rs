@@ -263,6 +263,11 @@ pub struct Scene {
     /// The camera of 3D frames (absent: [`Camera::framing`] of the domain).
     #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
     pub camera: Option<Camera>,
+    /// Metres per domain unit in exported files (USD `metersPerUnit`); absent: 1, the
+    /// domain is 1 m wide. Scale it to place the effect in a shot (0.5: a 50 cm campfire).
+    /// It changes no simulated number.
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
+    pub meters_per_unit: Option<Real>,
 }
 
 impl Default for Scene {
@@ -280,6 +285,7 @@ impl Default for Scene {
             chaos: ChaosConfig::default(),
             wind: None,
             camera: None,
+            meters_per_unit: None,
         }
     }
 }
@@ -335,6 +341,19 @@ impl Scene {
         crate::checkpoint::fnv1a(&bytes)
     }
 
+    /// Metres per domain unit in exported files: [`Scene::meters_per_unit`], 1 when absent.
+    ///
+    /// ```
+    /// let mut scene = ff_sim::Scene::default();
+    /// assert_eq!(scene.meters_per_unit(), 1.0);
+    /// scene.meters_per_unit = Some(0.5);
+    /// assert_eq!(scene.meters_per_unit(), 0.5);
+    /// ```
+    #[must_use]
+    pub fn meters_per_unit(&self) -> Real {
+        self.meters_per_unit.unwrap_or(1.0)
+    }
+
     /// The scene's dimension: 3 when `fluid.nz` is set, else 2.
     #[must_use]
     pub fn dim(&self) -> usize {
@@ -371,6 +390,9 @@ impl Scene {
         }
         if let Some(c) = &self.camera {
             nest(&mut out, "camera", c.validate());
+        }
+        if let Some(m) = self.meters_per_unit {
+            check_positive(&mut out, "meters_per_unit", m, 1e9);
         }
         into_result(out)
     }

@@ -10,7 +10,7 @@ use crate::error::{CliError, CliResult};
 use crate::output::{FolderLock, Policy};
 use crate::render::{ColorBy, RenderSettings};
 use crate::resume;
-use crate::run::{Resume, RunPlan, run};
+use crate::run::{Outputs, Resume, RunPlan, run};
 use crate::scene_file::{self, LoadedScene, SceneSource};
 use crate::scenes::{self, BUILTINS};
 use crate::session::{self, Overrides, slug};
@@ -94,9 +94,12 @@ pub enum Command {
 const RUN_HELP: &str = "\
 Output (DIR, default out/SCENE-NAME):
   run.json                        resolved scene, method, seed, version, per-frame stats, metrics
-  frames/frame_NNNNN.png          one per frame, from 00001
+  frames/frame_NNNNN.png          one per frame, from 00001 (not with --no-png)
+  frames/frame_NNNNN.exr          with --export exr: linear half-float beauty, flame, sparks (3D: depth.Z)
   particles/frame_NNNNN.csv|.ply  with --export particles
-  fields/frame_NNNNN_{u,v,T}.npy  with --export fields
+  fields/frame_NNNNN_{u,v,T}.npy  with --export fields (_w too in 3D)
+  fields/frame_NNNNN.vdb          with --export vdb: OpenVDB grids temperature and vel
+  sparks.usda, usd/               with --export usd: USD points, one layer per frame (usd/frame_NNNNN.usda)
   preview.gif                     with --gif
   .fireflake-manifest             the files fireflake wrote here
   .fireflake-lock                 locked by the run writing the folder: one run per folder
@@ -205,8 +208,15 @@ fn positive(s: &str) -> Result<f32, String> {
 pub enum Export {
     /// particles/frame_NNNNN.csv and .ply.
     Particles,
-    /// fields/frame_NNNNN_{u,v,T}.npy.
+    /// fields/frame_NNNNN_{u,v,T}.npy (and _w in 3D).
     Fields,
+    /// sparks.usda: USD points, one layer per frame in usd/ (Houdini, Blender, usdview).
+    Usd,
+    /// fields/frame_NNNNN.vdb: OpenVDB `temperature` and `vel` grids.
+    Vdb,
+    /// frames/frame_NNNNN.exr: linear half-float layers beauty, flame, sparks (and depth
+    /// in 3D), next to the PNG frames (Nuke).
+    Exr,
 }
 
 /// `fireflake run`.
@@ -230,6 +240,9 @@ pub struct RunArgs {
     /// Draw no frames (statistics and exports only).
     #[arg(long)]
     no_render: bool,
+    /// Write no PNG frames (with --export exr: EXR frames only).
+    #[arg(long, help_heading = "Output")]
+    no_png: bool,
     /// Also write preview.gif (every few frames, at most 256 pixels across).
     #[arg(long, conflicts_with = "no_render")]
     gif: bool,
@@ -242,7 +255,7 @@ pub struct RunArgs {
     /// [default: the frame count it was started with]. The scene and every output option
     /// come from the checkpoint.
     #[arg(long, value_name = "DIR", help_heading = "Checkpoints",
-          conflicts_with_all = ["scene", "seed", "size", "method", "out", "force", "export", "no_render",
+          conflicts_with_all = ["scene", "seed", "size", "method", "out", "force", "export", "no_render", "no_png",
                                 "gif", "color_by", "scale", "shutter", "speed_max"])]
     resume: Option<PathBuf>,
 }
@@ -370,13 +383,24 @@ pub fn execute(cli: Cli) -> CliResult<()> {
                 out,
                 policy: policy(&a.out),
                 render: (!a.no_render).then(|| a.render.settings()),
-                particles: a.export.contains(&Export::Particles),
-                fields: a.export.contains(&Export::Fields),
+                outputs: Outputs {
+                    png: !a.no_png,
+                    particles: a.export.contains(&Export::Particles),
+                    fields: a.export.contains(&Export::Fields),
+                    usd: a.export.contains(&Export::Usd),
+                    vdb: a.export.contains(&Export::Vdb),
+                    exr: a.export.contains(&Export::Exr),
+                },
                 gif: a.gif,
                 quiet,
                 checkpoint_every: a.checkpoint_every.map(|k| k as usize),
                 resume: None,
             };
+            if plan.outputs.exr && plan.render.is_none() {
+                return Err(CliError::usage(
+                    "--export exr writes rendered frames: it cannot go with --no-render",
+                ));
+            }
             check_frame_size(&plan.scene.doc, plan.render.as_ref(), 1)?;
             run(&plan, None)
         }
@@ -478,8 +502,7 @@ fn resume_plan(a: &RunArgs, quiet: bool) -> CliResult<(RunPlan, FolderLock)> {
         policy: Policy::Resume,
         frames,
         render: state.render,
-        particles: state.particles,
-        fields: state.fields,
+        outputs: state.outputs,
         gif: state.gif,
         quiet,
         checkpoint_every: a.checkpoint_every.map(|k| k as usize).or(state.checkpoint_every),

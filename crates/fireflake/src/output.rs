@@ -537,7 +537,7 @@ fn scan(root: &Path) -> CliResult<Scan> {
                 scan.foreign.push(path);
             }
         }
-        if empty && !rel.is_empty() && !["frames", "particles", "fields"].contains(&rel.as_str()) {
+        if empty && !rel.is_empty() && !["frames", "particles", "fields", "usd"].contains(&rel.as_str()) {
             scan.foreign.push(format!("{rel}/"));
         }
     }

@@ -46,10 +46,10 @@ pub struct RunState {
     pub scene_fingerprint: u64,
     /// Rendering settings; `None` when the run draws no frames.
     pub render: Option<RenderSettings>,
-    /// `--export particles`.
-    pub particles: bool,
-    /// `--export fields`.
-    pub fields: bool,
+    /// `--export` and `--no-png` (flattened: older checkpoints' `particles` and `fields`
+    /// read back as they were, the rest as their defaults).
+    #[serde(flatten)]
+    pub outputs: crate::run::Outputs,
     /// `--gif`.
     pub gif: bool,
     /// `--checkpoint-every`.

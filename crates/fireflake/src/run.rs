@@ -30,10 +30,8 @@ pub struct RunPlan {
     pub frames: usize,
     /// Rendering settings; `None` renders nothing.
     pub render: Option<RenderSettings>,
-    /// Write `particles/` (CSV and PLY).
-    pub particles: bool,
-    /// Write `fields/` (`.npy`).
-    pub fields: bool,
+    /// The files written besides `run.json` and the checkpoint.
+    pub outputs: Outputs,
     /// Write `preview.gif`.
     pub gif: bool,
     /// Print nothing but errors.
@@ -42,6 +40,49 @@ pub struct RunPlan {
     pub checkpoint_every: Option<usize>,
     /// The checkpoint this run continues from.
     pub resume: Option<Resume>,
+}
+
+/// The files a run writes besides `run.json` and its checkpoint: `--export` and
+/// `--no-png`. Frames (PNG, EXR) are written only when the run renders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct Outputs {
+    /// `frames/frame_NNNNN.png` (off with `--no-png`).
+    pub png: bool,
+    /// `particles/frame_NNNNN.csv` and `.ply` (`--export particles`).
+    pub particles: bool,
+    /// `fields/frame_NNNNN_{u,v,w,T}.npy` (`--export fields`).
+    pub fields: bool,
+    /// `sparks.usda` and its per-frame layers `usd/` (`--export usd`).
+    pub usd: bool,
+    /// `fields/frame_NNNNN.vdb` (`--export vdb`).
+    pub vdb: bool,
+    /// `frames/frame_NNNNN.exr` (`--export exr`).
+    pub exr: bool,
+}
+
+impl Default for Outputs {
+    /// PNG frames only.
+    fn default() -> Self {
+        Self { png: true, particles: false, fields: false, usd: false, vdb: false, exr: false }
+    }
+}
+
+impl Outputs {
+    /// The `--export` names in `run.json`, in a fixed order.
+    #[must_use]
+    pub fn export_names(&self) -> Vec<&'static str> {
+        [
+            (self.particles, "particles"),
+            (self.fields, "fields"),
+            (self.usd, "usd"),
+            (self.vdb, "vdb"),
+            (self.exr, "exr"),
+        ]
+        .into_iter()
+        .filter_map(|(on, name)| on.then_some(name))
+        .collect()
+    }
 }
 
 /// A checkpoint read back for `run --resume`.
@@ -152,15 +193,16 @@ pub fn frame_png(k: usize) -> String {
 
 fn planned(plan: &RunPlan) -> Vec<String> {
     let mut v = vec!["run.json".to_owned(), resume::CHECKPOINT_FILE.to_owned()];
+    let o = &plan.outputs;
     for k in 1..=plan.frames {
-        if plan.render.is_some() {
+        if plan.render.is_some() && o.png {
             v.push(frame_png(k));
         }
-        if plan.particles {
+        if o.particles {
             v.push(format!("particles/frame_{k:05}.csv"));
             v.push(format!("particles/frame_{k:05}.ply"));
         }
-        if plan.fields {
+        if o.fields {
             let three_d = plan.scene.doc.dim() == 3;
             for c in ["u", "v", "w", "T"].into_iter().filter(|&c| c != "w" || three_d) {
                 v.push(format!("fields/frame_{k:05}_{c}.npy"));
@@ -200,7 +242,9 @@ fn run_in<D: Dim>(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
         None => FolderLock::take(&plan.out)?,
     };
     let mut out = OutDir::prepare_locked(lock, planned(plan), plan.policy)?;
-    let mut renderer = plan.render.map(|s| FrameRenderer::of(&sim, s));
+    // Frames are drawn for what shows them: PNG or EXR files, or the GIF.
+    let draws = plan.outputs.png || plan.outputs.exr || plan.gif;
+    let mut renderer = plan.render.filter(|_| draws).map(|s| FrameRenderer::of(&sim, s));
     let mut preview = (plan.gif && plan.render.is_some()).then(|| Preview::new(plan.frames));
     if let Some(p) = preview.as_mut() {
         reload_preview(p, &plan.out, start);
@@ -237,7 +281,7 @@ fn run_in<D: Dim>(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
                 (report, secs(t0.elapsed()))
             },
             || match (renderer.as_mut(), pending.as_ref()) {
-                (Some(r), Some(p)) => Some(draw(r, p)),
+                (Some(r), Some(p)) => Some(draw(r, p, &plan.outputs)),
                 _ => None,
             },
         );
@@ -275,7 +319,7 @@ fn run_in<D: Dim>(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
         if (due || interrupted || k == plan.frames)
             && let (Some(r), Some(p)) = (renderer.as_mut(), pending.take())
         {
-            let d = draw(r, &p);
+            let d = draw(r, &p, &plan.outputs);
             if let Err(e) = finish_frame(p, d, &mut out, preview.as_mut(), &mut totals, &mut frames, &bar) {
                 bar.finish_and_clear();
                 let _ = out.finish();
@@ -356,13 +400,7 @@ fn write_run_json<D: Dim>(
     out: &mut OutDir,
 ) -> CliResult<()> {
     let doc = &plan.scene.doc;
-    let mut exports = Vec::new();
-    if plan.particles {
-        exports.push("particles");
-    }
-    if plan.fields {
-        exports.push("fields");
-    }
+    let exports = plan.outputs.export_names();
     let json = RunJson {
         tool: "fireflake",
         version: VERSION,
@@ -422,8 +460,7 @@ fn write_checkpoint<D: Dim>(
         scene_source: plan.scene.source.to_string(),
         scene_fingerprint: doc.fingerprint(),
         render: plan.render,
-        particles: plan.particles,
-        fields: plan.fields,
+        outputs: plan.outputs,
         gif: plan.gif,
         checkpoint_every: plan.checkpoint_every,
         frames: frames.to_vec(),
@@ -483,17 +520,18 @@ impl<D: Dim> Pending<D> {
     }
 }
 
-/// A drawn frame: the picture, its PNG bytes, and the seconds both took.
+/// A drawn frame: the picture, its PNG bytes (unless `--no-png`), and the seconds both
+/// took.
 struct Drawn {
     image: RgbImage,
-    png: Vec<u8>,
+    png: Option<Vec<u8>>,
     secs: f64,
 }
 
-fn draw<D: Dim>(renderer: &mut FrameRenderer, p: &Pending<D>) -> Drawn {
+fn draw<D: Dim>(renderer: &mut FrameRenderer, p: &Pending<D>, outputs: &Outputs) -> Drawn {
     let t0 = Instant::now();
     let image = renderer.render(&p.frame());
-    let png = encode_png(&image, false);
+    let png = outputs.png.then(|| encode_png(&image, false));
     Drawn { image, png, secs: secs(t0.elapsed()) }
 }
 
@@ -510,7 +548,9 @@ fn finish_frame<D: Dim>(
     let mut stats = p.stats;
     stats.times.render = d.secs;
     let t0 = Instant::now();
-    out.write(&frame_png(p.k), &d.png)?;
+    if let Some(png) = &d.png {
+        out.write(&frame_png(p.k), png)?;
+    }
     if let Some(preview) = preview {
         preview.add(p.k, &d.image);
     }
@@ -530,14 +570,14 @@ fn write_exports<D: Dim>(
     stats: &mut FrameStats,
 ) -> CliResult<()> {
     let t0 = Instant::now();
-    if plan.particles {
+    if plan.outputs.particles {
         let s = sim.sparks();
         out.write(&format!("particles/frame_{k:05}.csv"), ff_export::points::sparks_csv(s).as_bytes())?;
         let comment =
             format!("fireflake {VERSION} scene {} frame {k} time {}", sim.scene().name, sim.fluid().time());
         out.write(&format!("particles/frame_{k:05}.ply"), &ff_export::points::sparks_ply(s, &comment))?;
     }
-    if plan.fields {
+    if plan.outputs.fields {
         let f = sim.fluid();
         out.write(&format!("fields/frame_{k:05}_u.npy"), &ff_export::npy::field_npy(&f.velocity().u))?;
         out.write(&format!("fields/frame_{k:05}_v.npy"), &ff_export::npy::field_npy(&f.velocity().v))?;
