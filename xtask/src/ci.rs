@@ -28,9 +28,13 @@ const STEPS: &[Step] = &[
     (&["cargo", "check", "-p", "ff-emit", "--all-features", "--all-targets"], &[]),
     (&["cargo", "check", "-p", "ff-sim", "--no-default-features"], &[]),
     (&["cargo", "check", "-p", "ff-sim", "--all-features", "--all-targets"], &[]),
+    (&["cargo", "check", "-p", "ff-export", "--no-default-features"], &[]),
+    (&["cargo", "check", "-p", "ff-export", "--all-features", "--all-targets"], &[]),
     // Without `parallel`, the same golden hashes: sequential results are the same bits.
     (&["cargo", "test", "-p", "ff-fluid", "--no-default-features", "--test", "fluid"], &[]),
     (&["cargo", "test", "-p", "fireflake-tests", "--no-default-features", "--test", "determinism"], &[]),
+    // The exports read back by usd-core, OpenVDB and OpenEXR (installs them when missing).
+    (&["cargo", "xtask", "interop"], &[]),
 ];
 
 pub(crate) fn run() -> Result<()> {

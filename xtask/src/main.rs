@@ -3,6 +3,7 @@
 mod bench;
 mod ci;
 mod figures;
+mod interop;
 
 use anyhow::{Result, bail};
 
@@ -10,6 +11,7 @@ const TASKS: &[(&str, &str)] = &[
     ("ci", "run every check CI runs: fmt, clippy, tests, docs, benches compile"),
     ("bench", "measure fireflake on this machine: one table, target/bench/report.{md,json} (--help)"),
     ("figures", "regenerate docs/figures/ (the paper's Figs. 2-5) from the built-in scenes"),
+    ("interop", "read the USD, OpenVDB and EXR exports back with usd-core, OpenVDB and OpenEXR (installs them)"),
 ];
 
 fn main() -> Result<()> {
@@ -18,6 +20,7 @@ fn main() -> Result<()> {
         Some("ci") => ci::run(),
         Some("bench") => bench::run(&args[1..]),
         Some("figures") => figures::run(),
+        Some("interop") => interop::run(&args[1..]),
         None | Some("help" | "--help" | "-h") => {
             print_tasks();
             Ok(())
