@@ -11,7 +11,10 @@ const TASKS: &[(&str, &str)] = &[
     ("ci", "run every check CI runs: fmt, clippy, tests, docs, benches compile"),
     ("bench", "measure fireflake on this machine: one table, target/bench/report.{md,json} (--help)"),
     ("figures", "regenerate docs/figures/ (the paper's Figs. 2-5) from the built-in scenes"),
-    ("interop", "read the USD, OpenVDB and EXR exports back with usd-core, OpenVDB and OpenEXR (installs them)"),
+    (
+        "interop",
+        "read the USD, OpenVDB and EXR exports back with usd-core, OpenVDB and OpenEXR (installs them)",
+    ),
 ];
 
 fn main() -> Result<()> {

@@ -38,6 +38,8 @@ Sections (all by default):
   scene    the default 300-frame scene end to end, with and without frames
   3d       the 128^3 fluid step and its bytes per cell, the paper spark update at 1M
            3D sparks, and rising-flame-3d (240 frames) end to end with frames
+  export   the default scene with --export usd, vdb and exr against the same run
+           without: the cost of each export on the run's wall clock
 
 Options:
   --quick          a shorter run (under two minutes of measuring on two cores without
@@ -67,11 +69,14 @@ struct Sections {
     scene: bool,
     /// `3d`: the 3D flame, sparks and scene.
     d3: bool,
+    /// `export`: the default scene with each export format.
+    export: bool,
 }
 
 impl Sections {
-    const ALL: Self = Self { limits: true, fluid: true, sparks: true, scene: true, d3: true };
-    const NONE: Self = Self { limits: false, fluid: false, sparks: false, scene: false, d3: false };
+    const ALL: Self = Self { limits: true, fluid: true, sparks: true, scene: true, d3: true, export: true };
+    const NONE: Self =
+        Self { limits: false, fluid: false, sparks: false, scene: false, d3: false, export: false };
 
     fn parse(list: &str) -> Result<Self> {
         let mut s = Self::NONE;
@@ -82,11 +87,14 @@ impl Sections {
                 "sparks" => s.sparks = true,
                 "scene" => s.scene = true,
                 "3d" => s.d3 = true,
-                other => bail!("unknown section `{other}` (expected limits, fluid, sparks, scene, 3d)"),
+                "export" => s.export = true,
+                other => {
+                    bail!("unknown section `{other}` (expected limits, fluid, sparks, scene, 3d, export)")
+                }
             }
         }
         if s == Self::NONE {
-            bail!("--only needs at least one section (limits, fluid, sparks, scene, 3d)");
+            bail!("--only needs at least one section (limits, fluid, sparks, scene, 3d, export)");
         }
         Ok(s)
     }
@@ -216,6 +224,9 @@ struct Measured {
     /// `bench-probe sparks3d`: the 3D spark update's phases.
     sparks_3d: Option<Value>,
     scene_3d: Option<SceneRun>,
+    /// `export`: the default scene without exports, then with each format (name, run).
+    export_base: Option<SceneRun>,
+    exports: Vec<(&'static str, SceneRun)>,
     build_s: f64,
     measure_s: f64,
 }
@@ -424,7 +435,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
 
     // Build everything first, so the measuring phase times no compiler.
     let t0 = Instant::now();
-    if s.scene || s.d3 {
+    if s.scene || s.d3 || s.export {
         ctx.run(
             "build fireflake (release)",
             &mut ctx.cargo(&["build", "--release", "-p", "fireflake"]),
@@ -595,6 +606,20 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             Err(e) => attempt("3D scene", Err(e)),
         }
     }
+    if s.export {
+        // The base run right before the export runs, so all four see the same machine.
+        let frames = (plan.frames, DEFAULT_FRAMES);
+        match ctx.scene("export-base", &[], frames, None) {
+            Ok(r) => m.export_base = Some(r),
+            Err(e) => attempt("default scene, no export", Err(e)),
+        }
+        for format in EXPORT_FORMATS {
+            match ctx.scene(&format!("export-{format}"), &["--export", format], frames, None) {
+                Ok(r) => m.exports.push((format, r)),
+                Err(e) => attempt(&format!("default scene, --export {format}"), Err(e)),
+            }
+        }
+    }
     m.measure_s = t0.elapsed().as_secs_f64();
     if m.threads.is_none() {
         m.threads = std::env::var("RAYON_NUM_THREADS")
@@ -694,6 +719,7 @@ fn entries(plan: &Plan, m: &Measured) -> Vec<Entry> {
     spark_entries(plan, m, &limits, threads, &mut out);
     scene_entries(plan, m, threads, &mut out);
     entries_3d(plan, m, &limits, &mut out);
+    export_entries(m, &mut out);
     out.push(Entry {
         value: None,
         unit: "",
@@ -1190,6 +1216,32 @@ fn entries_3d(plan: &Plan, m: &Measured, limits: &Limits, out: &mut Vec<Entry>) 
     }
 }
 
+/// The export formats the `export` section times, as `--export` names them.
+const EXPORT_FORMATS: [&str; 3] = ["usd", "vdb", "exr"];
+/// The most an export may add to the default scene's wall clock, as a fraction.
+const TARGET_EXPORT_OVERHEAD: f64 = 0.25;
+
+/// The `export` section: each format's cost on the default scene's wall clock, as a
+/// fraction of the same run without it.
+fn export_entries(m: &Measured, out: &mut Vec<Entry>) {
+    let Some(base) = &m.export_base else { return };
+    for (format, r) in &m.exports {
+        let overhead = r.wall_s / base.wall_s - 1.0;
+        let written = r.run_json["timings"]["write"].as_f64().unwrap_or(f64::NAN);
+        out.push(
+            Entry::new(format!("export_overhead_{format}"), overhead, "fraction")
+                .target(Target::at_most(TARGET_EXPORT_OVERHEAD))
+                .note(format!(
+                    "`fireflake run --export {format}` {:.2} s over the same run without it {:.2} s \
+                     ({} frames, rendered); run.json's write time {written:.2} s",
+                    r.wall_s, base.wall_s, r.frames
+                ))
+                .extra("wall_s", json!(r.wall_s))
+                .extra("base_wall_s", json!(base.wall_s)),
+        );
+    }
+}
+
 fn cpu_name() -> Option<String> {
     let info = std::fs::read_to_string("/proc/cpuinfo").ok()?;
     let line = info.lines().find(|l| l.starts_with("model name"))?;
@@ -1484,6 +1536,30 @@ mod tests {
         let md = markdown(&plan, &m, &e);
         assert!(md.contains(" | paper_3d 1m |\n"), "{md}");
         assert!(!md.contains("kim2017"), "no empty 2D columns: {md}");
+    }
+
+    #[test]
+    fn export_overheads_are_fractions_of_the_same_run_without_exports() {
+        let plan = Plan::new(false, Sections::parse("export").unwrap(), false);
+        let run = |wall: f64| SceneRun {
+            wall_s: wall,
+            frames: 300,
+            threads: None,
+            run_json: json!({"timings": {"wall": wall, "write": 0.5}}),
+        };
+        let m = Measured {
+            export_base: Some(run(8.0)),
+            exports: vec![("usd", run(9.0)), ("vdb", run(8.4)), ("exr", run(10.4))],
+            ..Measured::default()
+        };
+        let e = entries(&plan, &m);
+        let usd = find(&e, "export_overhead_usd");
+        assert!((usd.value.unwrap() - 0.125).abs() < 1e-12);
+        assert_eq!(usd.pass(), Some(true));
+        assert!((find(&e, "export_overhead_vdb").value.unwrap() - 0.05).abs() < 1e-12);
+        // 30% over: missed.
+        assert_eq!(find(&e, "export_overhead_exr").pass(), Some(false));
+        assert!(e.iter().all(|e| e.name != "default_scene_s"));
     }
 
     #[test]
