@@ -195,7 +195,7 @@ pub fn frame_path(frame: usize) -> String {
 /// ```
 #[must_use]
 pub fn vdb_path(frame: usize) -> String {
-    format!("fields/frame_{frame:05}.vdb")
+    crate::vdb::frame_path(frame)
 }
 
 /// The frame rate of a run whose frame is one step of `dt` seconds: `1 / dt`, with `dt`

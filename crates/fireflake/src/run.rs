@@ -202,6 +202,12 @@ fn planned(plan: &RunPlan) -> Vec<String> {
             v.push(format!("particles/frame_{k:05}.csv"));
             v.push(format!("particles/frame_{k:05}.ply"));
         }
+        if o.usd {
+            v.push(ff_export::usd::frame_path(k));
+        }
+        if o.vdb {
+            v.push(ff_export::vdb::frame_path(k));
+        }
         if o.fields {
             let three_d = plan.scene.doc.dim() == 3;
             for c in ["u", "v", "w", "T"].into_iter().filter(|&c| c != "w" || three_d) {
@@ -212,7 +218,41 @@ fn planned(plan: &RunPlan) -> Vec<String> {
     if plan.gif && plan.render.is_some() {
         v.push("preview.gif".into());
     }
+    if o.usd {
+        v.push(ff_export::usd::STAGE_PATH.into());
+        v.push(ff_export::usd::MANIFEST_PATH.into());
+    }
     v
+}
+
+/// What a run's exports keep from frame to frame: the USD stage's description and the
+/// buffer of the `.vdb` bytes.
+struct Exporter {
+    /// The stage, its end frame the last frame written (`--export usd`).
+    usd: Option<ff_export::usd::StageInfo>,
+    /// Whether this process has written the USD manifest yet.
+    manifest_written: bool,
+    vdb: Vec<u8>,
+}
+
+impl Exporter {
+    /// The exports of `plan` for `sim`; a scene whose sparks cannot be exported (a named
+    /// column that is not a USD name) is refused before the run starts.
+    fn new<D: Dim>(plan: &RunPlan, sim: &Simulation<D>) -> CliResult<Self> {
+        let doc = &plan.scene.doc;
+        let usd = match plan.outputs.usd {
+            true => {
+                let fps = ff_export::usd::frames_per_second(doc.fluid.dt);
+                let mut info = ff_export::usd::StageInfo::new(fps, f64::from(doc.meters_per_unit()))
+                    .with_columns_of(sim.sparks());
+                info.volume = plan.outputs.vdb;
+                info.validate().map_err(|e| CliError::scene(format!("--export usd: {e}")))?;
+                Some(info)
+            }
+            false => None,
+        };
+        Ok(Self { usd, manifest_written: false, vdb: Vec::new() })
+    }
 }
 
 /// Runs the plan: exit 0, or the error (exit 4 on I/O, 5 on divergence, 130 when
@@ -241,6 +281,7 @@ fn run_in<D: Dim>(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
         Some(l) => l,
         None => FolderLock::take(&plan.out)?,
     };
+    let mut exporter = Exporter::new(plan, &sim)?;
     let mut out = OutDir::prepare_locked(lock, planned(plan), plan.policy)?;
     // Frames are drawn for what shows them: PNG or EXR files, or the GIF.
     let draws = plan.outputs.png || plan.outputs.exr || plan.gif;
@@ -301,7 +342,7 @@ fn run_in<D: Dim>(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
             }
         };
         let mut stats = FrameStats::new(k, &report, step_s);
-        if let Err(e) = write_exports(&sim, k, plan, &mut out, &mut stats) {
+        if let Err(e) = write_exports(&sim, k, plan, &mut exporter, &mut out, &mut stats) {
             bar.finish_and_clear();
             let _ = out.finish();
             return Err(e);
@@ -566,10 +607,32 @@ fn write_exports<D: Dim>(
     sim: &Simulation<D>,
     k: usize,
     plan: &RunPlan,
+    exporter: &mut Exporter,
     out: &mut OutDir,
     stats: &mut FrameStats,
 ) -> CliResult<()> {
     let t0 = Instant::now();
+    if let Some(info) = exporter.usd.as_mut() {
+        use ff_export::usd;
+        let usd_error = |e: usd::UsdError| CliError::io(format!("--export usd, frame {k}: {e}"));
+        if !exporter.manifest_written {
+            out.write(usd::MANIFEST_PATH, usd::manifest_usda(info).map_err(usd_error)?.as_bytes())?;
+            exporter.manifest_written = true;
+        }
+        out.write(
+            &usd::frame_path(k),
+            usd::frame_usda(sim.sparks(), k, info).map_err(usd_error)?.as_bytes(),
+        )?;
+        // The stage after its newest frame: it never names a layer that is not there.
+        info.end_frame = k;
+        out.write(usd::STAGE_PATH, usd::stage_usda(info).map_err(usd_error)?.as_bytes())?;
+    }
+    if plan.outputs.vdb {
+        let f = sim.fluid();
+        let options = ff_export::vdb::VdbOptions::default();
+        ff_export::vdb::fields_vdb_into(&mut exporter.vdb, f.temperature(), f.velocity(), &options);
+        out.write(&ff_export::vdb::frame_path(k), &exporter.vdb)?;
+    }
     if plan.outputs.particles {
         let s = sim.sparks();
         out.write(&format!("particles/frame_{k:05}.csv"), ff_export::points::sparks_csv(s).as_bytes())?;
