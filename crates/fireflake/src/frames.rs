@@ -1,6 +1,7 @@
 //! The renderer of a run's frames, whichever the dimension: the flat 2D renderer
 //! ([`Renderer`]) or the perspective, ray-marched 3D one.
 
+use ff_export::exr::Layers;
 use ff_grid::{Dim, Field, GridShape, Real};
 use ff_sim::{Camera, Simulation};
 use image::RgbImage;
@@ -57,6 +58,41 @@ impl FrameRenderer {
 
     /// Renders one frame of the flame `temperature` and the `sparks`.
     pub fn render<D: Dim>(&mut self, frame: &Frame<'_, D>) -> RgbImage {
+        self.draw(frame, None)
+    }
+
+    /// Renders one frame, and in the same pass its linear layers for the OpenEXR frames
+    /// into `layers` (resized to the frame, its memory kept from frame to frame): 2D
+    /// frames fill the flame and sparks layers, 3D frames also the flame's opacity and
+    /// the depth ([`Renderer::render_with_layers`], [`Renderer3::render_with_layers`]).
+    /// The image is the same bits as [`FrameRenderer::render`]'s.
+    ///
+    /// ```
+    /// use ff_export::exr::{Layers, frame_exr};
+    /// use fireflake::frames::{Frame, FrameRenderer};
+    /// use fireflake::render::RenderSettings;
+    ///
+    /// let mut scene = ff_sim::Scene::default();
+    /// scene.fluid.nx = 24;
+    /// scene.fluid.ny = 24;
+    /// let mut sim = ff_sim::Simulation::<ff_grid::D2>::new(scene).unwrap();
+    /// for _ in 0..5 {
+    ///     sim.step().unwrap();
+    /// }
+    /// let mut renderer = FrameRenderer::of(&sim, RenderSettings::default());
+    /// let mut layers = Layers::default();
+    /// let img = renderer.render_with_layers(&Frame::of(&sim), &mut layers);
+    /// assert_eq!(img, renderer.render(&Frame::of(&sim)));
+    /// assert_eq!((layers.width as u32, layers.height as u32), img.dimensions());
+    /// assert!(layers.depth.is_none(), "2D frames have no depth");
+    /// let exr = frame_exr(&layers).unwrap();
+    /// assert!(exr.len() > 100);
+    /// ```
+    pub fn render_with_layers<D: Dim>(&mut self, frame: &Frame<'_, D>, layers: &mut Layers) -> RgbImage {
+        self.draw(frame, Some(layers))
+    }
+
+    fn draw<D: Dim>(&mut self, frame: &Frame<'_, D>, layers: Option<&mut Layers>) -> RgbImage {
         match self {
             FrameRenderer::Flat(r) => {
                 let sparks = frame.sparks.as_2d().unwrap_or(SparkView {
@@ -68,13 +104,17 @@ impl FrameRenderer {
                     ages: &[],
                     ember: None,
                 });
-                r.render(&FrameInput {
+                let input = FrameInput {
                     temperature: frame.temperature,
                     sparks,
                     t_max: frame.t_max,
                     dt: frame.dt,
                     max_age: frame.max_age,
-                })
+                };
+                match layers {
+                    Some(layers) => r.render_with_layers(&input, layers),
+                    None => r.render(&input),
+                }
             }
             FrameRenderer::Volume(r) => {
                 let sparks = frame.sparks.as_3d();
@@ -94,7 +134,10 @@ impl FrameRenderer {
                     },
                     None => FrameInput3::flame_only(frame.temperature, frame.t_max),
                 };
-                r.render(&input)
+                match layers {
+                    Some(layers) => r.render_with_layers(&input, layers),
+                    None => r.render(&input),
+                }
             }
         }
     }

@@ -8,7 +8,19 @@
 //! The pieces that do not depend on the dimension (the colour ramps, a spark's colour and
 //! fade, the streak splat, the glow's blur, the final composite) are shared with the 3D
 //! frames of [`crate::render3d`].
+//!
+//! # Linear layers
+//!
+//! [`Renderer::render_with_layers`] also writes the frame's linear light for the
+//! OpenEXR frames ([`ff_export::exr`]) in the same pass, without changing a bit of the
+//! image. The image is a display transform of that light: each pixel composes the
+//! flame's display colour `f` (the ramp plus its glow) with the sparks' additive light
+//! `s` as `1 - (1 - f) exp(-s)`, which is `1 - exp(-(L + s))` with
+//! `L = -ln(1 - f)` the flame's light; the layers hold `L` (the flame layer) and `s` (the
+//! sparks layer), and the beauty is their sum. The flame's glow is blurred in display
+//! values before that, so it is part of `f`, and of the flame layer.
 
+use ff_export::exr::{Layers, light_of_display, spark_alpha};
 use ff_forces::{SparkKind, SparkSet};
 use ff_grid::{Dim, Field, GridShape, Real, Vector, Vector3};
 use image::RgbImage;
@@ -203,6 +215,9 @@ pub(crate) struct Splat {
     halo: [f32; 3],
     inv_2s2: f32,
     inv_2h2: f32,
+    /// Camera-space depth of the streak's tail and head (3D; 0 in 2D).
+    pub(crate) za: f32,
+    pub(crate) zb: f32,
     x0: i32,
     x1: i32,
     y0: i32,
@@ -294,6 +309,8 @@ impl Splat {
         halo: [0.0; 3],
         inv_2s2: 0.0,
         inv_2h2: 0.0,
+        za: 0.0,
+        zb: 0.0,
         x0: 0,
         x1: -1,
         y0: 0,
@@ -326,6 +343,8 @@ impl Splat {
             halo,
             inv_2s2: 1.0 / (2.0 * sigma * sigma),
             inv_2h2: 1.0 / (2.0 * halo_sigma * halo_sigma),
+            za: 0.0,
+            zb: 0.0,
             x0: x0.max(0),
             x1: x1.min(width - 1),
             y0: y0.max(0),
@@ -409,6 +428,42 @@ impl Renderer {
 
     /// Renders one frame.
     pub fn render(&mut self, input: &FrameInput<'_>) -> RgbImage {
+        self.draw(input, None)
+    }
+
+    /// Renders one frame, and in the same pass its linear light into `layers` (resized
+    /// to the frame, its memory kept from frame to frame): the flame's light and the
+    /// sparks' light and alpha, no flame alpha and no depth (see [`ff_export::exr`] for
+    /// what the values mean). The image is the same bits as [`Renderer::render`]'s, and
+    /// it is [`ff_export::exr::display_of_light`] of the layers' beauty to within its
+    /// 8-bit rounding.
+    ///
+    /// ```
+    /// use ff_export::exr::{Layers, display_of_light};
+    /// use ff_grid::{Field, GridShape, Lattice};
+    /// use fireflake::render::{FrameInput, RenderSettings, Renderer, SparkView};
+    ///
+    /// let shape = GridShape::new(32, 32).unwrap();
+    /// let temperature = Field::from_fn(shape, Lattice::Centre, |p| 6.0 * (1.0 - p.y));
+    /// let sparks = ff_forces::SparkSet::new();
+    /// let input =
+    ///     FrameInput { temperature: &temperature, sparks: SparkView::of(&sparks), t_max: 5.0, dt: 0.01, max_age: 8.0 };
+    /// let mut renderer = Renderer::new(shape, RenderSettings::default());
+    /// let mut layers = Layers::default();
+    /// let img = renderer.render_with_layers(&input, &mut layers);
+    /// assert_eq!(img, renderer.render(&input));
+    /// // The white-hot bottom row is HDR light, and the PNG is its display transform.
+    /// let bottom = (layers.height - 1) * layers.width;
+    /// assert!(layers.beauty(bottom)[0] > 1.0);
+    /// let shown = (display_of_light(layers.beauty(bottom)[1]) * 255.0).round() as u8;
+    /// assert_eq!(shown, img.as_raw()[bottom * 3 + 1]);
+    /// ```
+    pub fn render_with_layers(&mut self, input: &FrameInput<'_>, layers: &mut Layers) -> RgbImage {
+        self.draw(input, Some(layers))
+    }
+
+    /// [`Renderer::render`], filling `layers` where given.
+    fn draw(&mut self, input: &FrameInput<'_>, layers: Option<&mut Layers>) -> RgbImage {
         self.prepare_splats(input);
         let (w, h) = (self.width, self.height);
         let scale = self.settings.scale.max(1) as f32;
@@ -427,31 +482,42 @@ impl Renderer {
             let gy = (((h - y) as f32 - 0.5) / scale - 0.5).clamp(0.0, (gh - 1) as f32);
             bilinear(glow, gw, gh, gx, gy)
         };
+        let band = |band: usize, hdr: &mut [[f32; 3]], rgb: &mut [u8], mut lin: Option<LayerBand<'_>>| {
+            hdr.fill([0.0; 3]);
+            let row0 = (band * BAND) as i32;
+            let row1 = row0 + (hdr.len() / w) as i32 - 1;
+            for s in splats {
+                if s.touches(row0, row1) {
+                    splat(hdr, w, row0, row1, s);
+                }
+            }
+            for (k, (px, out)) in hdr.iter().zip(rgb.chunks_exact_mut(3)).enumerate() {
+                let (x, y) = (k % w, row0 as usize + k / w);
+                let p =
+                    Vector::new((x as f32 + 0.5) * to_domain, (h - y) as f32 * to_domain - 0.5 * to_domain);
+                let t = input.temperature.sample(p) * inv_tmax;
+                let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+                let f = lut[lut_index(t, flame_heat)];
+                let g = glow_at(x, y);
+                let flame = std::array::from_fn(|c| (f[c] + g[c]) * flame_gain);
+                out.copy_from_slice(&compose(flame, *px));
+                if let Some(lin) = &mut lin {
+                    lin.set(k, flame, *px);
+                }
+            }
+        };
         let mut out = vec![0u8; w * h * 3];
-        self.hdr.par_chunks_mut(BAND * w).zip(out.par_chunks_mut(BAND * w * 3)).enumerate().for_each(
-            |(band, (hdr, rgb))| {
-                hdr.fill([0.0; 3]);
-                let row0 = (band * BAND) as i32;
-                let row1 = row0 + (hdr.len() / w) as i32 - 1;
-                for s in splats {
-                    if s.touches(row0, row1) {
-                        splat(hdr, w, row0, row1, s);
-                    }
-                }
-                for (k, (px, out)) in hdr.iter().zip(rgb.chunks_exact_mut(3)).enumerate() {
-                    let (x, y) = (k % w, row0 as usize + k / w);
-                    let p = Vector::new(
-                        (x as f32 + 0.5) * to_domain,
-                        (h - y) as f32 * to_domain - 0.5 * to_domain,
-                    );
-                    let t = input.temperature.sample(p) * inv_tmax;
-                    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
-                    let f = lut[lut_index(t, flame_heat)];
-                    let g = glow_at(x, y);
-                    out.copy_from_slice(&compose(std::array::from_fn(|c| (f[c] + g[c]) * flame_gain), *px));
-                }
-            },
-        );
+        let bands = self.hdr.par_chunks_mut(BAND * w).zip(out.par_chunks_mut(BAND * w * 3));
+        match layers {
+            None => bands.enumerate().for_each(|(b, (hdr, rgb))| band(b, hdr, rgb, None)),
+            Some(layers) => {
+                layers.reset(w, h, false);
+                let lin = layers.flame.par_chunks_mut(BAND * w).zip(layers.sparks.par_chunks_mut(BAND * w));
+                bands.zip(lin).enumerate().for_each(|(b, ((hdr, rgb), (flame, sparks)))| {
+                    band(b, hdr, rgb, Some(LayerBand { flame, sparks }));
+                });
+            }
+        }
         RgbImage::from_raw(w as u32, h as u32, out).expect("buffer has the image's size")
     }
 
@@ -533,8 +599,28 @@ pub(crate) fn bilinear(img: &[[f32; 3]], gw: usize, gh: usize, gx: f32, gy: f32)
     })
 }
 
+/// One band of rows of a frame's [`Layers`]: the flame's and the sparks' linear light.
+pub(crate) struct LayerBand<'a> {
+    pub(crate) flame: &'a mut [[f32; 3]],
+    pub(crate) sparks: &'a mut [[f32; 4]],
+}
+
+impl LayerBand<'_> {
+    /// Pixel `k` of the band from what [`compose`] reads: the flame's display colour
+    /// `flame` (its light `-ln(1 - flame)`) and the sparks' light `spark`, with its alpha.
+    #[inline]
+    pub(crate) fn set(&mut self, k: usize, flame: [f32; 3], spark: [f32; 3]) {
+        self.flame[k] = flame.map(light_of_display);
+        self.sparks[k] = [spark[0], spark[1], spark[2], spark_alpha(spark)];
+    }
+}
+
 /// A pixel's display colour: the flame's light `flame` (display values) under the
 /// sparks' additive light `spark` (exposure: `1 - exp(-spark)`), screened together.
+///
+/// In linear light this is one display transform of a sum: with the flame's light
+/// `L = -ln(1 - flame)` ([`light_of_display`]), `1 - (1 - flame) exp(-spark) =
+/// 1 - exp(-(L + spark))`, the relation the frames' [`Layers`] are written by.
 #[inline]
 pub(crate) fn compose(flame: [f32; 3], spark: [f32; 3]) -> [u8; 3] {
     std::array::from_fn(|c| {
@@ -636,6 +722,53 @@ pub(crate) fn splat_with(
             let px = &mut row[x as usize];
             for ((v, c), h) in px.iter_mut().zip(s.core).zip(s.halo) {
                 *v += c * core + h * glow;
+            }
+        }
+    }
+}
+
+/// Light of a spark's core (its brightest channel) above which it marks the depth of the
+/// pixels inside its half maximum.
+pub(crate) const SPARK_DEPTH_LIGHT: f32 = 0.05;
+
+/// Lowers `depth` (the rows `row0..=row1`, `w` a row) to the camera-space depth of the
+/// spark `s` where its core is drawn: inside the core's half maximum
+/// (`exp(-d^2 / 2 sigma^2) >= 1/2`), where its light there reaches [`SPARK_DEPTH_LIGHT`].
+/// The depth is the streak's, between its tail's and its head's, at the nearest point.
+pub(crate) fn splat_depth(depth: &mut [f32], w: usize, row0: i32, row1: i32, s: &Splat) {
+    let peak = s.core[0].max(s.core[1]).max(s.core[2]);
+    if peak.is_nan() || peak < SPARK_DEPTH_LIGHT {
+        return;
+    }
+    let ab = s.b - s.a;
+    let len2 = ab.length_squared();
+    let inv_len2 = if len2 > 1e-12 { 1.0 / len2 } else { 0.0 };
+    // The core's half maximum: d^2 / (2 sigma^2) <= ln 2.
+    let reach2 = std::f32::consts::LN_2 / s.inv_2s2;
+    let reach = reach2.sqrt();
+    let x0 = ((s.a.x.min(s.b.x) - reach).floor() as i32).max(s.x0);
+    let x1 = ((s.a.x.max(s.b.x) + reach).ceil() as i32).min(s.x1);
+    let y0 = ((s.a.y.min(s.b.y) - reach).floor() as i32).max(s.y0).max(row0);
+    let y1 = ((s.a.y.max(s.b.y) + reach).ceil() as i32).min(s.y1).min(row1);
+    for y in y0..=y1 {
+        let row = &mut depth[(y - row0) as usize * w..][..w];
+        let py = y as f32 + 0.5;
+        for x in x0..=x1 {
+            let p = Vector::new(x as f32 + 0.5, py);
+            let t = ((p - s.a).dot(ab) * inv_len2).clamp(0.0, 1.0);
+            let d2 = (p - (s.a + ab * t)).length_squared();
+            if d2 > reach2 {
+                continue;
+            }
+            let head = 0.35 + 0.65 * t;
+            let light = peak * (-d2 * s.inv_2s2).exp() * head;
+            if light < SPARK_DEPTH_LIGHT {
+                continue;
+            }
+            let z = s.za + t * (s.zb - s.za);
+            let d = &mut row[x as usize];
+            if z < *d {
+                *d = z;
             }
         }
     }

@@ -41,6 +41,23 @@
 //! outside the frame, faded out, or with a non-finite position, velocity or age draw
 //! nothing; a NaN temperature reads as cold, a NaN radius as the smallest spark.
 //!
+//! # Linear layers
+//!
+//! [`Renderer3::render_with_layers`] writes, in the same pass and without changing a bit
+//! of the image, the frame's linear light for the OpenEXR frames ([`ff_export::exr`]),
+//! as the 2D frames do: the flame layer is `-ln(1 - f)` of the flame's display colour
+//! `f` (the march's light, the background it lets through, and the glow), the sparks
+//! layer the sparks' additive light, so that the image is `1 - exp(-(flame + sparks))`.
+//! The 3D frames add:
+//!
+//! - `flame.A`: `1 - T`, with `T` the transmittance the march leaves behind the flame
+//!   (where the march stops at an opaque core, `T` is below 1/512);
+//! - `depth.Z`: the camera-space depth (along the camera's axis) at which the ray's
+//!   transmittance fell to one half (the depth sparks behind the flame are dimmed by),
+//!   or, where nearer, the depth of a spark core drawn on the pixel (inside the core's
+//!   half maximum, where its light there is at least 0.05; the streak's depth between
+//!   its tail and its head); [`ff_export::exr::DEPTH_FAR`] where neither.
+//!
 //! # Orientation
 //!
 //! The camera's screen x is `up x forward` with `up` the world's y (the world's z for a
@@ -76,6 +93,7 @@
 //! assert!(centre[0] > corner[0] + 100);
 //! ```
 
+use ff_export::exr::{DEPTH_FAR, Layers};
 use ff_forces::SparkKind;
 use ff_grid::sample::{LANES, Sampler};
 use ff_grid::{Field, GridShape, Real, Vector, Vector3};
@@ -84,8 +102,9 @@ use image::RgbImage;
 use rayon::prelude::*;
 
 use crate::render::{
-    BAND, BlurScratch, LUT, RenderSettings, Splat, age_brightness, bilinear, box_blur, compose, flame_look,
-    flame_lut, glow_temperature, lut_index, spark_light, spark_sigma, splat_with, streak_spread,
+    BAND, BlurScratch, LUT, LayerBand, RenderSettings, Splat, age_brightness, bilinear, box_blur, compose,
+    flame_look, flame_lut, glow_temperature, lut_index, spark_light, spark_sigma, splat_depth, splat_with,
+    streak_spread,
 };
 
 /// What a 3D frame shows: the flame's temperature and the live sparks, one entry per spark
@@ -386,6 +405,62 @@ impl Renderer3 {
     /// Renders one frame into `img` (resized to [`Renderer3::size`] if it has another
     /// size). Allocates nothing once the renderer has drawn a frame with as many sparks.
     pub fn render_into(&mut self, input: &FrameInput3<'_>, img: &mut RgbImage) {
+        self.draw(input, img, None);
+    }
+
+    /// Renders one frame into a new image, and in the same pass its linear light into
+    /// `layers` (resized to the frame, its memory kept from frame to frame): the flame's
+    /// light and opacity, the sparks' light and alpha, and the depth (see
+    /// [`ff_export::exr`] for what the values mean). The image is the same bits as
+    /// [`Renderer3::render`]'s, and it is [`ff_export::exr::display_of_light`] of the
+    /// layers' beauty to within its 8-bit rounding.
+    ///
+    /// ```
+    /// use ff_export::exr::{DEPTH_FAR, Layers};
+    /// use ff_grid::{Field, GridShape, Lattice, Vector3};
+    /// use fireflake::render::RenderSettings;
+    /// use fireflake::render3d::{FrameInput3, Renderer3};
+    ///
+    /// let shape = GridShape::new_3d(16, 16, 16).unwrap();
+    /// let temperature = Field::from_fn3(shape, Lattice::Centre, |p| {
+    ///     9.0 * (-(p - Vector3::splat(0.5)).length_squared() / 0.02).exp()
+    /// });
+    /// let camera = ff_sim::Camera::framing(shape.extent3().to_array());
+    /// let mut renderer = Renderer3::new(shape, camera, RenderSettings::default());
+    /// let input = FrameInput3::flame_only(&temperature, 5.0);
+    /// let mut layers = Layers::default();
+    /// let img = renderer.render_with_layers(&input, &mut layers);
+    /// assert_eq!(img, renderer.render(&input));
+    /// let (w, h) = renderer.size();
+    /// let (centre, corner) = ((h as usize / 2) * w as usize + w as usize / 2, 2 * w as usize + 2);
+    /// let depth = layers.depth.as_ref().unwrap();
+    /// // The ball's opaque core: HDR light, and a depth a little in front of the centre.
+    /// assert!(layers.beauty(centre)[0] > 1.0 && layers.beauty(centre)[3] > 0.5);
+    /// let (_, to_centre) = renderer.project(Vector3::splat(0.5)).unwrap();
+    /// assert!(depth[centre] < to_centre && depth[centre] > to_centre - 0.3);
+    /// // The night around it: far away, transparent.
+    /// assert_eq!((depth[corner], layers.beauty(corner)[3]), (DEPTH_FAR, 0.0));
+    /// ```
+    pub fn render_with_layers(&mut self, input: &FrameInput3<'_>, layers: &mut Layers) -> RgbImage {
+        let mut img = RgbImage::new(self.width as u32, self.height as u32);
+        self.render_into_with_layers(input, &mut img, layers);
+        img
+    }
+
+    /// [`Renderer3::render_with_layers`] into `img`, as [`Renderer3::render_into`]:
+    /// allocates nothing once the renderer and `layers` have drawn a frame of as many
+    /// sparks.
+    pub fn render_into_with_layers(
+        &mut self,
+        input: &FrameInput3<'_>,
+        img: &mut RgbImage,
+        layers: &mut Layers,
+    ) {
+        self.draw(input, img, Some(layers));
+    }
+
+    /// [`Renderer3::render_into`], filling `layers` where given.
+    fn draw(&mut self, input: &FrameInput3<'_>, img: &mut RgbImage, layers: Option<&mut Layers>) {
         if img.dimensions() != self.size() {
             *img = RgbImage::new(self.width as u32, self.height as u32);
         }
@@ -401,28 +476,66 @@ impl Renderer3 {
         self.prepare_splats(input);
         let w = self.width;
         let (gw, gh) = glow_size(self.width, self.height);
-        let (flame, glow, splats) = (&self.flame, &self.glow, &self.splats);
+        let (flame, depth, glow, splats) = (&self.flame, &self.depth, &self.glow, &self.splats);
         let down = GLOW_DOWN as f32;
-        self.hdr.par_chunks_mut(BAND * w).zip(img.par_chunks_mut(BAND * w * 3)).enumerate().for_each(
-            |(band, (hdr, rgb))| {
-                hdr.fill([0.0; 3]);
-                let row0 = (band * BAND) as i32;
-                let row1 = row0 + (hdr.len() / w) as i32 - 1;
+        let band = |band: usize, hdr: &mut [[f32; 3]], rgb: &mut [u8], mut lin: Option<LayerBand3<'_>>| {
+            hdr.fill([0.0; 3]);
+            let row0 = (band * BAND) as i32;
+            let row1 = row0 + (hdr.len() / w) as i32 - 1;
+            for s in splats {
+                if s.touches(row0, row1) {
+                    splat_with(hdr, w, row0, row1, s, falloff);
+                }
+            }
+            let flame = &flame[band * BAND * w..][..hdr.len()];
+            for (k, ((px, f), out)) in hdr.iter().zip(flame).zip(rgb.chunks_exact_mut(3)).enumerate() {
+                let (x, y) = (k % w, row0 as usize + k / w);
+                let gx = ((x as f32 + 0.5) / down - 0.5).clamp(0.0, (gw - 1) as f32);
+                let gy = ((y as f32 + 0.5) / down - 0.5).clamp(0.0, (gh - 1) as f32);
+                let g = bilinear(glow, gw, gh, gx, gy);
+                let flame = std::array::from_fn(|c| f[c] + g[c]);
+                out.copy_from_slice(&compose(flame, *px));
+                if let Some(lin) = &mut lin {
+                    lin.light.set(k, flame, *px);
+                }
+            }
+            if let Some(lin) = lin {
+                // The flame's opacity and half-opacity depth, then the spark cores in
+                // front of it.
+                let depth = &depth[band * BAND * w..][..hdr.len()];
+                for ((a, z), &[half, tr]) in lin.alpha.iter_mut().zip(lin.depth.iter_mut()).zip(depth) {
+                    *a = 1.0 - tr;
+                    *z = if half.is_finite() { half } else { DEPTH_FAR };
+                }
                 for s in splats {
                     if s.touches(row0, row1) {
-                        splat_with(hdr, w, row0, row1, s, falloff);
+                        splat_depth(lin.depth, w, row0, row1, s);
                     }
                 }
-                let flame = &flame[band * BAND * w..][..hdr.len()];
-                for (k, ((px, f), out)) in hdr.iter().zip(flame).zip(rgb.chunks_exact_mut(3)).enumerate() {
-                    let (x, y) = (k % w, row0 as usize + k / w);
-                    let gx = ((x as f32 + 0.5) / down - 0.5).clamp(0.0, (gw - 1) as f32);
-                    let gy = ((y as f32 + 0.5) / down - 0.5).clamp(0.0, (gh - 1) as f32);
-                    let g = bilinear(glow, gw, gh, gx, gy);
-                    out.copy_from_slice(&compose(std::array::from_fn(|c| f[c] + g[c]), *px));
-                }
-            },
-        );
+            }
+        };
+        let bands = self.hdr.par_chunks_mut(BAND * w).zip(img.par_chunks_mut(BAND * w * 3));
+        match layers {
+            None => bands.enumerate().for_each(|(b, (hdr, rgb))| band(b, hdr, rgb, None)),
+            Some(layers) => {
+                layers.reset(w, self.height, true);
+                let Layers { flame, sparks, flame_alpha, depth, .. } = layers;
+                // Both are there after a 3D reset.
+                let (alpha, depth) =
+                    (flame_alpha.get_or_insert_with(Vec::new), depth.get_or_insert_with(Vec::new));
+                let lin = flame
+                    .par_chunks_mut(BAND * w)
+                    .zip(sparks.par_chunks_mut(BAND * w))
+                    .zip(alpha.par_chunks_mut(BAND * w))
+                    .zip(depth.par_chunks_mut(BAND * w));
+                bands.zip(lin).enumerate().for_each(
+                    |(b, ((hdr, rgb), (((flame, sparks), alpha), depth)))| {
+                        let light = LayerBand { flame, sparks };
+                        band(b, hdr, rgb, Some(LayerBand3 { light, alpha, depth }));
+                    },
+                );
+            }
+        }
     }
 
     /// The hottest normalised temperature that a trilinear sample inside each brick can
@@ -601,12 +714,20 @@ impl Renderer3 {
             }
             let glow_t = glow_temperature(input.temperatures[i], input.ember.map(|e| e[i]));
             let light = spark_light(&settings, glow_t, input.kinds[i], v.length(), k);
-            if let Some(s) = Splat::new(a, b, sigma, light, (wi, hi)) {
+            if let Some(mut s) = Splat::new(a, b, sigma, light, (wi, hi)) {
+                (s.za, s.zb) = (ca.z, cb.z);
                 *out = s;
             }
         });
         self.splats.retain(|s| !s.is_none());
     }
+}
+
+/// One band of rows of a 3D frame's [`Layers`].
+struct LayerBand3<'a> {
+    light: LayerBand<'a>,
+    alpha: &'a mut [f32],
+    depth: &'a mut [f32],
 }
 
 /// What every ray of one frame's march reads.
