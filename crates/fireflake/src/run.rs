@@ -198,6 +198,9 @@ fn planned(plan: &RunPlan) -> Vec<String> {
         if plan.render.is_some() && o.png {
             v.push(frame_png(k));
         }
+        if plan.render.is_some() && o.exr {
+            v.push(ff_export::exr::frame_path(k));
+        }
         if o.particles {
             v.push(format!("particles/frame_{k:05}.csv"));
             v.push(format!("particles/frame_{k:05}.ply"));
@@ -286,6 +289,8 @@ fn run_in<D: Dim>(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
     // Frames are drawn for what shows them: PNG or EXR files, or the GIF.
     let draws = plan.outputs.png || plan.outputs.exr || plan.gif;
     let mut renderer = plan.render.filter(|_| draws).map(|s| FrameRenderer::of(&sim, s));
+    // The EXR frames' linear layers, drawn in the same pass as the picture.
+    let mut layers = (plan.outputs.exr && renderer.is_some()).then(|| ff_export::exr::Layers::new(0, 0));
     let mut preview = (plan.gif && plan.render.is_some()).then(|| Preview::new(plan.frames));
     if let Some(p) = preview.as_mut() {
         reload_preview(p, &plan.out, start);
@@ -322,7 +327,7 @@ fn run_in<D: Dim>(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
                 (report, secs(t0.elapsed()))
             },
             || match (renderer.as_mut(), pending.as_ref()) {
-                (Some(r), Some(p)) => Some(draw(r, p, &plan.outputs)),
+                (Some(r), Some(p)) => Some(draw(r, layers.as_mut(), p, &plan.outputs)),
                 _ => None,
             },
         );
@@ -360,7 +365,7 @@ fn run_in<D: Dim>(plan: &RunPlan, lock: Option<FolderLock>) -> CliResult<()> {
         if (due || interrupted || k == plan.frames)
             && let (Some(r), Some(p)) = (renderer.as_mut(), pending.take())
         {
-            let d = draw(r, &p, &plan.outputs);
+            let d = draw(r, layers.as_mut(), &p, &plan.outputs);
             if let Err(e) = finish_frame(p, d, &mut out, preview.as_mut(), &mut totals, &mut frames, &bar) {
                 bar.finish_and_clear();
                 let _ = out.finish();
@@ -561,19 +566,32 @@ impl<D: Dim> Pending<D> {
     }
 }
 
-/// A drawn frame: the picture, its PNG bytes (unless `--no-png`), and the seconds both
-/// took.
+/// A drawn frame: the picture, its PNG bytes (unless `--no-png`), its EXR bytes (with
+/// `--export exr`), and the seconds it all took.
 struct Drawn {
     image: RgbImage,
     png: Option<Vec<u8>>,
+    exr: Option<Result<Vec<u8>, ff_export::exr::ExrError>>,
     secs: f64,
 }
 
-fn draw<D: Dim>(renderer: &mut FrameRenderer, p: &Pending<D>, outputs: &Outputs) -> Drawn {
+/// Draws frame `p`, with its EXR layers into `layers` when given, and encodes its files.
+fn draw<D: Dim>(
+    renderer: &mut FrameRenderer,
+    layers: Option<&mut ff_export::exr::Layers>,
+    p: &Pending<D>,
+    outputs: &Outputs,
+) -> Drawn {
     let t0 = Instant::now();
-    let image = renderer.render(&p.frame());
+    let (image, exr) = match layers {
+        Some(layers) => {
+            let image = renderer.render_with_layers(&p.frame(), layers);
+            (image, Some(ff_export::exr::frame_exr(layers)))
+        }
+        None => (renderer.render(&p.frame()), None),
+    };
     let png = outputs.png.then(|| encode_png(&image, false));
-    Drawn { image, png, secs: secs(t0.elapsed()) }
+    Drawn { image, png, exr, secs: secs(t0.elapsed()) }
 }
 
 /// Writes a drawn frame's PNG, adds it to the preview, and records the frame as done.
@@ -591,6 +609,10 @@ fn finish_frame<D: Dim>(
     let t0 = Instant::now();
     if let Some(png) = &d.png {
         out.write(&frame_png(p.k), png)?;
+    }
+    if let Some(exr) = d.exr {
+        let exr = exr.map_err(|e| CliError::io(format!("frame {}: cannot encode its EXR: {e}", p.k)))?;
+        out.write(&ff_export::exr::frame_path(p.k), &exr)?;
     }
     if let Some(preview) = preview {
         preview.add(p.k, &d.image);

@@ -146,12 +146,17 @@ fn check_usda(rel: &str, bytes: &[u8]) {
     assert_eq!(depth, 0, "{rel}: unbalanced brackets (cut short?)");
 }
 
-/// A whole `.vdb`: the magic number, and the last grid's end offset is the file's length.
+/// A `.vdb`: the magic number and the file format version. (A file is renamed into place
+/// only once written whole, which the other formats' readers prove; OpenVDB itself reads
+/// the files in `cargo xtask interop`.)
 fn check_vdb(rel: &str, bytes: &[u8]) {
-    assert!(bytes.len() > 8 && bytes[..8] == 0x5644_4220_u64.to_le_bytes(), "{rel}: not a VDB");
+    assert!(bytes.len() > 12 && bytes[..8] == 0x5644_4220_u64.to_le_bytes(), "{rel}: not a VDB");
+    assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), ff_export::vdb::FILE_FORMAT_VERSION);
 }
 
-/// A whole `.exr`: the magic number and a header the exr crate reads, with every pixel.
+/// A whole `.exr`: the exr crate reads every pixel of it, of the frame's size.
 fn check_exr(rel: &str, bytes: &[u8]) {
-    assert_eq!(&bytes[..4], &[0x76, 0x2f, 0x31, 0x01], "{rel}: not an EXR");
+    let frame = ff_export::exr::read_frame_exr(bytes).unwrap_or_else(|e| panic!("{rel}: {e}"));
+    assert_eq!((frame.layers.width, frame.layers.height), (64, 64), "{rel}");
+    assert_eq!(frame.beauty.len(), 64 * 64, "{rel}");
 }
