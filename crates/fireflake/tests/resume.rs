@@ -21,15 +21,22 @@ fn frame_count(dir: &Path) -> usize {
     })
 }
 
-/// Every frame and particle file of frames `1..=n` is byte-identical in `a` and `b`.
+/// Every frame and export file of frames `1..=n` is byte-identical in `a` and `b`, and so
+/// are the USD stage and its manifest.
 #[track_caller]
 fn assert_same_frames(a: &Path, b: &Path, n: usize) {
+    let whole_run = ["sparks.usda".to_owned(), "usd/manifest.usda".to_owned()];
     for k in 1..=n {
-        for rel in [
+        let frame = [
             format!("frames/frame_{k:05}.png"),
+            format!("frames/frame_{k:05}.exr"),
             format!("particles/frame_{k:05}.csv"),
             format!("particles/frame_{k:05}.ply"),
-        ] {
+            format!("usd/frame.{k:05}.usda"),
+            format!("fields/frame_{k:05}.vdb"),
+        ];
+        let once = if k == n { &whole_run[..] } else { &[] };
+        for rel in frame.iter().chain(once) {
             let x = fs::read(a.join(&rel)).unwrap_or_else(|e| panic!("{rel} in {}: {e}", a.display()));
             let y = fs::read(b.join(&rel)).unwrap_or_else(|e| panic!("{rel} in {}: {e}", b.display()));
             assert!(x == y, "{rel} differs between the straight and the resumed run");
@@ -37,7 +44,7 @@ fn assert_same_frames(a: &Path, b: &Path, n: usize) {
     }
 }
 
-const SCENE: &[&str] = &["campfire", "--size", "48", "--export", "particles"];
+const SCENE: &[&str] = &["campfire", "--size", "48", "--export", "particles,usd,vdb,exr"];
 
 /// Starts `fireflake args` in `t`, sends it SIGINT once `file` exists, and waits for it.
 #[cfg(unix)]
