@@ -32,8 +32,8 @@ struct Case {
 }
 
 const CASES: &[Case] = &[
-    Case { name: "2d", args: &["--scene", "xtask/interop/scene2d.toml"] },
-    Case { name: "3d", args: &["--scene", "xtask/interop/scene3d.toml"] },
+    Case { name: "2d", args: &["xtask/interop/scene2d.toml"] },
+    Case { name: "3d", args: &["xtask/interop/scene3d.toml"] },
 ];
 
 pub(crate) fn run(args: &[String]) -> Result<()> {
