@@ -607,16 +607,27 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         }
     }
     if s.export {
-        // The base run right before the export runs, so all four see the same machine.
+        // Rounds of the base run and each export, interleaved, so that every run of a
+        // round sees the same machine; each entry compares medians over the rounds.
         let frames = (plan.frames, DEFAULT_FRAMES);
-        match ctx.scene("export-base", &[], frames, None) {
-            Ok(r) => m.export_base = Some(r),
-            Err(e) => attempt("default scene, no export", Err(e)),
+        let mut base = Vec::new();
+        let mut with: Vec<Vec<SceneRun>> = vec![Vec::new(); EXPORT_FORMATS.len()];
+        for round in 0..EXPORT_ROUNDS {
+            match ctx.scene(&format!("export-base-{round}"), &[], frames, None) {
+                Ok(r) => base.push(r),
+                Err(e) => attempt("default scene, no export", Err(e)),
+            }
+            for (format, runs) in EXPORT_FORMATS.iter().zip(&mut with) {
+                match ctx.scene(&format!("export-{format}-{round}"), &["--export", format], frames, None) {
+                    Ok(r) => runs.push(r),
+                    Err(e) => attempt(&format!("default scene, --export {format}"), Err(e)),
+                }
+            }
         }
-        for format in EXPORT_FORMATS {
-            match ctx.scene(&format!("export-{format}"), &["--export", format], frames, None) {
-                Ok(r) => m.exports.push((format, r)),
-                Err(e) => attempt(&format!("default scene, --export {format}"), Err(e)),
+        m.export_base = median_run(base);
+        for (format, runs) in EXPORT_FORMATS.iter().zip(with) {
+            if let Some(r) = median_run(runs) {
+                m.exports.push((format, r));
             }
         }
     }
@@ -1218,6 +1229,16 @@ fn entries_3d(plan: &Plan, m: &Measured, limits: &Limits, out: &mut Vec<Entry>) 
 
 /// The export formats the `export` section times, as `--export` names them.
 const EXPORT_FORMATS: [&str; 3] = ["usd", "vdb", "exr"];
+/// Interleaved rounds of the `export` section's runs.
+const EXPORT_ROUNDS: usize = 3;
+
+/// The run of median wall clock among `runs` (the lower middle of an even count).
+fn median_run(mut runs: Vec<SceneRun>) -> Option<SceneRun> {
+    runs.sort_by(|a, b| a.wall_s.total_cmp(&b.wall_s));
+    let mid = runs.len().checked_sub(1)? / 2;
+    Some(runs.swap_remove(mid))
+}
+
 /// The most an export may add to the default scene's wall clock, as a fraction.
 const TARGET_EXPORT_OVERHEAD: f64 = 0.25;
 
@@ -1232,8 +1253,9 @@ fn export_entries(m: &Measured, out: &mut Vec<Entry>) {
             Entry::new(format!("export_overhead_{format}"), overhead, "fraction")
                 .target(Target::at_most(TARGET_EXPORT_OVERHEAD))
                 .note(format!(
-                    "`fireflake run --export {format}` {:.2} s over the same run without it {:.2} s \
-                     ({} frames, rendered); run.json's write time {written:.2} s",
+                    "median of {EXPORT_ROUNDS} interleaved runs: `fireflake run --export {format}` {:.2} s \
+                     over the same run without it {:.2} s ({} frames, rendered); run.json's write \
+                     time {written:.2} s",
                     r.wall_s, base.wall_s, r.frames
                 ))
                 .extra("wall_s", json!(r.wall_s))
