@@ -37,8 +37,8 @@ fn assert_same_frames(a: &Path, b: &Path, n: usize) {
         ];
         let once = if k == n { &whole_run[..] } else { &[] };
         for rel in frame.iter().chain(once) {
-            let x = fs::read(a.join(&rel)).unwrap_or_else(|e| panic!("{rel} in {}: {e}", a.display()));
-            let y = fs::read(b.join(&rel)).unwrap_or_else(|e| panic!("{rel} in {}: {e}", b.display()));
+            let x = fs::read(a.join(rel)).unwrap_or_else(|e| panic!("{rel} in {}: {e}", a.display()));
+            let y = fs::read(b.join(rel)).unwrap_or_else(|e| panic!("{rel} in {}: {e}", b.display()));
             assert!(x == y, "{rel} differs between the straight and the resumed run");
         }
     }
