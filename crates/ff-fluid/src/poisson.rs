@@ -36,6 +36,7 @@ use crate::config::{Boundary, Face};
 use crate::par::{blocks, blocks2, dot_row, for_rows, max_abs_row, max_rows};
 
 mod seven;
+mod spectral;
 
 /// What a cell is for the pressure solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -782,6 +783,14 @@ pub struct Mgpcg {
     /// Coarse-grid corrections per level in 3D: 1 is a V-cycle, 2 (the default) a W-cycle.
     /// (2D always runs a V-cycle.)
     pub cycle_index_3d: usize,
+    /// Solve boxes without solids exactly by fast cosine and sine transforms (one pass,
+    /// no iteration; see [`Mgpcg`]'s docs), and only the others by multigrid-preconditioned
+    /// CG. On by default; off, every problem runs the CG.
+    pub exact: bool,
+    /// The exact solver of the last solid-free problem, and that problem's generation.
+    spectral: Option<(Box<spectral::Spectral>, u64)>,
+    /// `b - A x` after an exact solve.
+    check: Vec<f64>,
     levels: Vec<Level>,
     generation: u64,
     r: Vec<f64>,
@@ -801,6 +810,9 @@ impl Default for Mgpcg {
             omega: 0.8,
             coarse_sweeps: 48,
             cycle_index_3d: 2,
+            exact: true,
+            spectral: None,
+            check: Vec::new(),
             levels: Vec::new(),
             generation: 0,
             r: Vec::new(),
@@ -819,6 +831,27 @@ impl Mgpcg {
         Self::default()
     }
 
+    /// The multigrid-preconditioned CG for every problem, solid-free boxes included
+    /// ([`Mgpcg::exact`] off): what the exact solve is checked against, and the choice for
+    /// measuring the iteration.
+    ///
+    /// ```
+    /// use ff_fluid::{Boundary, Mgpcg, PoissonProblem, PressureSolver};
+    ///
+    /// let problem = PoissonProblem::new(32, 32, &[], Boundary::default());
+    /// let mut b = vec![0.0; problem.len()];
+    /// b[problem.index(5, 7)] = 1.0;
+    /// let (mut exact, mut cg) = (vec![0.0; problem.len()], vec![0.0; problem.len()]);
+    /// assert_eq!(Mgpcg::new().solve(&problem, &b, &mut exact, 1e-10, 100).iterations, 1);
+    /// assert!(Mgpcg::iterative().solve(&problem, &b, &mut cg, 1e-10, 100).iterations > 1);
+    /// let diff = exact.iter().zip(&cg).fold(0.0f64, |m, (a, c)| m.max((a - c).abs()));
+    /// assert!(diff < 1e-8);
+    /// ```
+    #[must_use]
+    pub fn iterative() -> Self {
+        Self { exact: false, ..Self::default() }
+    }
+
     /// Bytes of the vectors this solver holds (its multigrid levels and CG vectors, sized
     /// for the last problem it solved; the caller's `x` and `b` are not counted).
     #[must_use]
@@ -831,7 +864,39 @@ impl Mgpcg {
                 4 * f32s + l.code.len() + l.kinds.len() * std::mem::size_of::<CellKind>()
             })
             .sum();
-        levels + 8 * (self.r.len() + self.p.len() + self.q.len()) + 4 * self.p32.len()
+        let exact = self.spectral.as_ref().map_or(0, |(s, _)| s.storage_bytes()) + 8 * self.check.len();
+        levels + 8 * (self.r.len() + self.p.len() + self.q.len()) + 4 * self.p32.len() + exact
+    }
+
+    /// The exact solve of a solid-free box: `Some(stats)` when it applies and reaches
+    /// `tol`, `None` otherwise (then `x` holds its result, a start for the CG).
+    fn solve_exact(
+        &mut self,
+        problem: &PoissonProblem,
+        b: &[f64],
+        x: &mut [f64],
+        tol: f64,
+    ) -> Option<SolveStats> {
+        if !self.exact || !spectral::applies(problem) {
+            return None;
+        }
+        let generation = problem.generation();
+        if self.spectral.as_ref().is_none_or(|(_, g)| *g != generation) {
+            self.spectral = Some((Box::new(spectral::Spectral::new(problem)), generation));
+            self.check = vec![0.0; problem.len()];
+            // The CG's vectors are not needed while the exact solve does the work.
+            self.levels.clear();
+            (self.r, self.p, self.q, self.p32) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        }
+        let b_max = problem.op.max_abs(b);
+        if b_max == 0.0 {
+            x.fill(0.0);
+            return Some(SolveStats { iterations: 0, relative_residual: 0.0, converged: true });
+        }
+        let (solver, _) = self.spectral.as_mut().expect("built above");
+        solver.solve(problem, b, x);
+        let rel = problem.residual_max(b, x, &mut self.check) / b_max;
+        (rel <= tol).then_some(SolveStats { iterations: 1, relative_residual: rel, converged: true })
     }
 
     fn prepare(&mut self, problem: &PoissonProblem) {
@@ -1131,6 +1196,9 @@ impl PressureSolver for Mgpcg {
         tol: f64,
         max_iters: usize,
     ) -> SolveStats {
+        if let Some(done) = self.solve_exact(problem, b, x, tol) {
+            return done;
+        }
         self.prepare(problem);
         if problem.is_3d() {
             return self.solve3(problem.op.max_abs(b), b, x, tol, max_iters);

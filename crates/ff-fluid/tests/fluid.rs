@@ -113,7 +113,7 @@ fn poisson_manufactured_solution_converges_at_second_order() {
             }
         }
         let mut x = vec![0.0; problem.len()];
-        let stats = Mgpcg::new().solve(&problem, &b, &mut x, 1e-10, 500);
+        let stats = Mgpcg::iterative().solve(&problem, &b, &mut x, 1e-10, 500);
         assert!(stats.converged, "{stats:?}");
         let mut err: f64 = 0.0;
         for j in 0..ny {
@@ -142,7 +142,7 @@ fn jacobi_and_mgpcg_reach_the_same_solution() {
         }
     }
     let (mut x1, mut x2) = (vec![0.0; problem.len()], vec![0.0; problem.len()]);
-    assert!(Mgpcg::new().solve(&problem, &b, &mut x1, 1e-9, 500).converged);
+    assert!(Mgpcg::iterative().solve(&problem, &b, &mut x1, 1e-9, 500).converged);
     assert!(Jacobi::new().solve(&problem, &b, &mut x2, 1e-9, 200_000).converged);
     let scale = x1.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let diff = x1.iter().zip(&x2).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
@@ -166,7 +166,7 @@ fn mgpcg_iterations_are_nearly_independent_of_grid_size() {
             }
         }
         let mut x = vec![0.0; problem.len()];
-        let stats = Mgpcg::new().solve(&problem, &b, &mut x, 1e-6, 200);
+        let stats = Mgpcg::iterative().solve(&problem, &b, &mut x, 1e-6, 200);
         assert!(stats.converged, "{n}: {stats:?}");
         its.push(stats.iterations);
     }
@@ -338,8 +338,13 @@ fn solver_settings_are_bounded_and_the_smallest_tolerance_is_reachable() {
         let mut rng = Lcg(7 + n as u64);
         let b: Vec<f64> = (0..problem.len()).map(|_| f64::from(rng.next())).collect();
         let mut x = vec![0.0; problem.len()];
-        let stats =
-            Mgpcg::new().solve(&problem, &b, &mut x, MIN_TOLERANCE, FluidConfig::default().max_iterations);
+        let stats = Mgpcg::iterative().solve(
+            &problem,
+            &b,
+            &mut x,
+            MIN_TOLERANCE,
+            FluidConfig::default().max_iterations,
+        );
         assert!(stats.converged, "{n}^2: {stats:?}");
         assert!(stats.relative_residual <= MIN_TOLERANCE, "{n}^2: {stats:?}");
     }

@@ -119,7 +119,7 @@ fn enclosed_regions_are_pinned_in_3d() {
     for q in [&p, &closed, &front] {
         let b = rhs(q, 5, 0.5);
         let mut x = vec![0.0; q.len()];
-        let stats = Mgpcg::new().solve(q, &b, &mut x, 1e-10, 200);
+        let stats = Mgpcg::iterative().solve(q, &b, &mut x, 1e-10, 200);
         assert!(stats.converged, "{stats:?}");
         let mut scratch = vec![0.0; q.len()];
         assert!(q.residual_max(&b, &x, &mut scratch) <= 1e-10 * max_abs(&b));
@@ -149,7 +149,7 @@ fn manufactured_error(nx: usize, all_open: bool) -> f64 {
         b[p.index3(i, j, k)] = h * h * (kx * kx + ky * ky + kz * kz) * exact(i, j, k);
     }
     let mut x = vec![0.0; p.len()];
-    let stats = Mgpcg::new().solve(&p, &b, &mut x, 1e-10, 200);
+    let stats = Mgpcg::iterative().solve(&p, &b, &mut x, 1e-10, 200);
     assert!(stats.converged, "{nx}: {stats:?}");
     cells(&p).map(|(i, j, k)| (x[p.index3(i, j, k)] - exact(i, j, k)).abs()).fold(0.0, f64::max)
 }
@@ -179,7 +179,7 @@ fn mgpcg_iterations_are_flat_from_32_to_128_cubed() {
         let p = PoissonProblem::new_3d(n, n, n, &[], Boundary::default());
         let b = rhs(&p, n as u64, 0.3);
         let mut x = vec![0.0; p.len()];
-        let stats = Mgpcg::new().solve(&p, &b, &mut x, 1e-6, 200);
+        let stats = Mgpcg::iterative().solve(&p, &b, &mut x, 1e-6, 200);
         assert!(stats.converged, "{n}: {stats:?}");
         let mut scratch = vec![0.0; p.len()];
         assert!(p.residual_max(&b, &x, &mut scratch) <= 1e-6 * max_abs(&b), "{n}: {stats:?}");
@@ -198,7 +198,8 @@ fn mgpcg_reaches_the_smallest_tolerance_in_3d() {
     let mut rng = Lcg(11);
     let b: Vec<f64> = (0..p.len()).map(|c| if p.is_unknown(c) { rng.next() } else { 0.0 }).collect();
     let mut x = vec![0.0; p.len()];
-    let stats = Mgpcg::new().solve(&p, &b, &mut x, MIN_TOLERANCE, FluidConfig::default().max_iterations);
+    let stats =
+        Mgpcg::iterative().solve(&p, &b, &mut x, MIN_TOLERANCE, FluidConfig::default().max_iterations);
     eprintln!("{stats:?}");
     assert!(stats.converged && stats.relative_residual <= MIN_TOLERANCE, "{stats:?}");
     let mut scratch = vec![0.0; p.len()];
@@ -241,7 +242,7 @@ proptest! {
         let b_max = max_abs(&b);
         let tol = 1e-9;
         let mut x = vec![0.0; p.len()];
-        let stats = Mgpcg::new().solve(&p, &b, &mut x, tol, 200);
+        let stats = Mgpcg::iterative().solve(&p, &b, &mut x, tol, 200);
         prop_assert!(stats.converged, "{stats:?}");
         let mut scratch = vec![0.0; p.len()];
         let res = p.residual_max(&b, &x, &mut scratch);
@@ -278,7 +279,7 @@ proptest! {
         let run = || {
             let (p, b) = random_problem((nx, ny, nz), solid_fraction, faces, seed);
             let mut x = vec![0.0; p.len()];
-            let stats = Mgpcg::new().solve(&p, &b, &mut x, 1e-7, 200);
+            let stats = Mgpcg::iterative().solve(&p, &b, &mut x, 1e-7, 200);
             (x.iter().map(|v| v.to_bits()).collect::<Vec<u64>>(), stats)
         };
         let (one, two) = (in_pool(1, run), in_pool(2, run));
@@ -299,7 +300,7 @@ fn mgpcg_and_jacobi_are_bit_identical_at_one_and_two_threads_in_3d() {
     ] {
         let run = || {
             let (p, b) = random_problem(dims, fraction, faces, seed);
-            let mut solver = Mgpcg::new();
+            let mut solver = Mgpcg::iterative();
             let mut x = vec![0.0; p.len()];
             let cold = solver.solve(&p, &b, &mut x, 1e-8, 200);
             // A warm start from the first solution, for a changed right-hand side.
@@ -369,7 +370,7 @@ fn the_3d_solver_stores_about_25_bytes_a_cell() {
     let p = PoissonProblem::new_3d(n, n, n, &[], Boundary::default());
     let b = rhs(&p, 3, 0.3);
     let mut x = vec![0.0; p.len()];
-    let mut solver = Mgpcg::new();
+    let mut solver = Mgpcg::iterative();
     assert!(solver.solve(&p, &b, &mut x, 1e-6, 200).converged);
     let cells = (n * n * n) as f64;
     let (solver_bytes, problem_bytes) =
