@@ -298,6 +298,24 @@ pub enum Advection {
     MacCormack,
 }
 
+/// How a step copes with flow that crosses many cells in one `dt`.
+///
+/// Semi-Lagrangian advection is stable at any CFL number; what a long step costs is the
+/// accuracy of its back-trace, which follows a curved characteristic with straight pieces.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
+pub enum Substepping {
+    /// One step of forces and one projection at `dt`; the back-trace is cut into RK2
+    /// pieces of at most [`FluidConfig::trace_length`], and traced once per cell for every
+    /// field (`crate` docs: "The step"). MacCormack advection always splits.
+    #[default]
+    Trace,
+    /// The whole step (forces, advection, projection) split into equal substeps that each
+    /// move the fastest face at most [`FluidConfig::max_cfl`] cells, each field traced on
+    /// its own lattice.
+    Split,
+}
+
 /// Which [`crate::PressureSolver`] projects the velocity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "kebab-case"))]
@@ -352,10 +370,19 @@ pub struct FluidConfig {
     pub tolerance: f64,
     /// Iteration limit of the pressure solve.
     pub max_iterations: usize,
-    /// A step whose fastest face would move more than this many cells is split into equal
-    /// substeps that each move at most this many.
+    /// How a fast step is subdivided: [`Substepping::Trace`] (the back-trace only) or
+    /// [`Substepping::Split`] (the whole step).
+    pub substepping: Substepping,
+    /// [`Substepping::Trace`]: the longest piece of a back-trace, in domain units (the
+    /// box is one unit wide). The features a trace must follow (the plume, its eddies) have
+    /// a size in the domain, not in cells, so the pieces do not multiply with the
+    /// resolution. The default, 1/16, is 16 cells of the default 256-cell grid.
+    pub trace_length: Real,
+    /// [`Substepping::Split`]: a step whose fastest face would move more than this many
+    /// cells is split into equal substeps that each move at most this many.
     pub max_cfl: Real,
-    /// Upper bound on substeps per step (a runaway velocity cannot stall the run).
+    /// Upper bound on substeps (or on trace pieces) per step: a runaway velocity cannot
+    /// stall the run.
     pub max_substeps: usize,
     /// Inlets.
     pub sources: Vec<Source>,
@@ -379,6 +406,8 @@ impl Default for FluidConfig {
             solver: SolverKind::Mgpcg,
             tolerance: 1e-6,
             max_iterations: 200,
+            substepping: Substepping::Trace,
+            trace_length: 1.0 / 16.0,
             max_cfl: 8.0,
             max_substeps: 16,
             sources: vec![Source::rising_flame()],
@@ -512,6 +541,7 @@ impl FluidConfig {
             ));
         }
         check_positive(&mut out, "max_cfl", self.max_cfl, MAX_COEFFICIENT);
+        check_positive(&mut out, "trace_length", self.trace_length, MAX_COEFFICIENT);
         if !(1..=MAX_SUBSTEPS).contains(&self.max_substeps) {
             out.push(Problem::new(
                 "max_substeps",

@@ -129,10 +129,11 @@ mod config;
 mod par;
 mod poisson;
 mod sim;
+mod trace;
 
 pub use config::{
     Advection, Boundary, Face, FluidConfig, MAX_DT, MAX_FLUID_BYTES, MAX_ITERATIONS, MAX_SUBSTEPS,
-    MAX_TURBULENCE, MIN_TOLERANCE, SolverKind, Source, SourceShape,
+    MAX_TURBULENCE, MIN_TOLERANCE, SolverKind, Source, SourceShape, Substepping,
 };
 pub use ff_grid::{self, Field, GridShape, Lattice, MacGrid, Problem, Real, Vector, Vector3};
 pub use poisson::{CellKind, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolveStats};

@@ -210,6 +210,18 @@ impl Operator {
     }
 }
 
+/// Whether [`Mgpcg`] solves `problem` exactly (no solid, an open face).
+pub(crate) fn exact_applies(problem: &PoissonProblem) -> bool {
+    spectral::applies(problem)
+}
+
+/// Bytes [`Mgpcg`] holds for the exact solve of a solid-free problem on `shape` (its
+/// vectors and the residual check's; not the transforms' small plans).
+pub(crate) fn exact_bytes(shape: &ff_grid::GridShape, boundary: Boundary) -> u64 {
+    let nz = if shape.is_3d() { shape.nz() } else { 1 };
+    spectral::bytes(shape.nx(), shape.ny(), nz, shape.is_3d(), boundary)
+}
+
 /// The Poisson problem of one grid and solid mask: what a [`PressureSolver`] solves.
 #[derive(Debug, Clone)]
 pub struct PoissonProblem {

@@ -4,7 +4,8 @@ use ff_grid::sample::Sampler;
 use ff_grid::{Field, GridShape, Lattice, MacGrid, Real, Vector, Vector3};
 
 use crate::advect::{field_rows, field_rows2, maccormack, semi_lagrangian, semi_lagrangian_with};
-use crate::config::{Advection, Face, FluidConfig, SolverKind};
+use crate::config::{Advection, Boundary, Face, FluidConfig, SolverKind, Substepping};
+use crate::trace::TraceScratch;
 use crate::par::{for_slabs, for_slabs3, for_slabs4, max_abs_f32, max_over};
 use crate::poisson::{Jacobi, Mgpcg, PoissonProblem, PressureSolver};
 use ff_grid::Problem;
@@ -41,8 +42,13 @@ pub struct StepStats {
     pub max_divergence: Real,
     /// Largest face speed times `dt / h` at the start of the step, in cells.
     pub max_cfl: Real,
-    /// Substeps the step was split into (1 when the CFL limit held).
+    /// Substeps the step was split into (1 when the CFL limit held, and always under
+    /// [`Substepping::Trace`]).
     pub substeps: usize,
+    /// RK2 pieces of each back-trace under [`Substepping::Trace`]; 0 under
+    /// [`Substepping::Split`], whose traces are one piece per substep.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub trace_pieces: usize,
 }
 
 /// Smooth seeded noise for the inlet flicker: a sum of travelling sine modes.
@@ -153,6 +159,9 @@ pub struct FluidSim {
     visc_rhs: Option<MacGrid>,
     /// Vorticity-confinement scratch of a 2D flame (`None` in 3D).
     conf: Option<Box<Confinement2>>,
+    /// The shared back-trace's scratch ([`Substepping::Trace`] with semi-Lagrangian
+    /// advection only).
+    trace: Option<Box<TraceScratch>>,
     solid: Vec<bool>,
     problem: PoissonProblem,
     solver: Box<dyn PressureSolver>,
@@ -225,8 +234,10 @@ impl FluidSim {
             .collect();
         let conf = (!shape.is_3d())
             .then(|| Box::new(Confinement2 { vort: centre(0.0), conf_x: centre(0.0), conf_y: centre(0.0) }));
+        let trace = traces_once(&config).then(|| Box::new(TraceScratch::new(shape)));
         Ok(Self {
             shape,
+            trace,
             vel: MacGrid::zeros(shape),
             vel_next: MacGrid::zeros(shape),
             temp: centre(config.ambient_temperature),
@@ -416,8 +427,8 @@ impl FluidSim {
     /// let config = FluidConfig { nx: 32, ny: 32, nz: Some(32), sources, ..Default::default() };
     /// let flame = FluidSim::new(config.clone(), 1)?;
     /// assert!(flame.bytes() <= config.estimated_bytes().unwrap());
-    /// // Padding of the pressure vectors weighs more on a small grid (76 a cell at 128^3).
-    /// assert!(flame.bytes_per_cell() < 100.0);
+    /// // Padding of the pressure vectors weighs more on a small grid (100 a cell at 128^3).
+    /// assert!(flame.bytes_per_cell() < 120.0);
     /// # Ok::<(), ff_fluid::FluidError>(())
     /// ```
     #[must_use]
@@ -435,10 +446,15 @@ impl FluidSim {
         if let Some(r) = &self.visc_rhs {
             bytes += mac(r);
         }
+        if let Some(t) = &self.trace {
+            bytes += t.bytes();
+        }
         let vec64 = |v: &Vec<f64>| v.capacity() as u64 * 8;
         bytes += vec64(&self.pressure) + vec64(&self.rhs) + vec64(&self.correction);
         bytes += self.solid.capacity() as u64;
-        bytes + solver_bytes(&self.shape, self.config.solver)
+        let exact = (self.config.solver == SolverKind::Mgpcg && crate::poisson::exact_applies(&self.problem))
+            .then_some(self.config.boundary);
+        bytes + solver_bytes(&self.shape, self.config.solver, exact)
     }
 
     /// [`FluidSim::bytes`] per cell of the grid.
@@ -485,9 +501,12 @@ impl FluidSim {
         } else {
             self.config.max_substeps
         };
-        let substeps = wanted.clamp(1, self.config.max_substeps);
+        let once = self.trace.is_some();
+        let substeps = if once { 1 } else { wanted.clamp(1, self.config.max_substeps) };
+        let pieces = if once { trace_pieces(&self.config, &self.shape, cfl) } else { 0 };
         let dt = self.config.dt / substeps as Real;
-        let mut stats = StepStats { max_cfl: cfl, substeps, converged: true, ..StepStats::default() };
+        let mut stats =
+            StepStats { max_cfl: cfl, substeps, trace_pieces: pieces, converged: true, ..StepStats::default() };
         let is_3d = self.shape.is_3d();
         for _ in 0..substeps {
             if is_3d {
@@ -502,7 +521,7 @@ impl FluidSim {
                 self.apply_vorticity_confinement(dt);
             }
             self.enforce_boundaries();
-            self.advect_and_cool(dt);
+            self.advect_and_cool(dt, pieces);
             if self.config.viscosity > 0.0 {
                 self.diffuse(dt);
             }
@@ -769,12 +788,18 @@ impl FluidSim {
 
     /// Advects `u`, `v` (and `w` in 3D) and `T`, then cools `T` (exactly, `exp(-k dt)`); the semi-Lagrangian
     /// scheme cools each advected value as it is written.
-    fn advect_and_cool(&mut self, dt: Real) {
+    fn advect_and_cool(&mut self, dt: Real, pieces: usize) {
         let amb = self.config.ambient_temperature;
         let decay = (-self.config.cooling * dt).exp();
         let cool = move |t: Real| amb + (t - amb) * decay;
         let vel = &self.vel;
         let next = &mut self.vel_next;
+        if let Some(scratch) = self.trace.as_deref_mut() {
+            crate::trace::advect(vel, next, &self.temp, &mut self.temp_next, scratch, dt, pieces, cool);
+            std::mem::swap(&mut self.vel, &mut self.vel_next);
+            std::mem::swap(&mut self.temp, &mut self.temp_next);
+            return;
+        }
         match self.aux.as_deref_mut() {
             Some(MacCormackScratch { u, v, w, t }) => {
                 maccormack(vel, &vel.u, &mut next.u, &mut u.0, &mut u.1, dt);
@@ -927,6 +952,24 @@ impl FluidSim {
     }
 }
 
+/// Whether `config` advects with one shared back-trace per step ([`Substepping::Trace`]
+/// and semi-Lagrangian advection; MacCormack's forward and backward traces assume steps
+/// short enough to invert each other, so it always splits).
+fn traces_once(config: &FluidConfig) -> bool {
+    config.substepping == Substepping::Trace && config.advection == Advection::SemiLagrangian
+}
+
+/// Pieces of a [`Substepping::Trace`] back-trace for a step of `cfl` cells: the path (at
+/// most `cfl h` long) cut into pieces no longer than [`FluidConfig::trace_length`], at least
+/// 1 and at most [`FluidConfig::max_substeps`].
+fn trace_pieces(config: &FluidConfig, shape: &GridShape, cfl: Real) -> usize {
+    let length = cfl * shape.h();
+    if !length.is_finite() {
+        return config.max_substeps;
+    }
+    ((length / config.trace_length).ceil().max(1.0) as usize).clamp(1, config.max_substeps)
+}
+
 /// What [`FluidConfig::estimated_bytes`] counts: every buffer a flame of `config` on
 /// `shape` allocates, in bytes, with the optional ones (MacCormack's intermediates, the
 /// viscosity's right-hand side, a solid mask, the projection's refinement) counted where
@@ -942,10 +985,19 @@ pub(crate) fn estimated_bytes(config: &FluidConfig, shape: &GridShape) -> u64 {
     if config.viscosity > 0.0 {
         bytes += l.faces * 4;
     }
+    if traces_once(config) {
+        bytes += l.cells * 4 * if shape.is_3d() { 6 } else { 4 };
+    }
     // A solid mask, and the refinement's correction (allocated the first time a
     // projection refines).
     bytes += l.cells + l.padded * 8;
-    bytes + solver_bytes(shape, config.solver)
+    // The exact solve replaces the multigrid solver in a box with an open face until a
+    // solid mask is set: the larger of the two.
+    let b = &config.boundary;
+    let open = [b.left, b.right, b.bottom, b.top, b.front, b.back].contains(&Face::Open);
+    let solver = solver_bytes(shape, config.solver, None);
+    let exact = if open { solver_bytes(shape, config.solver, Some(*b)) } else { 0 };
+    bytes + solver.max(exact)
 }
 
 /// Value counts of a grid's buffers.
@@ -980,7 +1032,7 @@ impl Layout {
 /// Bytes of the pressure solve on `shape`: the problem's operator, and the solver's
 /// vectors and (MGPCG) multigrid levels, coarsened by two per axis down to at most 64
 /// cells.
-fn solver_bytes(shape: &GridShape, kind: SolverKind) -> u64 {
+fn solver_bytes(shape: &GridShape, kind: SolverKind, exact: Option<Boundary>) -> u64 {
     let is_3d = shape.is_3d();
     let (nx, ny, nz) = (shape.nx() as u64, shape.ny() as u64, shape.nz() as u64);
     let padded = |nx: u64, ny: u64, nz: u64| (nx + 2) * (ny + 2) * if is_3d { nz + 2 } else { 1 };
@@ -990,6 +1042,7 @@ fn solver_bytes(shape: &GridShape, kind: SolverKind) -> u64 {
     let problem = nx * ny * nz + p * if is_3d { 1 } else { 24 };
     let solver = match kind {
         SolverKind::Jacobi => 2 * p * 8,
+        SolverKind::Mgpcg if exact.is_some() => crate::poisson::exact_bytes(shape, exact.unwrap_or_default()),
         SolverKind::Mgpcg => {
             // `r`, `p` and `q = A p` in `f64` (2D), or `p` alone in `f32` (3D, whose `r`
             // lives in the finest level's `b`); then per level `x`, `b`, `t` and the

@@ -3,7 +3,7 @@
 
 use ff_fluid::{
     Advection, Boundary, FluidConfig, FluidSim, Jacobi, MAX_ITERATIONS, MIN_TOLERANCE, Mgpcg, PoissonProblem,
-    PressureSolver, SolverKind,
+    PressureSolver, SolverKind, Substepping,
 };
 use ff_grid::{Field, Lattice, MacGrid, Vector};
 use proptest::prelude::*;
@@ -230,10 +230,12 @@ fn kinetic_energy_never_increases_without_forcing() {
     }
 }
 
-/// A step that would move the flow more than `max_cfl` cells is split into substeps.
+/// Under `Substepping::Split`, a step that would move the flow more than `max_cfl` cells is
+/// split into substeps.
 #[test]
 fn large_steps_are_split_by_the_cfl_limit() {
-    let mut sim = FluidSim::new(FluidConfig { max_cfl: 2.0, dt: 1.0, ..quiet(32, 32) }, 1).unwrap();
+    let config = FluidConfig { max_cfl: 2.0, dt: 1.0, substepping: Substepping::Split, ..quiet(32, 32) };
+    let mut sim = FluidSim::new(config, 1).unwrap();
     let vel = sim.velocity_mut();
     *vel = MacGrid::from_fn(*vel.shape(), |p| Vector::new(-(p.y - 0.5), p.x - 0.5) * 0.4);
     sim.project();
@@ -242,6 +244,48 @@ fn large_steps_are_split_by_the_cfl_limit() {
     assert!(expected > 1);
     assert_eq!(stats.substeps, expected.min(sim.config().max_substeps));
     assert!(stats.max_divergence.is_finite());
+}
+
+/// Under `Substepping::Trace` (the default) the same step is one substep whose back-trace
+/// is cut into pieces no longer than `trace_length`: `ceil(cfl h / trace_length)` of them.
+/// The pieces follow the curve: a warm blob carried by a solid-body vortex through 0.4 rad
+/// ends nearer where a trace of 1024 pieces puts it when traced in pieces than in one
+/// straight RK2 line.
+#[test]
+fn large_steps_trace_in_pieces_of_the_trace_length() {
+    let vortex = |trace_length: f32| {
+        let config = FluidConfig { trace_length, dt: 1.0, max_substeps: 1024, ..quiet(64, 64) };
+        let mut sim = FluidSim::new(config, 1).unwrap();
+        let vel = sim.velocity_mut();
+        *vel = MacGrid::from_fn(*vel.shape(), |p| Vector::new(-(p.y - 0.5), p.x - 0.5) * 0.4);
+        sim.project();
+        let shape = *sim.shape();
+        *sim.temperature_mut() =
+            Field::from_fn(shape, Lattice::Centre, |p| (-(p - Vector::new(0.8, 0.5)).length_squared() / 0.004).exp());
+        let (cfl, h) = (sim.cfl(), shape.h());
+        let stats = sim.step();
+        assert_eq!(stats.substeps, 1);
+        assert!(stats.max_divergence.is_finite());
+        // The blob's centre of mass.
+        let (mut m, mut c) = (0.0f64, (0.0f64, 0.0f64));
+        for j in 0..shape.ny() {
+            for i in 0..shape.nx() {
+                let (t, p) = (f64::from(sim.temperature().get(i, j)), shape.cell_centre(i, j));
+                m += t;
+                c = (c.0 + t * f64::from(p.x), c.1 + t * f64::from(p.y));
+            }
+        }
+        (stats.trace_pieces, (cfl * h / trace_length).ceil() as usize, (c.0 / m, c.1 / m))
+    };
+    let (_, _, reference) = vortex(1e-4);
+    let off = |c: (f64, f64)| ((c.0 - reference.0).powi(2) + (c.1 - reference.1).powi(2)).sqrt();
+    let (pieces, expected, c_pieces) = vortex(0.02);
+    assert!(expected > 1);
+    assert_eq!(pieces, expected);
+    let (one, _, c_one) = vortex(10.0);
+    assert_eq!(one, 1);
+    let (e_pieces, e_one) = (off(c_pieces), off(c_one));
+    assert!(e_pieces < 0.25 * e_one, "off by {e_pieces} in {pieces} pieces, {e_one} in one");
 }
 
 fn fnv1a(hash: &mut u64, data: &[f32]) {
@@ -274,7 +318,7 @@ fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
 /// The committed hash of the rising flame after 12 steps at 192^2. Changes only when the
 /// numerics change on purpose; regenerate with `FF_UPDATE_GOLDEN=1` and commit the new
 /// value printed by the failure.
-const GOLDEN_FLAME_HASH: u64 = 0xf1fe_1d21_1832_9d75;
+const GOLDEN_FLAME_HASH: u64 = 0x0d83_0745_dcd7_13cb;
 
 #[test]
 fn flame_is_bit_identical_at_one_and_two_threads_and_matches_golden() {

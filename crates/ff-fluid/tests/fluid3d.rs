@@ -230,7 +230,7 @@ fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
 /// FNV-1a over their bits). Changes only when the numerics change on purpose; regenerate
 /// with `FF_UPDATE_GOLDEN=1 cargo test -p ff-fluid --test fluid3d flame_3d` and commit the
 /// value the failure printed.
-const GOLDEN_FLAME_3D_HASH: u64 = 0x8c13_c4df_e0c0_2963;
+const GOLDEN_FLAME_3D_HASH: u64 = 0xb431_1412_5c0e_eddd;
 
 /// A 32^3 flame stays finite, rises, gives the same bits on one and two threads and
 /// matches its golden hash.

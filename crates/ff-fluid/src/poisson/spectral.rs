@@ -46,6 +46,23 @@ pub(crate) fn applies(problem: &PoissonProblem) -> bool {
     problem.op.kinds.iter().all(|&k| k == CellKind::Fluid)
 }
 
+/// What [`Spectral::storage_bytes`] and [`Mgpcg`](super::Mgpcg)'s residual check hold
+/// for an `nx x ny x nz` problem (`nz = 1` in 2D) with faces `boundary` (the transforms'
+/// scratch depends on them; their twiddle tables are counted as two complex values per
+/// point of each axis, about what the FFT and the transform around it keep).
+pub(crate) fn bytes(nx: usize, ny: usize, nz: usize, is_3d: bool, boundary: Boundary) -> u64 {
+    let mut planner = DctPlanner::new();
+    let x = Axis::new(&mut planner, nx, boundary.left, boundary.right);
+    let z = is_3d.then(|| Axis::new(&mut planner, nz, boundary.front, boundary.back));
+    let scratch = x.scratch.max(z.as_ref().map_or(0, |z| z.scratch));
+    let cells = (nx * ny * nz) as u64;
+    let padded = ((nx + 2) * (ny + 2) * if is_3d { nz + 2 } else { 1 }) as u64;
+    let pivots = (nz.min(TASKS) * nx * ny) as u64;
+    let planes = (ny.min(TASKS) * (nz + scratch)) as u64;
+    let axes = (nx + if is_3d { nz } else { 0 }) as u64;
+    8 * (2 * cells + padded + pivots + planes + axes) + 32 * axes
+}
+
 /// The transform of one axis.
 #[derive(Clone)]
 enum Transform {

@@ -1,0 +1,375 @@
+//! Semi-Lagrangian advection with one back-trace per cell, shared by every field.
+//!
+//! [`Substepping::Trace`](crate::Substepping::Trace) advects `u`, `v` (`w`) and `T` over
+//! the whole step in one pass: each cell centre is traced back once, in as many RK2 pieces
+//! as the trace's length needs ([`crate::FluidConfig::trace_length`]), through the
+//! velocity averaged to the cell centres (one trilinear read of a 2- or 3-vector per
+//! velocity sample, instead of one per face lattice). The trace gives each centre's foot
+//! as a displacement; the foot of a face is its position plus the mean displacement of the
+//! two centres beside it (the one centre beside a face on the edge of the box), which is
+//! the displacement map's linear interpolant there. Each field is then read once, at the
+//! foot of each of its values.
+//!
+//! Per cell and step that is `2 n - 1` vector reads for an `n`-piece trace plus one
+//! scalar read per field: a quarter of the reads of a separate RK2 trace per lattice
+//! (three reads per point and field) and a fraction of the work of splitting the whole
+//! step into CFL substeps.
+//!
+//! Every value is computed from inputs that nothing else in the pass writes, sixteen
+//! points at a time through [`Sampler::sample_lanes`] / [`Sampler::sample3_lanes`] (the
+//! last block of a row repeats its last point), so the bits do not depend on the thread
+//! count.
+
+use ff_grid::sample::{LANES, Lanes, Sampler};
+use ff_grid::{Field, GridShape, Lattice, MacGrid, Real};
+
+use crate::advect::{field_rows, field_rows2};
+use crate::par::{for_slabs, for_slabs3};
+
+/// The shared trace's scratch: the centre velocity and each centre's foot displacement, in
+/// cells (the `z` fields only in 3D).
+#[derive(Debug, Clone)]
+pub(crate) struct TraceScratch {
+    cu: Field,
+    cv: Field,
+    cw: Option<Field>,
+    dx: Field,
+    dy: Field,
+    dz: Option<Field>,
+}
+
+impl TraceScratch {
+    pub(crate) fn new(shape: GridShape) -> Self {
+        let f = || Field::zeros(shape, Lattice::Centre);
+        let z = shape.is_3d();
+        Self { cu: f(), cv: f(), cw: z.then(f), dx: f(), dy: f(), dz: z.then(f) }
+    }
+
+    /// Bytes of its fields.
+    pub(crate) fn bytes(&self) -> u64 {
+        let n = self.cu.as_slice().len() as u64 * std::mem::size_of::<Real>() as u64;
+        n * if self.cw.is_some() { 6 } else { 4 }
+    }
+}
+
+/// Positions of a block of up to [`LANES`] points `first..first + count` along x (the rest
+/// repeat the last point): `x = i + ox`.
+#[inline(always)]
+fn xs(first: usize, count: usize, ox: Real) -> Lanes {
+    let mut x = [0.0; LANES];
+    for (k, v) in x.iter_mut().enumerate() {
+        *v = (first + k.min(count - 1)) as Real + ox;
+    }
+    x
+}
+
+/// Pieces of a trace: cells moved per unit of velocity per piece, and the count.
+#[derive(Debug, Clone, Copy)]
+struct Pieces {
+    c: Real,
+    n: usize,
+}
+
+/// Advects `vel` into `next` and `temp` into `temp_next` (with `post` applied to each new
+/// temperature) over `dt`, the trace in `pieces` RK2 pieces.
+pub(crate) fn advect(
+    vel: &MacGrid,
+    next: &mut MacGrid,
+    temp: &Field,
+    temp_next: &mut Field,
+    s: &mut TraceScratch,
+    dt: Real,
+    pieces: usize,
+    post: impl Fn(Real) -> Real + Sync + Send,
+) {
+    let shape = *temp.shape();
+    let n = pieces.max(1);
+    let p = Pieces { c: dt * shape.inv_h() / n as Real, n };
+    if shape.is_3d() {
+        advect3(vel, next, temp, temp_next, s, p, &post);
+    } else {
+        advect2(vel, next, temp, temp_next, s, p, &post);
+    }
+}
+
+fn advect2(
+    vel: &MacGrid,
+    next: &mut MacGrid,
+    temp: &Field,
+    temp_next: &mut Field,
+    s: &mut TraceScratch,
+    p: Pieces,
+    post: &(impl Fn(Real) -> Real + Sync + Send),
+) {
+    let shape = *temp.shape();
+    let (nx, ny) = (shape.nx(), shape.ny());
+    let (u, v) = (vel.u.as_slice(), vel.v.as_slice());
+    let wu = nx + 1;
+    // The velocity at the centres: the mean of the two faces along each axis.
+    field_rows2(&mut s.cu, &mut s.cv, |j, cu, cv| {
+        let (ur, v0, v1) = (&u[j * wu..(j + 1) * wu], &v[j * nx..(j + 1) * nx], &v[(j + 1) * nx..(j + 2) * nx]);
+        for i in 0..nx {
+            cu[i] = 0.5 * (ur[i] + ur[i + 1]);
+            cv[i] = 0.5 * (v0[i] + v1[i]);
+        }
+    });
+    // The trace from every centre.
+    {
+        let (su, sv) = (Sampler::new(&s.cu), Sampler::new(&s.cv));
+        let (cu, cv) = (s.cu.as_slice(), s.cv.as_slice());
+        field_rows2(&mut s.dx, &mut s.dy, |j, dx, dy| {
+            let y0 = j as Real + 0.5;
+            for i0 in (0..nx).step_by(LANES) {
+                let count = LANES.min(nx - i0);
+                let x0 = xs(i0, count, 0.5);
+                let (mut x, mut y) = (x0, [y0; LANES]);
+                let (mut pu, mut pv) = ([0.0; LANES], [0.0; LANES]);
+                for k in 0..LANES {
+                    let c = j * nx + i0 + k.min(count - 1);
+                    (pu[k], pv[k]) = (cu[c], cv[c]);
+                }
+                for piece in 0..p.n {
+                    let (mut mx, mut my) = ([0.0; LANES], [0.0; LANES]);
+                    for k in 0..LANES {
+                        mx[k] = x[k] - 0.5 * p.c * pu[k];
+                        my[k] = y[k] - 0.5 * p.c * pv[k];
+                    }
+                    let (mu, mv) = (su.sample_lanes(&mx, &my), sv.sample_lanes(&mx, &my));
+                    for k in 0..LANES {
+                        x[k] -= p.c * mu[k];
+                        y[k] -= p.c * mv[k];
+                    }
+                    if piece + 1 < p.n {
+                        (pu, pv) = (su.sample_lanes(&x, &y), sv.sample_lanes(&x, &y));
+                    }
+                }
+                for k in 0..count {
+                    dx[i0 + k] = x[k] - x0[k];
+                    dy[i0 + k] = y[k] - y0;
+                }
+            }
+        });
+    }
+    let (dx, dy) = (s.dx.as_slice(), s.dy.as_slice());
+    // Each field at the feet of its values.
+    let st = Sampler::new(temp);
+    field_rows(temp_next, |j, row| {
+        let y0 = j as Real + 0.5;
+        for i0 in (0..nx).step_by(LANES) {
+            let count = LANES.min(nx - i0);
+            let (mut x, mut y) = (xs(i0, count, 0.5), [0.0; LANES]);
+            for k in 0..LANES {
+                let c = j * nx + i0 + k.min(count - 1);
+                x[k] += dx[c];
+                y[k] = y0 + dy[c];
+            }
+            let t = st.sample_lanes(&x, &y);
+            for k in 0..count {
+                row[i0 + k] = post(t[k]);
+            }
+        }
+    });
+    let su = Sampler::new(&vel.u);
+    field_rows(&mut next.u, |j, row| {
+        let y0 = j as Real + 0.5;
+        let w = nx + 1;
+        for i0 in (0..w).step_by(LANES) {
+            let count = LANES.min(w - i0);
+            let (mut x, mut y) = (xs(i0, count, 0.0), [0.0; LANES]);
+            for k in 0..LANES {
+                let i = i0 + k.min(count - 1);
+                let (l, r) = (j * nx + i.saturating_sub(1), j * nx + i.min(nx - 1));
+                x[k] += 0.5 * (dx[l] + dx[r]);
+                y[k] = y0 + 0.5 * (dy[l] + dy[r]);
+            }
+            let out = su.sample_lanes(&x, &y);
+            row[i0..i0 + count].copy_from_slice(&out[..count]);
+        }
+    });
+    let sv = Sampler::new(&vel.v);
+    field_rows(&mut next.v, |j, row| {
+        let y0 = j as Real;
+        let (jd, ju) = (j.saturating_sub(1), j.min(ny - 1));
+        for i0 in (0..nx).step_by(LANES) {
+            let count = LANES.min(nx - i0);
+            let (mut x, mut y) = (xs(i0, count, 0.5), [0.0; LANES]);
+            for k in 0..LANES {
+                let i = i0 + k.min(count - 1);
+                let (d, up) = (jd * nx + i, ju * nx + i);
+                x[k] += 0.5 * (dx[d] + dx[up]);
+                y[k] = y0 + 0.5 * (dy[d] + dy[up]);
+            }
+            let out = sv.sample_lanes(&x, &y);
+            row[i0..i0 + count].copy_from_slice(&out[..count]);
+        }
+    });
+}
+
+fn advect3(
+    vel: &MacGrid,
+    next: &mut MacGrid,
+    temp: &Field,
+    temp_next: &mut Field,
+    s: &mut TraceScratch,
+    p: Pieces,
+    post: &(impl Fn(Real) -> Real + Sync + Send),
+) {
+    let shape = *temp.shape();
+    let (nx, ny, nz) = (shape.nx(), shape.ny(), shape.nz());
+    let (u, v, w) = (vel.u.as_slice(), vel.v.as_slice(), vel.w.as_slice());
+    let (wu, pu, pv) = (nx + 1, (nx + 1) * ny, nx * (ny + 1));
+    let pc = nx * ny;
+    let (cw, dz) = (s.cw.as_mut().expect("3D scratch"), s.dz.as_mut().expect("3D scratch"));
+    // The velocity at the centres.
+    for_slabs3(s.cu.as_mut_slice(), s.cv.as_mut_slice(), cw.as_mut_slice(), pc, |k, cu, cv, cw| {
+        for j in 0..ny {
+            let ur = &u[k * pu + j * wu..k * pu + (j + 1) * wu];
+            let (v0, v1) = (&v[k * pv + j * nx..][..nx], &v[k * pv + (j + 1) * nx..][..nx]);
+            let (w0, w1) = (&w[k * pc + j * nx..][..nx], &w[(k + 1) * pc + j * nx..][..nx]);
+            let o = j * nx;
+            for i in 0..nx {
+                cu[o + i] = 0.5 * (ur[i] + ur[i + 1]);
+                cv[o + i] = 0.5 * (v0[i] + v1[i]);
+                cw[o + i] = 0.5 * (w0[i] + w1[i]);
+            }
+        }
+    });
+    // The trace from every centre.
+    {
+        let cwf = s.cw.as_ref().expect("3D scratch");
+        let (su, sv, sw) = (Sampler::new(&s.cu), Sampler::new(&s.cv), Sampler::new(cwf));
+        let (cu, cv, cwv) = (s.cu.as_slice(), s.cv.as_slice(), cwf.as_slice());
+        for_slabs3(s.dx.as_mut_slice(), s.dy.as_mut_slice(), dz.as_mut_slice(), pc, |k, dx, dy, dz| {
+            let z0 = k as Real + 0.5;
+            for j in 0..ny {
+                let y0 = j as Real + 0.5;
+                for i0 in (0..nx).step_by(LANES) {
+                    let count = LANES.min(nx - i0);
+                    let x0 = xs(i0, count, 0.5);
+                    let (mut x, mut y, mut z) = (x0, [y0; LANES], [z0; LANES]);
+                    let (mut qu, mut qv, mut qw) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+                    for l in 0..LANES {
+                        let c = k * pc + j * nx + i0 + l.min(count - 1);
+                        (qu[l], qv[l], qw[l]) = (cu[c], cv[c], cwv[c]);
+                    }
+                    for piece in 0..p.n {
+                        let (mut mx, mut my, mut mz) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+                        for l in 0..LANES {
+                            mx[l] = x[l] - 0.5 * p.c * qu[l];
+                            my[l] = y[l] - 0.5 * p.c * qv[l];
+                            mz[l] = z[l] - 0.5 * p.c * qw[l];
+                        }
+                        let mu = su.sample3_lanes(&mx, &my, &mz);
+                        let mv = sv.sample3_lanes(&mx, &my, &mz);
+                        let mw = sw.sample3_lanes(&mx, &my, &mz);
+                        for l in 0..LANES {
+                            x[l] -= p.c * mu[l];
+                            y[l] -= p.c * mv[l];
+                            z[l] -= p.c * mw[l];
+                        }
+                        if piece + 1 < p.n {
+                            qu = su.sample3_lanes(&x, &y, &z);
+                            qv = sv.sample3_lanes(&x, &y, &z);
+                            qw = sw.sample3_lanes(&x, &y, &z);
+                        }
+                    }
+                    let o = j * nx + i0;
+                    for l in 0..count {
+                        dx[o + l] = x[l] - x0[l];
+                        dy[o + l] = y[l] - y0;
+                        dz[o + l] = z[l] - z0;
+                    }
+                }
+            }
+        });
+    }
+    let (dx, dy, dz) = (s.dx.as_slice(), s.dy.as_slice(), s.dz.as_ref().expect("3D scratch").as_slice());
+    // Each field at the feet of its values: the mean displacement of the centres `a`, `b`.
+    let foot = |a: usize, b: usize| (0.5 * (dx[a] + dx[b]), 0.5 * (dy[a] + dy[b]), 0.5 * (dz[a] + dz[b]));
+    let st = Sampler::new(temp);
+    let (su, sv, sw) = (Sampler::new(&vel.u), Sampler::new(&vel.v), Sampler::new(&vel.w));
+    // The temperature.
+    for_slabs(temp_next.as_mut_slice(), pc, |k, row| {
+        let z0 = k as Real + 0.5;
+        for j in 0..ny {
+            let y0 = j as Real + 0.5;
+            for i0 in (0..nx).step_by(LANES) {
+                let count = LANES.min(nx - i0);
+                let (mut x, mut y, mut z) = (xs(i0, count, 0.5), [0.0; LANES], [0.0; LANES]);
+                for l in 0..LANES {
+                    let c = k * pc + j * nx + i0 + l.min(count - 1);
+                    x[l] += dx[c];
+                    y[l] = y0 + dy[c];
+                    z[l] = z0 + dz[c];
+                }
+                let t = st.sample3_lanes(&x, &y, &z);
+                for l in 0..count {
+                    row[j * nx + i0 + l] = post(t[l]);
+                }
+            }
+        }
+    });
+    // `u` on x faces: centres `i - 1` and `i` of the same row.
+    for_slabs(next.u.as_mut_slice(), pu, |k, row| {
+        let z0 = k as Real + 0.5;
+        for j in 0..ny {
+            let y0 = j as Real + 0.5;
+            for i0 in (0..wu).step_by(LANES) {
+                let count = LANES.min(wu - i0);
+                let (mut x, mut y, mut z) = (xs(i0, count, 0.0), [0.0; LANES], [0.0; LANES]);
+                for l in 0..LANES {
+                    let i = i0 + l.min(count - 1);
+                    let base = k * pc + j * nx;
+                    let (fx, fy, fz) = foot(base + i.saturating_sub(1), base + i.min(nx - 1));
+                    x[l] += fx;
+                    y[l] = y0 + fy;
+                    z[l] = z0 + fz;
+                }
+                let out = su.sample3_lanes(&x, &y, &z);
+                row[j * wu + i0..j * wu + i0 + count].copy_from_slice(&out[..count]);
+            }
+        }
+    });
+    // `v` on y faces: centres of rows `j - 1` and `j`.
+    for_slabs(next.v.as_mut_slice(), pv, |k, row| {
+        let z0 = k as Real + 0.5;
+        for j in 0..=ny {
+            let y0 = j as Real;
+            let (jd, ju) = (j.saturating_sub(1), j.min(ny - 1));
+            for i0 in (0..nx).step_by(LANES) {
+                let count = LANES.min(nx - i0);
+                let (mut x, mut y, mut z) = (xs(i0, count, 0.5), [0.0; LANES], [0.0; LANES]);
+                for l in 0..LANES {
+                    let i = i0 + l.min(count - 1);
+                    let (fx, fy, fz) = foot(k * pc + jd * nx + i, k * pc + ju * nx + i);
+                    x[l] += fx;
+                    y[l] = y0 + fy;
+                    z[l] = z0 + fz;
+                }
+                let out = sv.sample3_lanes(&x, &y, &z);
+                row[j * nx + i0..j * nx + i0 + count].copy_from_slice(&out[..count]);
+            }
+        }
+    });
+    // `w` on z faces: centres of slabs `k - 1` and `k`.
+    for_slabs(next.w.as_mut_slice(), pc, |k, row| {
+        let z0 = k as Real;
+        let (kd, ku) = (k.saturating_sub(1), k.min(nz - 1));
+        for j in 0..ny {
+            let y0 = j as Real + 0.5;
+            for i0 in (0..nx).step_by(LANES) {
+                let count = LANES.min(nx - i0);
+                let (mut x, mut y, mut z) = (xs(i0, count, 0.5), [0.0; LANES], [0.0; LANES]);
+                for l in 0..LANES {
+                    let i = i0 + l.min(count - 1);
+                    let (fx, fy, fz) = foot(kd * pc + j * nx + i, ku * pc + j * nx + i);
+                    x[l] += fx;
+                    y[l] = y0 + fy;
+                    z[l] = z0 + fz;
+                }
+                let out = sw.sample3_lanes(&x, &y, &z);
+                row[j * nx + i0..j * nx + i0 + count].copy_from_slice(&out[..count]);
+            }
+        }
+    });
+}
