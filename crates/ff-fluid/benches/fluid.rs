@@ -4,6 +4,10 @@
 //! (pressure warm-started from the previous step, as in a run).
 //! `projection/<solver>/<n>`: one projection of the same divergent velocity from a zero
 //! starting pressure, to the same relative residual (1e-6).
+//! `fluid_step_split/<n>` (n = 256, 1024), `fluid_step_3d_128_split`: the same steps from
+//! the same warm states under the previous policy, `Substepping::Split` with every solve
+//! by the multigrid-preconditioned CG (`Mgpcg::iterative`): the before of the policy and
+//! solver change, measured in the same run.
 //! `fluid_step_3d_128`: one `FluidSim::step` of the 3D rising flame at 128^3 (MGPCG, warm,
 //! 40 steps old; `fixtures/flame3d.rs`). Its setup prints the flame's bytes per cell.
 //! `poisson_3d_128/mgpcg_{cold,warm}`: one 3D pressure solve on `128^3` cells (walls, open
@@ -26,7 +30,9 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use ff_fluid::{Boundary, FluidSim, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolverKind};
+use ff_fluid::{
+    Boundary, FluidConfig, FluidSim, Jacobi, Mgpcg, PoissonProblem, PressureSolver, SolverKind, Substepping,
+};
 use ff_grid::MacGrid;
 
 #[path = "fixtures/flame.rs"]
@@ -42,8 +48,8 @@ struct Flames {
     base: Option<Warm>,
 }
 
-/// The warm flame at `n x n` for `solver` (each size simulated once, then restored).
-fn flame(n: usize, solver: SolverKind) -> FluidSim {
+/// The warm state at `n x n` (each size simulated once, then restored).
+fn warm(n: usize) -> Warm {
     static FLAMES: Mutex<Flames> = Mutex::new(Flames { warm: Vec::new(), base: None });
     let mut flames = FLAMES.lock().expect("no benchmark panicked");
     let Flames { warm, base } = &mut *flames;
@@ -51,8 +57,12 @@ fn flame(n: usize, solver: SolverKind) -> FluidSim {
         let w = Warm::at(n, base);
         warm.push((n, w));
     }
-    let w = warm.iter().find(|(k, _)| *k == n).map(|(_, w)| w).expect("cached above");
-    let mut sim = w.build();
+    warm.iter().find(|(k, _)| *k == n).map(|(_, w)| w.clone()).expect("cached above")
+}
+
+/// The warm flame at `n x n` for `solver`.
+fn flame(n: usize, solver: SolverKind) -> FluidSim {
+    let mut sim = warm(n).build();
     if solver == SolverKind::Jacobi {
         sim.set_solver(Box::new(Jacobi::new()));
     }
@@ -83,6 +93,30 @@ fn bench_step(c: &mut Criterion) {
                 b.iter(|| sim.step());
             });
         }
+    }
+    g.finish();
+}
+
+/// The previous policy: whole-step CFL substeps, every solve by the CG.
+fn split(mut config: FluidConfig) -> FluidConfig {
+    config.substepping = Substepping::Split;
+    config
+}
+
+fn bench_step_split(c: &mut Criterion) {
+    let mut g = c.benchmark_group("fluid_step_split");
+    g.sample_size(10);
+    for n in [256usize, 1024] {
+        let mut sim = None;
+        g.bench_function(BenchmarkId::from_parameter(n), |b| {
+            let sim = sim.get_or_insert_with(|| {
+                let warm = warm(n);
+                let mut sim = warm.build_with(split(fixture::config(n)));
+                sim.set_solver(Box::new(Mgpcg::iterative()));
+                sim
+            });
+            b.iter(|| sim.step());
+        });
     }
     g.finish();
 }
@@ -125,6 +159,19 @@ fn bench_step_3d(c: &mut Criterion) {
                 sim.bytes(),
                 sim.cfl()
             );
+            sim
+        });
+        b.iter(|| sim.step());
+    });
+    let mut sim = None;
+    c.bench_function("fluid_step_3d_128_split", |b| {
+        let sim = sim.get_or_insert_with(|| {
+            let warm = fixture3d::warm_3d(128);
+            let mut sim = FluidSim::new(split(warm.config().clone()), 1).expect("valid config");
+            let (vel, temp, p) =
+                (warm.velocity().clone(), warm.temperature().clone(), warm.pressure().to_vec());
+            sim.restore(vel, temp, p, warm.time(), warm.steps()).expect("same grid");
+            sim.set_solver(Box::new(Mgpcg::iterative()));
             sim
         });
         b.iter(|| sim.step());
@@ -193,7 +240,7 @@ fn bench_poisson_3d(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_step, bench_projection, bench_poisson_3d);
+criterion_group!(benches, bench_step, bench_step_split, bench_projection, bench_poisson_3d);
 criterion_group! {
     name = benches_3d;
     config = Criterion::default().sample_size(10);

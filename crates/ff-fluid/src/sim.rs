@@ -5,9 +5,9 @@ use ff_grid::{Field, GridShape, Lattice, MacGrid, Real, Vector, Vector3};
 
 use crate::advect::{field_rows, field_rows2, maccormack, semi_lagrangian, semi_lagrangian_with};
 use crate::config::{Advection, Boundary, Face, FluidConfig, SolverKind, Substepping};
-use crate::trace::TraceScratch;
 use crate::par::{for_slabs, for_slabs3, for_slabs4, max_abs_f32, max_over};
 use crate::poisson::{Jacobi, Mgpcg, PoissonProblem, PressureSolver};
+use crate::trace::TraceScratch;
 use ff_grid::Problem;
 
 /// Errors of building or configuring a [`FluidSim`].
@@ -505,9 +505,15 @@ impl FluidSim {
         let substeps = if once { 1 } else { wanted.clamp(1, self.config.max_substeps) };
         let pieces = if once { trace_pieces(&self.config, &self.shape, cfl) } else { 0 };
         let dt = self.config.dt / substeps as Real;
-        let mut stats =
-            StepStats { max_cfl: cfl, substeps, trace_pieces: pieces, converged: true, ..StepStats::default() };
+        let mut stats = StepStats {
+            max_cfl: cfl,
+            substeps,
+            trace_pieces: pieces,
+            converged: true,
+            ..StepStats::default()
+        };
         let is_3d = self.shape.is_3d();
+        let mut measured = None;
         for _ in 0..substeps {
             if is_3d {
                 self.apply_sources_3d(dt);
@@ -525,13 +531,14 @@ impl FluidSim {
             if self.config.viscosity > 0.0 {
                 self.diffuse(dt);
             }
-            let solve = self.project();
+            let (solve, divergence) = self.project_measured();
+            measured = divergence;
             stats.pressure_iterations += solve.iterations;
             stats.residual = solve.relative_residual;
             stats.converged &= solve.converged;
             self.time += f64::from(dt);
         }
-        stats.max_divergence = self.max_divergence();
+        stats.max_divergence = measured.unwrap_or_else(|| self.max_divergence());
         self.steps += 1;
         stats
     }
@@ -873,6 +880,12 @@ impl FluidSim {
     /// floored at `f32::EPSILON` times the input's, where the projected field is zero to
     /// working precision).
     pub fn project(&mut self) -> crate::SolveStats {
+        self.project_measured().0
+    }
+
+    /// [`FluidSim::project`], and `max|div u|` of the result where the refinement check
+    /// measured it (it does unless the last refinement ran).
+    fn project_measured(&mut self) -> (crate::SolveStats, Option<Real>) {
         const REFINEMENTS: usize = 2;
         self.enforce_boundaries();
         // Below this the projected field is zero to f32 working precision.
@@ -886,10 +899,13 @@ impl FluidSim {
             self.config.max_iterations,
         );
         self.subtract_gradient(false);
+        let mut measured = None;
         for _ in 0..REFINEMENTS {
             let h = f64::from(self.shape.h());
             let limit = 10.0 * self.config.tolerance * f64::from(self.vel_max_abs().max(floor));
-            if f64::from(self.max_divergence()) * h <= limit {
+            let divergence = self.max_divergence();
+            if f64::from(divergence) * h <= limit {
+                measured = Some(divergence);
                 break;
             }
             self.build_rhs();
@@ -914,7 +930,7 @@ impl FluidSim {
             stats.relative_residual = more.relative_residual;
             stats.converged &= more.converged;
         }
-        stats
+        (stats, measured)
     }
 
     /// `u -= grad p` of the stored pressure, or of the refinement's correction.

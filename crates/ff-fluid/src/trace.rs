@@ -63,6 +63,51 @@ fn xs(first: usize, count: usize, ox: Real) -> Lanes {
     x
 }
 
+/// `src[base + i]` for the block's points `i0 + k` (the last point repeated past `count`).
+#[inline(always)]
+fn load(src: &[Real], base: usize, count: usize) -> Lanes {
+    let mut out = [0.0; LANES];
+    if count == LANES {
+        out.copy_from_slice(&src[base..base + LANES]);
+    } else {
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = src[base + k.min(count - 1)];
+        }
+    }
+    out
+}
+
+/// For the block of face points `i0..i0 + count` along a row of `n` centres starting at
+/// `base`, the mean of `src` at the centres on either side (`i - 1` and `i`, clamped to the
+/// row): the displacement of each face.
+#[inline(always)]
+fn faces(src: &[Real], base: usize, i0: usize, count: usize, n: usize) -> Lanes {
+    let mut out = [0.0; LANES];
+    if count == LANES && i0 >= 1 && i0 + LANES <= n {
+        let (l, r) = (&src[base + i0 - 1..base + i0 - 1 + LANES], &src[base + i0..base + i0 + LANES]);
+        for k in 0..LANES {
+            out[k] = 0.5 * (l[k] + r[k]);
+        }
+    } else {
+        for (k, o) in out.iter_mut().enumerate() {
+            let i = i0 + k.min(count - 1);
+            *o = 0.5 * (src[base + i.saturating_sub(1)] + src[base + i.min(n - 1)]);
+        }
+    }
+    out
+}
+
+/// The mean of `src` over the same block of two rows starting at `a` and `b`.
+#[inline(always)]
+fn between(src: &[Real], a: usize, b: usize, count: usize) -> Lanes {
+    let (x, y) = (load(src, a, count), load(src, b, count));
+    let mut out = [0.0; LANES];
+    for k in 0..LANES {
+        out[k] = 0.5 * (x[k] + y[k]);
+    }
+    out
+}
+
 /// Pieces of a trace: cells moved per unit of velocity per piece, and the count.
 #[derive(Debug, Clone, Copy)]
 struct Pieces {
@@ -107,7 +152,8 @@ fn advect2(
     let wu = nx + 1;
     // The velocity at the centres: the mean of the two faces along each axis.
     field_rows2(&mut s.cu, &mut s.cv, |j, cu, cv| {
-        let (ur, v0, v1) = (&u[j * wu..(j + 1) * wu], &v[j * nx..(j + 1) * nx], &v[(j + 1) * nx..(j + 2) * nx]);
+        let (ur, v0, v1) =
+            (&u[j * wu..(j + 1) * wu], &v[j * nx..(j + 1) * nx], &v[(j + 1) * nx..(j + 2) * nx]);
         for i in 0..nx {
             cu[i] = 0.5 * (ur[i] + ur[i + 1]);
             cv[i] = 0.5 * (v0[i] + v1[i]);
@@ -123,11 +169,7 @@ fn advect2(
                 let count = LANES.min(nx - i0);
                 let x0 = xs(i0, count, 0.5);
                 let (mut x, mut y) = (x0, [y0; LANES]);
-                let (mut pu, mut pv) = ([0.0; LANES], [0.0; LANES]);
-                for k in 0..LANES {
-                    let c = j * nx + i0 + k.min(count - 1);
-                    (pu[k], pv[k]) = (cu[c], cv[c]);
-                }
+                let (mut pu, mut pv) = (load(cu, j * nx + i0, count), load(cv, j * nx + i0, count));
                 for piece in 0..p.n {
                     let (mut mx, mut my) = ([0.0; LANES], [0.0; LANES]);
                     for k in 0..LANES {
@@ -158,10 +200,10 @@ fn advect2(
         for i0 in (0..nx).step_by(LANES) {
             let count = LANES.min(nx - i0);
             let (mut x, mut y) = (xs(i0, count, 0.5), [0.0; LANES]);
+            let (ddx, ddy) = (load(dx, j * nx + i0, count), load(dy, j * nx + i0, count));
             for k in 0..LANES {
-                let c = j * nx + i0 + k.min(count - 1);
-                x[k] += dx[c];
-                y[k] = y0 + dy[c];
+                x[k] += ddx[k];
+                y[k] = y0 + ddy[k];
             }
             let t = st.sample_lanes(&x, &y);
             for k in 0..count {
@@ -176,11 +218,10 @@ fn advect2(
         for i0 in (0..w).step_by(LANES) {
             let count = LANES.min(w - i0);
             let (mut x, mut y) = (xs(i0, count, 0.0), [0.0; LANES]);
+            let (fx, fy) = (faces(dx, j * nx, i0, count, nx), faces(dy, j * nx, i0, count, nx));
             for k in 0..LANES {
-                let i = i0 + k.min(count - 1);
-                let (l, r) = (j * nx + i.saturating_sub(1), j * nx + i.min(nx - 1));
-                x[k] += 0.5 * (dx[l] + dx[r]);
-                y[k] = y0 + 0.5 * (dy[l] + dy[r]);
+                x[k] += fx[k];
+                y[k] = y0 + fy[k];
             }
             let out = su.sample_lanes(&x, &y);
             row[i0..i0 + count].copy_from_slice(&out[..count]);
@@ -193,11 +234,11 @@ fn advect2(
         for i0 in (0..nx).step_by(LANES) {
             let count = LANES.min(nx - i0);
             let (mut x, mut y) = (xs(i0, count, 0.5), [0.0; LANES]);
+            let (a, b) = (jd * nx + i0, ju * nx + i0);
+            let (fx, fy) = (between(dx, a, b, count), between(dy, a, b, count));
             for k in 0..LANES {
-                let i = i0 + k.min(count - 1);
-                let (d, up) = (jd * nx + i, ju * nx + i);
-                x[k] += 0.5 * (dx[d] + dx[up]);
-                y[k] = y0 + 0.5 * (dy[d] + dy[up]);
+                x[k] += fx[k];
+                y[k] = y0 + fy[k];
             }
             let out = sv.sample_lanes(&x, &y);
             row[i0..i0 + count].copy_from_slice(&out[..count]);
@@ -247,11 +288,9 @@ fn advect3(
                     let count = LANES.min(nx - i0);
                     let x0 = xs(i0, count, 0.5);
                     let (mut x, mut y, mut z) = (x0, [y0; LANES], [z0; LANES]);
-                    let (mut qu, mut qv, mut qw) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-                    for l in 0..LANES {
-                        let c = k * pc + j * nx + i0 + l.min(count - 1);
-                        (qu[l], qv[l], qw[l]) = (cu[c], cv[c], cwv[c]);
-                    }
+                    let c = k * pc + j * nx + i0;
+                    let (mut qu, mut qv, mut qw) =
+                        (load(cu, c, count), load(cv, c, count), load(cwv, c, count));
                     for piece in 0..p.n {
                         let (mut mx, mut my, mut mz) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
                         for l in 0..LANES {
@@ -284,8 +323,7 @@ fn advect3(
         });
     }
     let (dx, dy, dz) = (s.dx.as_slice(), s.dy.as_slice(), s.dz.as_ref().expect("3D scratch").as_slice());
-    // Each field at the feet of its values: the mean displacement of the centres `a`, `b`.
-    let foot = |a: usize, b: usize| (0.5 * (dx[a] + dx[b]), 0.5 * (dy[a] + dy[b]), 0.5 * (dz[a] + dz[b]));
+    // Each field at the feet of its values.
     let st = Sampler::new(temp);
     let (su, sv, sw) = (Sampler::new(&vel.u), Sampler::new(&vel.v), Sampler::new(&vel.w));
     // The temperature.
@@ -296,11 +334,12 @@ fn advect3(
             for i0 in (0..nx).step_by(LANES) {
                 let count = LANES.min(nx - i0);
                 let (mut x, mut y, mut z) = (xs(i0, count, 0.5), [0.0; LANES], [0.0; LANES]);
+                let c = k * pc + j * nx + i0;
+                let (ddx, ddy, ddz) = (load(dx, c, count), load(dy, c, count), load(dz, c, count));
                 for l in 0..LANES {
-                    let c = k * pc + j * nx + i0 + l.min(count - 1);
-                    x[l] += dx[c];
-                    y[l] = y0 + dy[c];
-                    z[l] = z0 + dz[c];
+                    x[l] += ddx[l];
+                    y[l] = y0 + ddy[l];
+                    z[l] = z0 + ddz[l];
                 }
                 let t = st.sample3_lanes(&x, &y, &z);
                 for l in 0..count {
@@ -317,13 +356,13 @@ fn advect3(
             for i0 in (0..wu).step_by(LANES) {
                 let count = LANES.min(wu - i0);
                 let (mut x, mut y, mut z) = (xs(i0, count, 0.0), [0.0; LANES], [0.0; LANES]);
+                let base = k * pc + j * nx;
+                let fx = faces(dx, base, i0, count, nx);
+                let (fy, fz) = (faces(dy, base, i0, count, nx), faces(dz, base, i0, count, nx));
                 for l in 0..LANES {
-                    let i = i0 + l.min(count - 1);
-                    let base = k * pc + j * nx;
-                    let (fx, fy, fz) = foot(base + i.saturating_sub(1), base + i.min(nx - 1));
-                    x[l] += fx;
-                    y[l] = y0 + fy;
-                    z[l] = z0 + fz;
+                    x[l] += fx[l];
+                    y[l] = y0 + fy[l];
+                    z[l] = z0 + fz[l];
                 }
                 let out = su.sample3_lanes(&x, &y, &z);
                 row[j * wu + i0..j * wu + i0 + count].copy_from_slice(&out[..count]);
@@ -339,12 +378,13 @@ fn advect3(
             for i0 in (0..nx).step_by(LANES) {
                 let count = LANES.min(nx - i0);
                 let (mut x, mut y, mut z) = (xs(i0, count, 0.5), [0.0; LANES], [0.0; LANES]);
+                let (a, b) = (k * pc + jd * nx + i0, k * pc + ju * nx + i0);
+                let (fx, fy, fz) =
+                    (between(dx, a, b, count), between(dy, a, b, count), between(dz, a, b, count));
                 for l in 0..LANES {
-                    let i = i0 + l.min(count - 1);
-                    let (fx, fy, fz) = foot(k * pc + jd * nx + i, k * pc + ju * nx + i);
-                    x[l] += fx;
-                    y[l] = y0 + fy;
-                    z[l] = z0 + fz;
+                    x[l] += fx[l];
+                    y[l] = y0 + fy[l];
+                    z[l] = z0 + fz[l];
                 }
                 let out = sv.sample3_lanes(&x, &y, &z);
                 row[j * nx + i0..j * nx + i0 + count].copy_from_slice(&out[..count]);
@@ -360,12 +400,13 @@ fn advect3(
             for i0 in (0..nx).step_by(LANES) {
                 let count = LANES.min(nx - i0);
                 let (mut x, mut y, mut z) = (xs(i0, count, 0.5), [0.0; LANES], [0.0; LANES]);
+                let (a, b) = (kd * pc + j * nx + i0, ku * pc + j * nx + i0);
+                let (fx, fy, fz) =
+                    (between(dx, a, b, count), between(dy, a, b, count), between(dz, a, b, count));
                 for l in 0..LANES {
-                    let i = i0 + l.min(count - 1);
-                    let (fx, fy, fz) = foot(kd * pc + j * nx + i, ku * pc + j * nx + i);
-                    x[l] += fx;
-                    y[l] = y0 + fy;
-                    z[l] = z0 + fz;
+                    x[l] += fx[l];
+                    y[l] = y0 + fy[l];
+                    z[l] = z0 + fz[l];
                 }
                 let out = sw.sample3_lanes(&x, &y, &z);
                 row[j * nx + i0..j * nx + i0 + count].copy_from_slice(&out[..count]);

@@ -260,8 +260,9 @@ fn large_steps_trace_in_pieces_of_the_trace_length() {
         *vel = MacGrid::from_fn(*vel.shape(), |p| Vector::new(-(p.y - 0.5), p.x - 0.5) * 0.4);
         sim.project();
         let shape = *sim.shape();
-        *sim.temperature_mut() =
-            Field::from_fn(shape, Lattice::Centre, |p| (-(p - Vector::new(0.8, 0.5)).length_squared() / 0.004).exp());
+        *sim.temperature_mut() = Field::from_fn(shape, Lattice::Centre, |p| {
+            (-(p - Vector::new(0.8, 0.5)).length_squared() / 0.004).exp()
+        });
         let (cfl, h) = (sim.cfl(), shape.h());
         let stats = sim.step();
         assert_eq!(stats.substeps, 1);

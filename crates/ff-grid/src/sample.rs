@@ -232,7 +232,10 @@ impl<'a> Sampler<'a> {
     #[must_use]
     pub fn sample_lanes(&self, x: &Lanes, y: &Lanes) -> Lanes {
         let w = self.width;
-        let mut idx = [0usize; LANES];
+        // The index in 32-bit arithmetic, which vectorises where 64-bit multiplies do not
+        // (no lattice of a grid holds 2^32 values, see `lanes_apply`).
+        let w32 = w as u32;
+        let mut idx = [0u32; LANES];
         let (mut fx, mut fy) = ([0.0; LANES], [0.0; LANES]);
         for k in 0..LANES {
             let gx = (x[k] - self.ox).max(0.0).min(self.max_x);
@@ -241,13 +244,14 @@ impl<'a> Sampler<'a> {
             let j = floor_small(gy).min(self.last_j);
             fx[k] = gx - i as Real;
             fy[k] = gy - j as Real;
-            idx[k] = j as usize * w + i as usize;
+            idx[k] = j as u32 * w32 + i as u32;
         }
         // The reads are scalar (no gathers in the baseline instruction set); the blend is
         // done as each stencil arrives.
         let mut out = [0.0; LANES];
         for k in 0..LANES {
-            let d = &self.data[idx[k]..idx[k] + w + 2];
+            let at = idx[k] as usize;
+            let d = &self.data[at..at + w + 2];
             let a = d[0] + (d[1] - d[0]) * fx[k];
             let b = d[w] + (d[w + 1] - d[w]) * fx[k];
             out[k] = a + (b - a) * fy[k];
