@@ -13,25 +13,41 @@
 //!
 //! The key decision is the projection. It is solved to a *relative residual*
 //! (`max|b - A p| <= tol max|b|`, default `1e-6`), not for a fixed number of sweeps, so a
-//! step's divergence does not depend on the grid size or the flow. The default
-//! [`Mgpcg`] (conjugate gradient with a multigrid V-cycle as preconditioner) needs a
-//! near-constant number of iterations at any resolution; [`Jacobi`] is the classic
-//! baseline, kept behind the same [`PressureSolver`] trait for comparison. The solve runs
-//! in `f64` over `f32` fields: pressure differences across a 256-cell domain lose too many
-//! digits in `f32` to meet the tolerance. Only MGPCG's preconditioner (the V-cycle, which
-//! merely approximates the inverse) runs in `f32`. The pressure problem and both solvers
-//! also work in 3D ([`PoissonProblem::new_3d`]; there MGPCG keeps its residual in `f32` too
-//! and checks the true residual in `f64` before it stops).
+//! step's divergence does not depend on the grid size or the flow. In a box without solids
+//! (every built-in scene) the default [`Mgpcg`] solves it *exactly*: the operator is then a
+//! sum of 1D operators whose eigenvectors are sampled cosines and sines, so fast cosine and
+//! sine transforms along x (and z) leave one tridiagonal system per mode along y, solved by
+//! the Thomas algorithm, a few stencil sweeps' worth of work with no iteration
+//! ([`Mgpcg::exact`]). With solids, or in a closed box, it runs the conjugate gradient with
+//! a multigrid V-cycle as preconditioner, a near-constant number of iterations at any
+//! resolution ([`Mgpcg::iterative`] forces that path); [`Jacobi`] is the classic baseline,
+//! kept behind the same [`PressureSolver`] trait for comparison. The solve runs in `f64`
+//! over `f32` fields: pressure differences across a 256-cell domain lose too many digits in
+//! `f32` to meet the tolerance. Only MGPCG's preconditioner (the V-cycle, which merely
+//! approximates the inverse) runs in `f32`. The pressure problem and the solvers also work
+//! in 3D ([`PoissonProblem::new_3d`]; there MGPCG keeps its residual in `f32` too and
+//! checks the true residual in `f64` before it stops).
 //!
-//! A step whose fastest face would cross more than `max_cfl` cells is split into equal
-//! substeps ([`StepStats::substeps`]); semi-Lagrangian advection is stable at any CFL, the
-//! split keeps it accurate.
+//! # The step
 //!
-//! Advection traces back in cell units: the velocity at a lattice point is the exact mean
-//! of the faces around it, and the midpoint and foot samples run in blocks of points whose
-//! index and weight arithmetic vectorises. Those samples go through ff-grid's one
-//! bilinear sampler ([`ff_grid::sample::Sampler`]), the same arithmetic as
-//! [`Field::sample`], so the flame and the sparks interpolate alike.
+//! Semi-Lagrangian advection is stable at any CFL number; a step that moves the flow many
+//! cells costs only the accuracy of its back-trace. The default [`Substepping::Trace`]
+//! therefore takes one step of forces and one projection at the scene's `dt`, and traces
+//! each cell centre back once, through the velocity averaged to the centres, in RK2
+//! pieces of at most [`FluidConfig::trace_length`] (domain units: the flow's features
+//! have a size in the domain, not in cells, so a finer grid does not multiply the pieces;
+//! [`StepStats::trace_pieces`]). Every field reads that one trace: a face takes the mean
+//! displacement of the two centres beside it. Per cell that is one vector sample per RK2
+//! half piece and one sample per field, against three samples per point and field for a
+//! separate trace of each lattice. [`Substepping::Split`] keeps the classic rule: a step
+//! whose fastest face would cross more than `max_cfl` cells is split into equal substeps
+//! of the whole step ([`StepStats::substeps`]), each field traced on its own lattice (the
+//! velocity at a lattice point the exact mean of the faces around it); MacCormack always
+//! splits.
+//!
+//! The samples go through ff-grid's one bilinear sampler ([`ff_grid::sample::Sampler`]),
+//! sixteen points at a time with their index and weight arithmetic vectorised, the same
+//! arithmetic as [`Field::sample`], so the flame and the sparks interpolate alike.
 //!
 //! Every kernel writes each value from inputs nobody else writes, and every reduction sums
 //! fixed blocks of rows in order, so the same configuration gives bit-identical fields on

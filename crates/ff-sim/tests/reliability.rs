@@ -1,7 +1,7 @@
 //! Large time steps, blow-ups and huge accelerations: what the step promises when the
 //! scene pushes it hard.
 
-use ff_fluid::{Advection, FluidConfig, FluidSim, SolverKind};
+use ff_fluid::{Advection, FluidConfig, FluidSim, SolverKind, Substepping};
 use ff_forces::{ForceContext, SparkForce};
 use ff_grid::Vector;
 use ff_sim::{Method, Scene, Simulation};
@@ -10,10 +10,16 @@ fn all_finite(values: &[f32]) -> bool {
     values.iter().all(|x| x.is_finite())
 }
 
-/// The substeps a step of `cfl` cells must take: `ceil(cfl / max_cfl)`, at least 1, at
-/// most `max_substeps`.
-fn expected_substeps(cfl: f32, config: &FluidConfig) -> usize {
-    ((cfl / config.max_cfl).ceil().max(1.0) as usize).min(config.max_substeps)
+/// The substeps and trace pieces a step of `cfl` cells must take. Under `Split` (and with
+/// MacCormack): `ceil(cfl / max_cfl)` substeps, no pieces. Under `Trace`: one substep and
+/// `ceil(cfl h / trace_length)` pieces. Each at least 1 and at most `max_substeps`.
+fn expected_substeps(cfl: f32, config: &FluidConfig) -> (usize, usize) {
+    let clamp = |x: f32| (x.ceil().max(1.0) as usize).min(config.max_substeps);
+    if config.substepping == Substepping::Split || config.advection == Advection::MacCormack {
+        (clamp(cfl / config.max_cfl), 0)
+    } else {
+        (1, clamp(cfl / config.nx as f32 / config.trace_length))
+    }
 }
 
 /// The gas speed a stable flame of the default scene stays under at any `dt`: the inlet
@@ -23,30 +29,40 @@ fn expected_substeps(cfl: f32, config: &FluidConfig) -> usize {
 /// `dt alpha T = 1.5` at `dt = 10`. A blow-up would go far beyond.
 const MAX_GAS_SPEED: f32 = 5.0;
 
-/// Up to 100 x the default `dt` (10 s a step), the flame alone stays finite and bounded:
-/// the CFL substepping splits each step as asked, up to `max_substeps` (16) beyond which
-/// each substep moves more than `max_cfl` cells, which the semi-Lagrangian and (clamped)
-/// MacCormack schemes take in their stride.
+/// Up to 100 x the default `dt` (10 s a step), the flame alone stays finite and bounded
+/// under both policies: the step is split (or its trace cut) as asked, up to
+/// `max_substeps` (16) beyond which each piece moves further than its bound, which the
+/// semi-Lagrangian and (clamped) MacCormack schemes take in their stride.
 #[test]
 fn the_flame_is_stable_at_100_times_the_default_dt() {
-    for advection in [Advection::SemiLagrangian, Advection::MacCormack] {
+    let policies = [
+        (Advection::SemiLagrangian, Substepping::Trace),
+        (Advection::SemiLagrangian, Substepping::Split),
+        (Advection::MacCormack, Substepping::Trace),
+    ];
+    for (advection, substepping) in policies {
         let default = FluidConfig::default();
-        let config = FluidConfig { nx: 64, ny: 64, dt: 100.0 * default.dt, advection, ..default };
+        let config =
+            FluidConfig { nx: 64, ny: 64, dt: 100.0 * default.dt, advection, substepping, ..default };
         let mut sim = FluidSim::new(config.clone(), 1).unwrap();
         let mut capped = 0;
         for step in 0..100 {
             let cfl = sim.cfl();
             let stats = sim.step();
-            let at = format!("{advection:?} step {step}");
-            assert_eq!(stats.substeps, expected_substeps(cfl, &config), "{at}: cfl {cfl}");
-            capped += usize::from(stats.substeps == config.max_substeps);
+            let at = format!("{advection:?} {substepping:?} step {step}");
+            assert_eq!(
+                (stats.substeps, stats.trace_pieces),
+                expected_substeps(cfl, &config),
+                "{at}: cfl {cfl}"
+            );
+            capped += usize::from(stats.substeps.max(stats.trace_pieces) == config.max_substeps);
             assert!(stats.converged, "{at}: the pressure solve did not converge");
             let v = sim.velocity();
             assert!(all_finite(v.u.as_slice()) && all_finite(v.v.as_slice()), "{at}: velocity");
             assert!(all_finite(sim.temperature().as_slice()), "{at}: temperature");
             assert!(v.max_abs() <= MAX_GAS_SPEED, "{at}: gas at {} units/s", v.max_abs());
         }
-        assert!(capped > 50, "{advection:?}: only {capped} steps needed all 16 substeps");
+        assert!(capped > 50, "{advection:?} {substepping:?}: only {capped} steps needed all 16");
     }
 }
 
@@ -72,13 +88,13 @@ fn the_simulation_is_stable_up_to_100_times_the_default_dt() {
             let cfl = sim.fluid().cfl();
             let r = sim.step().unwrap_or_else(|e| panic!("{factor} x dt: {e}"));
             let at = format!("{factor} x dt, step {step}");
-            assert_eq!(r.fluid.substeps, expected_substeps(cfl, &config), "{at}");
+            assert_eq!((r.fluid.substeps, r.fluid.trace_pieces), expected_substeps(cfl, &config), "{at}");
             assert_eq!(r.removed.non_finite, 0, "{at}: {:?}", r.removed);
             let v = sim.fluid().velocity();
             assert!(all_finite(v.u.as_slice()) && all_finite(v.v.as_slice()), "{at}: velocity");
             assert!(all_finite(sim.fluid().temperature().as_slice()), "{at}: temperature");
             max_gas = max_gas.max(v.max_abs());
-            max_substeps = max_substeps.max(r.fluid.substeps);
+            max_substeps = max_substeps.max(r.fluid.substeps.max(r.fluid.trace_pieces));
             max_live = max_live.max(r.live);
             let s = sim.sparks();
             assert!(s.positions().iter().chain(s.velocities()).all(|p| p.is_finite()), "{at}");
@@ -96,7 +112,7 @@ fn the_simulation_is_stable_up_to_100_times_the_default_dt() {
             assert!(max_live > 0, "no sparks lived through a step");
         }
         if factor >= 10.0 {
-            assert!(max_substeps > 1, "{factor} x dt: the steps were never split");
+            assert!(max_substeps > 1, "{factor} x dt: the traces were never cut");
         }
     }
 }
@@ -111,6 +127,7 @@ fn blow_up() -> Scene {
     scene.fluid.nx = 32;
     scene.fluid.ny = 32;
     scene.fluid.dt = 100.0;
+    scene.fluid.substepping = Substepping::Split;
     scene.fluid.max_substeps = 1;
     scene.fluid.vorticity = 1e6;
     scene.fluid.viscosity = 1e6;
@@ -128,6 +145,7 @@ fn nan_blow_up() -> Scene {
     scene.fluid.nx = 32;
     scene.fluid.ny = 32;
     scene.fluid.buoyancy = 1e6;
+    scene.fluid.substepping = Substepping::Split;
     scene.fluid.max_cfl = 0.01;
     scene.fluid.max_substeps = 1024;
     scene.fluid.solver = SolverKind::Jacobi;

@@ -214,6 +214,8 @@ struct Measured {
     /// Criterion medians in seconds, one thread.
     crit_1t: BTreeMap<String, f64>,
     fluid: Option<Value>,
+    /// `bench-probe substeps`: the policies' errors against four times the substeps.
+    substeps: Option<Value>,
     sparks: Option<Value>,
     memory: Option<Value>,
     scene: Option<SceneRun>,
@@ -487,11 +489,15 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
     }
     if s.fluid {
         let sizes = plan.fluid_sizes.iter().map(ToString::to_string).collect::<Vec<_>>().join("|");
-        let filter = format!("^(fluid_step|projection)/mgpcg/({sizes})$");
-        let ids: Vec<String> = ["fluid_step", "projection"]
+        let split: Vec<usize> =
+            SPLIT_SIZES.iter().copied().filter(|n| plan.fluid_sizes.contains(n)).collect();
+        let split_sizes = split.iter().map(ToString::to_string).collect::<Vec<_>>().join("|");
+        let filter = format!("^((fluid_step|projection)/mgpcg/({sizes})|fluid_step_split/({split_sizes}))$");
+        let mut ids: Vec<String> = ["fluid_step", "projection"]
             .iter()
             .flat_map(|g| plan.fluid_sizes.iter().map(move |&n| id(g, "mgpcg", n)))
             .collect();
+        ids.extend(split.iter().map(|n| format!("fluid_step_split/{n}")));
         let run = CriterionRun {
             package: "ff-fluid",
             bench: "fluid",
@@ -513,6 +519,12 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
                 m.fluid = Some(v);
             }
             Err(e) => attempt("fluid probe", Err(e)),
+        }
+        let scene_steps = if plan.quick { 60 } else { 150 };
+        let args = vec!["substeps".into(), "256".into(), POLICY_STEPS.to_string(), scene_steps.to_string()];
+        match ctx.probe("bench-probe substeps (accuracy of the substepping policies)", &args, false) {
+            Ok(v) => m.substeps = Some(v),
+            Err(e) => attempt("substeps probe", Err(e)),
         }
     }
     if s.sparks {
@@ -563,8 +575,8 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         }
     }
     if s.d3 {
-        let ids = [FLUID_STEP_3D_ID.to_owned()];
-        let filter = format!("^{FLUID_STEP_3D_ID}$");
+        let ids = [FLUID_STEP_3D_ID.to_owned(), format!("{FLUID_STEP_3D_ID}_split")];
+        let filter = format!("^{FLUID_STEP_3D_ID}(_split)?$");
         let run = CriterionRun {
             package: "ff-fluid",
             bench: "fluid",
@@ -691,16 +703,20 @@ const GATHER_SAMPLES: f64 = 1_000_000.0;
 
 /// The fluid step at 256^2: at most this many ms.
 const TARGET_STEP_256_MS: f64 = 2.0;
+/// Sizes whose step is also timed under the previous policy (`fluid_step_split/<n>`).
+const SPLIT_SIZES: [usize; 2] = [256, 1024];
+/// Steps of flame after which `substep_policy_error` compares the policies.
+const POLICY_STEPS: usize = 100;
 /// The 1024^2 step: at most this many times the 256^2 one.
 const TARGET_STEP_RATIO: f64 = 20.0;
 /// `paper` at 1M sparks: at least this many spark-steps per second.
 const TARGET_SPARK_RATE: f64 = 30e6;
 /// The default scene, 300 frames rendered: at most this many seconds.
-const TARGET_SCENE_S: f64 = 15.0;
+const TARGET_SCENE_S: f64 = 3.0;
 /// The 128^3 fluid step: at most this many ms.
-const TARGET_STEP_3D_128_MS: f64 = 250.0;
+const TARGET_STEP_3D_128_MS: f64 = 100.0;
 /// The 3D scene, 240 frames rendered: at most this many seconds.
-const TARGET_SCENE_3D_S: f64 = 120.0;
+const TARGET_SCENE_3D_S: f64 = 60.0;
 /// The 128^3 flame: at most this many bytes per cell.
 const TARGET_BYTES_PER_CELL_3D: f64 = 120.0;
 
@@ -927,6 +943,20 @@ fn fluid_entries(plan: &Plan, m: &Measured, limits: &Limits, threads: usize, out
     if let Some(p) = fit_exponent(&proj_pts) {
         out.push(Entry::new("scaling_exponent_projection", p, "exponent").note(sizes_note(&proj_pts)));
     }
+    for n in SPLIT_SIZES {
+        if let Some(&t) = m.crit.get(&format!("fluid_step_split/{n}")) {
+            let mut e = Entry::new(format!("fluid_step_split_ms_{n}"), t * 1e3, "ms").note(format!(
+                "the previous policy from the same warm {n}^2 flame: whole-step CFL substeps, every solve by the CG"
+            ));
+            if let Some(&new) = m.crit.get(&id("fluid_step", "mgpcg", n)) {
+                e = e.extra("speedup", json!(t / new));
+            }
+            out.push(e);
+        }
+    }
+    if let Some(p) = m.substeps.as_ref() {
+        policy_entry(p, out);
+    }
     let key = id("fluid_step", "mgpcg", 256);
     if let Some(&t1) = m.crit_1t.get(&key) {
         out.push(Entry::new("fluid_step_ms_256_1t", t1 * 1e3, "ms").note("MGPCG step, 256^2, one thread"));
@@ -938,6 +968,39 @@ fn fluid_entries(plan: &Plan, m: &Measured, limits: &Limits, threads: usize, out
             );
         }
     }
+}
+
+/// `substep_policy_error`: the relative L2 error of `Trace` (the value: velocity after the
+/// last step) and of `Split` against four times `Split`'s substeps, and both policies'
+/// paper metrics.
+fn policy_entry(p: &Value, out: &mut Vec<Entry>) {
+    let at = |policy: &str, k: usize, field: &str| p[policy][k][field].as_f64().unwrap_or(f64::NAN);
+    let last = p["split"].as_array().map_or(0, Vec::len).saturating_sub(1);
+    let steps = p["steps"].as_u64().unwrap_or(0);
+    let Some(v) = p["trace"][last]["velocity"].as_f64() else { return };
+    let note = format!(
+        "relative L2 error after {steps} steps of the 256^2 flame against the whole step split 4x as finely: \
+         trace velocity {:.3}, temperature {:.3}; split {:.3}, {:.3} (after {} steps: trace {:.3}, {:.3}; \
+         split {:.3}, {:.3})",
+        v,
+        at("trace", last, "temperature"),
+        at("split", last, "velocity"),
+        at("split", last, "temperature"),
+        p["split"][0]["step"].as_u64().unwrap_or(0),
+        at("trace", 0, "velocity"),
+        at("trace", 0, "temperature"),
+        at("split", 0, "velocity"),
+        at("split", 0, "temperature"),
+    );
+    out.push(
+        Entry::new("substep_policy_error", v, "relative L2")
+            .note(note)
+            .extra("trace", p["trace"].clone())
+            .extra("split", p["split"].clone())
+            .extra("metrics_trace", p["metrics_trace"].clone())
+            .extra("metrics_split", p["metrics_split"].clone())
+            .extra("scene_steps", p["scene_steps"].clone()),
+    );
 }
 
 fn spark_entries(plan: &Plan, m: &Measured, limits: &Limits, threads: usize, out: &mut Vec<Entry>) {
@@ -1159,6 +1222,15 @@ fn entries_3d(plan: &Plan, m: &Measured, limits: &Limits, out: &mut Vec<Entry>) 
                 .vs(limits.sweeps(t, cells))
                 .note(note),
         );
+    }
+    if let Some(&t) = m.crit.get(&format!("{FLUID_STEP_3D_ID}_split")) {
+        let mut e = Entry::new(format!("fluid_step_split_ms_3d_{n}"), t * 1e3, "ms").note(format!(
+            "the previous policy from the same warm {n}^3 flame: whole-step CFL substeps, every solve by the CG"
+        ));
+        if let Some(&new) = m.crit.get(FLUID_STEP_3D_ID) {
+            e = e.extra("speedup", json!(t / new));
+        }
+        out.push(e);
     }
     if let Some(p) = probe {
         if let Some(it) = p["step_iterations"].as_f64() {

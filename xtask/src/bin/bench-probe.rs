@@ -17,7 +17,7 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use ff_fluid::{FluidSim, Jacobi, PressureSolver};
+use ff_fluid::{FluidConfig, FluidSim, Jacobi, PressureSolver, Substepping};
 use ff_forces::SparkSet;
 use ff_grid::MacGrid;
 use ff_sim::{Dim, Method, PhaseTimes, Simulation};
@@ -41,9 +41,10 @@ fn main() -> Result<()> {
         Some("sparks3d") => sparks_3d(number(1)?, number(2)?),
         Some("memory") => memory(number(1)?),
         Some("fluid3d") => fluid_3d(number(1)?),
+        Some("substeps") => substeps(number(1)?, number(2)?, number(3)?),
         _ => bail!(
             "usage: bench-probe fluid SIZES JACOBI_SIZES REPEATS | sparks SIZES STEPS | sparks3d N STEPS | \
-             memory N | fluid3d N"
+             memory N | fluid3d N | substeps N STEPS SCENE_STEPS"
         ),
     };
     println!("{}", serde_json::to_string(&out)?);
@@ -315,4 +316,87 @@ fn memory(n: usize) -> Value {
         _ => Value::Null,
     };
     json!({ "n": n, "live_at_end": live, "rss_before": before, "rss_after": after, "bytes_per_spark": per_spark })
+}
+
+// ---------------------------------------------------------------------------------------
+// Substepping policies: the accuracy of `Trace` and `Split` against a reference of four
+// times the substeps, and the paper metrics of the default scene under each.
+
+/// The flame at `n x n` under `config`'s policy, the fields after each step in `at`:
+/// `(velocity values, temperatures)` per checkpoint.
+fn policy_run(config: FluidConfig, at: &[usize]) -> Vec<(Vec<f32>, Vec<f32>)> {
+    let mut sim = FluidSim::new(config, 1).expect("valid config");
+    let last = at.iter().copied().max().unwrap_or(0);
+    let mut out = Vec::new();
+    for step in 1..=last {
+        sim.step();
+        if at.contains(&step) {
+            let v = sim.velocity();
+            let vel = v.u.as_slice().iter().chain(v.v.as_slice()).copied().collect();
+            out.push((vel, sim.temperature().as_slice().to_vec()));
+        }
+    }
+    out
+}
+
+/// `|a - r|_2 / |r|_2`.
+fn relative_l2(a: &[f32], r: &[f32]) -> f64 {
+    let (mut d, mut n) = (0.0f64, 0.0f64);
+    for (&x, &y) in a.iter().zip(r) {
+        d += (f64::from(x) - f64::from(y)).powi(2);
+        n += f64::from(y).powi(2);
+    }
+    if n > 0.0 { (d / n).sqrt() } else { d.sqrt() }
+}
+
+fn substeps(n: usize, steps: usize, scene_steps: usize) -> Value {
+    let t0 = Instant::now();
+    let base = flame::config(n);
+    let at = [20.min(steps), steps];
+    // The reference: the whole step split four times as finely as the previous default.
+    let reference = FluidConfig {
+        substepping: Substepping::Split,
+        max_cfl: base.max_cfl / 4.0,
+        max_substeps: base.max_substeps * 4,
+        ..base.clone()
+    };
+    let split = FluidConfig { substepping: Substepping::Split, ..base.clone() };
+    let trace = FluidConfig { substepping: Substepping::Trace, ..base.clone() };
+    let r = policy_run(reference, &at);
+    let errors = |runs: &[(Vec<f32>, Vec<f32>)]| -> Value {
+        let by: Vec<Value> = runs
+            .iter()
+            .zip(&r)
+            .zip(at)
+            .map(|(((v, t), (rv, rt)), step)| {
+                json!({"step": step, "velocity": relative_l2(v, rv), "temperature": relative_l2(t, rt)})
+            })
+            .collect();
+        Value::Array(by)
+    };
+    let old = errors(&policy_run(split, &at));
+    let new = errors(&policy_run(trace, &at));
+    eprintln!("    substep policies {n}^2, {steps} steps: done in {:.1} s", t0.elapsed().as_secs_f64());
+    // The paper metrics of the default scene under each policy.
+    let metrics = |substepping: Substepping| -> Value {
+        let mut scene = ff_sim::Scene::default();
+        scene.fluid.substepping = substepping;
+        let mut sim = Simulation::new(scene).expect("the default scene is valid");
+        for _ in 0..scene_steps {
+            sim.step().expect("the default scene does not diverge");
+        }
+        serde_json::to_value(sim.run_metrics()).expect("metrics serialise")
+    };
+    let (metrics_split, metrics_trace) = (metrics(Substepping::Split), metrics(Substepping::Trace));
+    eprintln!("    substep policies, paper metrics: done in {:.1} s", t0.elapsed().as_secs_f64());
+    json!({
+        "n": n,
+        "steps": steps,
+        "reference": {"substepping": "split", "max_cfl": base.max_cfl / 4.0},
+        "split": old,
+        "trace": new,
+        "scene_steps": scene_steps,
+        "metrics_split": metrics_split,
+        "metrics_trace": metrics_trace,
+    })
 }
