@@ -1,7 +1,6 @@
 //! The bounded Irwin-Hall approximation of a unit Gaussian (eqs. 15-16 of Kim 2023).
 
 use ff_grid::Real;
-use rand::Rng;
 
 use crate::ChaosError;
 
@@ -10,12 +9,9 @@ const U24_TO_UNIT: Real = 1.0 / 16_777_216.0;
 
 /// A uniform draw on `[0, 1)` from the top 24 bits of one `u32` (every value exactly
 /// representable in `f32`, so the result is never rounded up to 1).
-///
-/// The conversion lives here rather than in a `rand` distribution so that the pinned
-/// sequences of this crate depend only on the xoshiro128++ stream.
 #[inline]
-pub(crate) fn unit_uniform<R: Rng + ?Sized>(rng: &mut R) -> Real {
-    (rng.next_u32() >> 8) as Real * U24_TO_UNIT
+pub(crate) fn unit_uniform(bits: u32) -> Real {
+    (bits >> 8) as Real * U24_TO_UNIT
 }
 
 /// The Irwin-Hall Gaussian of eqs. 15-16 of Kim 2023: a sum of `zeta` uniform draws,
@@ -97,16 +93,18 @@ impl IrwinHall {
         self.g_add
     }
 
-    /// One sample of eq. 16 (Kim 2023), from `zeta` consecutive `u32` outputs of `rng`.
+    /// One sample of eq. 16 (Kim 2023), from `zeta` consecutive 32-bit draws of
+    /// `next_u32` (each uniform is the top 24 bits of one draw, on `[0, nu)`); the
+    /// simulation draws from a [`SparkStream`](crate::SparkStream).
     ///
     /// The result is clamped to `[-g_add, g_add]`; the exact sum never leaves that range,
     /// the clamp only removes a possible one-ulp rounding excess so the bound holds in
     /// floating point too.
     #[inline]
-    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Real {
+    pub fn sample(&self, mut next_u32: impl FnMut() -> u32) -> Real {
         let mut sum: Real = 0.0;
         for _ in 0..self.zeta {
-            sum += self.nu * unit_uniform(rng);
+            sum += self.nu * unit_uniform(next_u32());
         }
         (self.g_frac * sum - self.g_add).clamp(-self.g_add, self.g_add)
     }
@@ -115,25 +113,7 @@ impl IrwinHall {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
-    use rand_xoshiro::Xoshiro128PlusPlus;
-
-    /// A "generator" that returns the same word forever, to hit the extremes.
-    struct Const(u32);
-
-    impl rand::TryRng for Const {
-        type Error = core::convert::Infallible;
-        fn try_next_u32(&mut self) -> Result<u32, Self::Error> {
-            Ok(self.0)
-        }
-        fn try_next_u64(&mut self) -> Result<u64, Self::Error> {
-            Ok(u64::from(self.0) << 32 | u64::from(self.0))
-        }
-        fn try_fill_bytes(&mut self, dst: &mut [u8]) -> Result<(), Self::Error> {
-            dst.fill(0);
-            Ok(())
-        }
-    }
+    use crate::SparkStream;
 
     #[test]
     fn rejects_bad_parameters() {
@@ -163,8 +143,8 @@ mod tests {
         for zeta in [1, 2, 4, 12] {
             for nu in [0.5, 1.0, 3.0] {
                 let d = IrwinHall::new(zeta, nu).unwrap();
-                assert_eq!(d.sample(&mut Const(0)), -d.bound());
-                let top = d.sample(&mut Const(u32::MAX));
+                assert_eq!(d.sample(|| 0), -d.bound());
+                let top = d.sample(|| u32::MAX);
                 assert!(top <= d.bound());
                 assert!(d.bound() - top < 1e-5 * d.bound(), "zeta {zeta} nu {nu}: {top}");
             }
@@ -176,10 +156,10 @@ mod tests {
     fn nu_cancels() {
         let a = IrwinHall::new(4, 1.0).unwrap();
         let b = IrwinHall::new(4, 7.5).unwrap();
-        let mut ra = Xoshiro128PlusPlus::seed_from_u64(1);
-        let mut rb = ra.clone();
+        let mut ra = SparkStream::new(1, 2, 3);
+        let mut rb = ra;
         for _ in 0..1000 {
-            let (x, y) = (a.sample(&mut ra), b.sample(&mut rb));
+            let (x, y) = (a.sample(|| ra.next_u32()), b.sample(|| rb.next_u32()));
             assert!((x - y).abs() < 1e-5, "{x} vs {y}");
         }
     }
@@ -187,9 +167,9 @@ mod tests {
     #[test]
     fn uses_zeta_words_per_sample() {
         let d = IrwinHall::new(5, 1.0).unwrap();
-        let mut r = Xoshiro128PlusPlus::seed_from_u64(9);
-        let mut reference = r.clone();
-        let _ = d.sample(&mut r);
+        let mut r = SparkStream::new(9, 1, 2);
+        let mut reference = r;
+        let _ = d.sample(|| r.next_u32());
         for _ in 0..5 {
             let _ = reference.next_u32();
         }
@@ -198,7 +178,7 @@ mod tests {
 
     #[test]
     fn unit_uniform_is_half_open() {
-        let u = unit_uniform(&mut Const(u32::MAX));
+        let u = unit_uniform(u32::MAX);
         assert!(u < 1.0);
         assert_eq!(u, 1.0 - U24_TO_UNIT);
     }

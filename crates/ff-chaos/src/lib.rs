@@ -21,19 +21,18 @@
 //!
 //! # Design
 //!
-//! - **Counter-based random streams.** Every spark's draws at every step come from its
-//!   own xoshiro128++ generator, seeded by mixing `(scene seed, spark id, step)` with the
-//!   workspace's one SplitMix64 mixer ([`ff_grid::seed`]; [`spark_rng`]). No generator
-//!   is shared or advanced across sparks, so [`ChaoticAdvection::apply`] runs in
+//! - **Counter-based random draws.** Every 64-bit word a spark draws at a step is a hash
+//!   of `(scene seed, spark id, step, word index)` through the workspace's one SplitMix64
+//!   mixer ([`ff_grid::seed`]; [`SparkStream`]): no generator is seeded per spark, and
+//!   none is shared or advanced across sparks, so [`ChaoticAdvection::apply`] runs in
 //!   parallel with rayon and is bit-identical at any thread count, in any spark order,
 //!   and with any set of other sparks alive.
 //! - **Irwin-Hall, not Box-Muller.** The paper specifies the Irwin-Hall sum, and it is
 //!   bounded: `|g| <= sqrt(3 zeta)` exactly, so one draw can never fling a spark across
 //!   the domain. The sum has `zeta` terms, not the `zeta + 1` the paper's index range
 //!   literally gives, so that it has mean 0 and variance 1 (see [`IrwinHall`]).
-//! - **Own float conversion.** Uniforms are built from the top 24 bits of each `u32`
-//!   here rather than through a `rand` distribution, so results depend only on the
-//!   xoshiro128++ stream; tests pin exact values.
+//! - **Own float conversion.** Uniforms are built from the top 24 bits of each 32-bit
+//!   half of a word, so results depend only on the hash; tests pin exact values.
 //!
 //! What is deliberately absent: the forces, the position update and any speed limit (the
 //! caller's step does those, before and after this term); a global or thread-local
@@ -97,5 +96,5 @@ pub use config::ChaosConfig;
 pub use error::ChaosError;
 pub use ff_grid::{self, D2, D3, Dim, GridShape, Problem, Real, StepContext, Vector, Vector3};
 pub use irwin_hall::{IrwinHall, MAX_ZETA};
-pub use solver::{ChaosSparks, ChaoticAdvection, chaos_term};
-pub use stream::spark_rng;
+pub use solver::{ChaosSparks, ChaosStep, ChaoticAdvection, chaos_term};
+pub use stream::{SparkStream, StepStreams};

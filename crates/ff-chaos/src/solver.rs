@@ -2,7 +2,7 @@
 
 use ff_grid::{D2, Dim, Real, StepContext};
 
-use crate::{ChaosConfig, ChaosError, IrwinHall};
+use crate::{ChaosConfig, ChaosError, IrwinHall, StepStreams};
 
 /// The chaotic-advection term of eq. 13 (Kim 2023),
 /// `s = phi (1 - T) v + delta g`, for one spark of normalised temperature `T`, velocity
@@ -22,7 +22,7 @@ pub fn chaos_term<D: Dim>(phi: Real, temperature: Real, velocity: D, delta: Real
 /// indexed by spark (structure of arrays). All five must have the same length.
 #[derive(Debug)]
 pub struct ChaosSparks<'a, D: Dim = D2> {
-    /// A stable id per spark, the key of its random stream (see [`spark_rng`](crate::spark_rng)).
+    /// A stable id per spark, the key of its random draws (see [`SparkStream`](crate::SparkStream)).
     pub ids: &'a [u64],
     /// Normalised temperature `T_i` of eq. 13 (Kim 2023), nominally in `[0, 1]`.
     pub temperature: &'a [Real],
@@ -62,22 +62,34 @@ pub struct ChaoticAdvection {
     dist: IrwinHall,
 }
 
-/// What every spark of one step shares: the seed's part of the stream keys, the step,
-/// and the scale of eq. 14. Computed once per batch.
+/// What every spark of one step shares: the solver, the step's stream key and the scale
+/// of eq. 14, computed once per batch ([`ChaoticAdvection::at_step`]); the term of one
+/// spark is then [`ChaosStep::term`], the same bits as [`ChaoticAdvection::spark_term`].
 #[derive(Debug, Clone, Copy)]
-struct StepKey {
-    seed_key: u64,
-    step: u64,
+pub struct ChaosStep {
+    chaos: ChaoticAdvection,
+    streams: StepStreams,
     inv: Real,
 }
 
-impl StepKey {
-    fn of(ctx: &StepContext) -> Self {
-        Self {
-            seed_key: crate::stream::seed_key(ctx.seed),
-            step: ctx.index,
-            inv: inv_spacing(ctx.shape.nx()),
-        }
+impl ChaosStep {
+    /// The offset `g` of eq. 14 for spark `spark_id` (as [`ChaoticAdvection::offset`]).
+    #[inline]
+    #[must_use]
+    pub fn offset<D: Dim>(&self, spark_id: u64) -> D {
+        let mut stream = self.streams.spark(spark_id);
+        // x, then y (then z): the draws in axis order.
+        D::from_fn(|_| self.chaos.dist.sample(|| stream.next_u32())) * self.inv
+    }
+
+    /// The term `s_i` of eq. 13 for one spark (as [`ChaoticAdvection::spark_term`]).
+    #[inline(always)]
+    #[must_use]
+    pub fn term<D: Dim>(&self, spark_id: u64, temperature: Real, accel: D, velocity: D) -> D {
+        let c = &self.chaos.config;
+        let delta = c.delta(velocity.length(), accel.length());
+        let g = if delta == 0.0 { D::ZERO } else { self.offset(spark_id) };
+        chaos_term(c.phi, temperature, velocity, delta, g)
     }
 }
 
@@ -106,22 +118,26 @@ impl ChaoticAdvection {
         &self.dist
     }
 
+    /// What every spark of the step of `ctx` shares, for [`ChaosStep::term`].
+    #[must_use]
+    pub fn at_step(&self, ctx: &StepContext) -> ChaosStep {
+        ChaosStep {
+            chaos: *self,
+            streams: StepStreams::new(ctx.seed, ctx.index),
+            inv: inv_spacing(ctx.shape.nx()),
+        }
+    }
+
     /// The offset `g = (g_rand_x, g_rand_y) / (n_grid - 1)` of eq. 14 (Kim 2023) for spark
-    /// `spark_id` at step `ctx.index`: two independent draws (x first, then y) of eq. 16
-    /// from [`spark_rng`](crate::spark_rng)`(ctx.seed, spark_id, ctx.index)`.
+    /// `spark_id` at step `ctx.index`: two independent draws (x first, then y; in 3D then
+    /// z) of eq. 16, each from the next `zeta` draws of
+    /// [`SparkStream::new`](crate::SparkStream::new)`(ctx.seed, spark_id, ctx.index)`.
     /// `n_grid = ctx.shape.nx()` is the grid width in cells, so `g` is in domain units
     /// (the domain is one unit wide) and each component is bounded by
     /// `g_add / (n_grid - 1)`.
     #[must_use]
     pub fn offset<D: Dim>(&self, ctx: &StepContext, spark_id: u64) -> D {
-        self.offset_keyed(&StepKey::of(ctx), spark_id)
-    }
-
-    #[inline]
-    fn offset_keyed<D: Dim>(&self, key: &StepKey, spark_id: u64) -> D {
-        let mut rng = crate::stream::spark_rng_from_key(key.seed_key, spark_id, key.step);
-        // x, then y (then z): the draws in axis order.
-        D::from_fn(|_| self.dist.sample(&mut rng)) * key.inv
+        self.at_step(ctx).offset(spark_id)
     }
 
     /// The term `s_i` of eq. 13 (Kim 2023) for one spark, exactly as
@@ -139,21 +155,7 @@ impl ChaoticAdvection {
         accel: D,
         velocity: D,
     ) -> D {
-        self.term_keyed(&StepKey::of(ctx), spark_id, temperature, accel, velocity)
-    }
-
-    #[inline]
-    fn term_keyed<D: Dim>(
-        &self,
-        key: &StepKey,
-        spark_id: u64,
-        temperature: Real,
-        accel: D,
-        velocity: D,
-    ) -> D {
-        let delta = self.config.delta(velocity.length(), accel.length());
-        let g = if delta == 0.0 { D::ZERO } else { self.offset_keyed(key, spark_id) };
-        chaos_term(self.config.phi, temperature, velocity, delta, g)
+        self.at_step(ctx).term(spark_id, temperature, accel, velocity)
     }
 
     /// Applies eq. 13 (Kim 2023) to every spark for the step of `ctx`:
@@ -179,13 +181,13 @@ impl ChaoticAdvection {
             velocity.len(),
             dispersed.len()
         );
-        let key = StepKey::of(ctx);
+        let key = self.at_step(ctx);
         ff_grid::par::for_each_chunk(
             (ids, temperature, accel, velocity, dispersed),
             |_, (ids, temperature, accel, vel, disp)| {
                 let spark_in = ids.iter().zip(temperature).zip(accel);
                 for (((&id, &t), &a), (v, d)) in spark_in.zip(vel.iter_mut().zip(disp.iter_mut())) {
-                    let s = self.term_keyed(&key, id, t, a, *v);
+                    let s = key.term(id, t, a, *v);
                     *d = s.length() > v.length();
                     *v += s;
                 }
@@ -204,7 +206,7 @@ fn inv_spacing(n_grid: usize) -> Real {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::spark_rng;
+    use crate::SparkStream;
     use ff_grid::Vector;
 
     fn solver() -> ChaoticAdvection {
@@ -246,9 +248,9 @@ mod tests {
     #[test]
     fn offset_is_eq_14() {
         let c = solver();
-        let mut rng = spark_rng(42, 11, 5);
-        let gx = c.distribution().sample(&mut rng);
-        let gy = c.distribution().sample(&mut rng);
+        let mut rng = SparkStream::new(42, 11, 5);
+        let gx = c.distribution().sample(|| rng.next_u32());
+        let gy = c.distribution().sample(|| rng.next_u32());
         assert_eq!(c.offset::<Vector>(&cx(5, 65), 11), Vector::new(gx, gy) / 64.0);
         assert_ne!(gx, gy);
     }

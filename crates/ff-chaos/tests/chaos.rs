@@ -3,7 +3,7 @@
 
 use std::collections::HashSet;
 
-use ff_chaos::{ChaosConfig, ChaosSparks, ChaoticAdvection, IrwinHall, chaos_term, spark_rng};
+use ff_chaos::{ChaosConfig, ChaosSparks, ChaoticAdvection, IrwinHall, SparkStream, chaos_term};
 use ff_grid::{GridShape, Real, StepContext, Vector};
 
 /// A solver and the seed of its scene: the calls below name the step and the grid width
@@ -31,7 +31,6 @@ impl Chaos {
     }
 }
 use proptest::prelude::*;
-use rand::Rng;
 
 const DRAWS: usize = 1_000_000;
 
@@ -108,10 +107,10 @@ fn irwin_hall_has_unit_moments_and_a_hard_bound() {
         let dist = IrwinHall::new(zeta, 1.0).unwrap();
         let bound = dist.bound();
         assert_eq!(bound, (3.0 * zeta as Real).sqrt());
-        let mut rng = spark_rng(2023, u64::from(zeta), 0);
+        let mut rng = SparkStream::new(2023, u64::from(zeta), 0);
         let mut m = Moments::default();
         for _ in 0..DRAWS {
-            let g = dist.sample(&mut rng);
+            let g = dist.sample(|| rng.next_u32());
             assert!((-bound..=bound).contains(&g), "zeta {zeta}: {g} outside ±{bound}");
             m.push(g);
         }
@@ -126,52 +125,64 @@ fn first_draws_of_distinct_streams_have_unit_moments() {
     let dist = IrwinHall::new(4, 1.0).unwrap();
     let mut m = Moments::default();
     for id in 0..DRAWS as u64 {
-        m.push(dist.sample(&mut spark_rng(5, id, 17)));
+        m.push({
+            let mut r = SparkStream::new(5, id, 17);
+            dist.sample(|| r.next_u32())
+        });
     }
     check_moments(4, &m, "first draws over ids");
     let mut m = Moments::default();
     for step in 0..DRAWS as u64 {
-        m.push(dist.sample(&mut spark_rng(5, 17, step)));
+        m.push({
+            let mut r = SparkStream::new(5, 17, step);
+            dist.sample(|| r.next_u32())
+        });
     }
     check_moments(4, &m, "first draws over steps");
 }
 
 /// The exact output of the default distribution from a fixed stream. Any change in the
-/// seeding, the generator, the float conversion or the Irwin-Hall arithmetic breaks it.
+/// key, the hash, the float conversion or the Irwin-Hall arithmetic breaks it.
 #[test]
 fn pinned_irwin_hall_sequence() {
     let dist = IrwinHall::new(4, 1.0).unwrap();
-    let mut rng = spark_rng(42, 7, 3);
-    let got: [Real; 8] = std::array::from_fn(|_| dist.sample(&mut rng));
+    let mut rng = SparkStream::new(42, 7, 3);
+    let got: [Real; 8] = std::array::from_fn(|_| dist.sample(|| rng.next_u32()));
     let expected: [Real; 8] = [
-        0.954_107_05,
-        1.306_781,
-        -0.151_257_75,
-        0.966_606_4,
-        -0.879_345_9,
-        -0.163_537_26,
-        -0.893_643_14,
-        1.154_622_8,
+        0.870_477_44,
+        -0.768_452_4,
+        2.235_368_5,
+        0.050_274_61,
+        -1.834_314_1,
+        -0.596_234_8,
+        -0.615_309_5,
+        -0.623_140_1,
     ];
     assert_eq!(got, expected);
     let bits = [
-        0x3f74_405c_u32,
-        0x3fa7_449a,
-        0xbe1a_e350,
-        0x3f77_7384,
-        0xbf61_1cd0,
-        0xbe27_7650,
-        0xbf64_c5cc,
-        0x3f93_caae,
+        0x3f5e_d79c_u32,
+        0xbf44_b94c,
+        0x400f_1047,
+        0x3d4d_ecc0,
+        0xbfea_cace,
+        0xbf18_a2d8,
+        0xbf1d_84ec,
+        0xbf1f_861c,
     ];
     assert_eq!(got.map(Real::to_bits), bits);
 }
 
+/// The first 64 bits of a stream (its first word).
+fn first_word(seed: u64, id: u64, step: u64) -> u64 {
+    let mut s = SparkStream::new(seed, id, step);
+    (u64::from(s.next_u32()) << 32) | u64::from(s.next_u32())
+}
+
 #[test]
 fn pinned_raw_stream_outputs() {
-    assert_eq!(spark_rng(42, 7, 3).next_u32(), 0x0e26_3341);
-    assert_eq!(spark_rng(42, 7, 3).next_u64(), 0xf17e_cd6b_0e26_3341);
-    assert_eq!(spark_rng(0, 0, 0).next_u32(), 0x7291_1343);
+    assert_eq!(SparkStream::new(42, 7, 3).next_u32(), 0x3a65_ba50);
+    assert_eq!(first_word(42, 7, 3), 0x3a65_ba50_cc08_a13a);
+    assert_eq!(SparkStream::new(0, 0, 0).next_u32(), 0x2130_748a);
 }
 
 #[test]
@@ -180,7 +191,7 @@ fn distinct_triples_give_distinct_streams() {
     for seed in 0..8_u64 {
         for id in 0..64_u64 {
             for step in 0..64_u64 {
-                let first = spark_rng(seed, id, step).next_u64();
+                let first = first_word(seed, id, step);
                 assert!(seen.insert(first), "({seed}, {id}, {step}) repeats a stream");
             }
         }
@@ -191,7 +202,7 @@ fn distinct_triples_give_distinct_streams() {
     for &a in &edge {
         for &b in &edge {
             for &c in &edge {
-                assert!(seen.insert(spark_rng(a, b, c).next_u64()));
+                assert!(seen.insert(first_word(a, b, c)));
             }
         }
     }
@@ -265,7 +276,7 @@ struct Batch {
 
 impl Batch {
     fn new(n: usize) -> Self {
-        let mut rng = spark_rng(1, 2, 3);
+        let mut rng = SparkStream::new(1, 2, 3);
         let mut unit = move || (rng.next_u32() >> 8) as Real / 16_777_216.0;
         let mut b = Batch {
             ids: Vec::with_capacity(n),
@@ -343,9 +354,9 @@ fn apply_is_independent_of_spark_order() {
 
     // A Fisher-Yates shuffle from a fixed stream.
     let mut perm: Vec<usize> = (0..n).collect();
-    let mut rng = spark_rng(3, 3, 3);
+    let mut rng = SparkStream::new(3, 3, 3);
     for i in (1..n).rev() {
-        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+        let j = (u64::from(rng.next_u32()) % (i as u64 + 1)) as usize;
         perm.swap(i, j);
     }
     let mut shuffled = Batch::new(n);

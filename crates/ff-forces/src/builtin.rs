@@ -10,6 +10,7 @@ use ff_grid::problem::{check_coefficient, check_non_negative, check_positive, ch
 use ff_grid::{D2, Dim, GridShape, MAX_COEFFICIENT, Problem, Real};
 
 use crate::force::{ForceContext, SparkForce, SparkStateMut, sphere_volume};
+use crate::fused::BuiltinLaw;
 use crate::neighbour::NO_NEIGHBOUR;
 use crate::spark::StateColumn;
 use ff_grid::par::for_each_item;
@@ -22,7 +23,7 @@ pub const MAX_PAIR_RADIUS_CELLS: Real = 64.0;
 /// Adds `a` unless it is not finite (a degenerate input then contributes nothing rather
 /// than poisoning the sum).
 #[inline]
-fn add_finite<D: Dim>(acc: &mut D, a: D) {
+pub(crate) fn add_finite<D: Dim>(acc: &mut D, a: D) {
     if a.is_finite() {
         *acc += a;
     }
@@ -74,6 +75,10 @@ impl Airflow {
 impl<D: Dim> SparkForce<D> for Airflow {
     fn validate(&self) -> Result<(), Vec<Problem>> {
         Airflow::validate(self)
+    }
+
+    fn builtin_law(&self) -> Option<BuiltinLaw> {
+        Some(BuiltinLaw::Airflow(*self))
     }
 
     fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
@@ -152,6 +157,10 @@ impl<D: Dim> SparkForce<D> for Drag {
         Drag::validate(self)
     }
 
+    fn builtin_law(&self) -> Option<BuiltinLaw> {
+        Some(BuiltinLaw::Drag(*self))
+    }
+
     fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
         let (v, r) = (ctx.sparks.velocities(), ctx.sparks.radii());
         for_each_item(accel, |i, a| {
@@ -211,6 +220,10 @@ impl<D: Dim> SparkForce<D> for Lift {
         Lift::validate(self)
     }
 
+    fn builtin_law(&self) -> Option<BuiltinLaw> {
+        Some(BuiltinLaw::Lift(*self))
+    }
+
     fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
         let (v, r, t) = (ctx.sparks.velocities(), ctx.sparks.radii(), ctx.sparks.temperatures());
         for_each_item(accel, |i, a| {
@@ -263,6 +276,10 @@ impl Buoyancy {
 impl<D: Dim> SparkForce<D> for Buoyancy {
     fn validate(&self) -> Result<(), Vec<Problem>> {
         Buoyancy::validate(self)
+    }
+
+    fn builtin_law(&self) -> Option<BuiltinLaw> {
+        Some(BuiltinLaw::Buoyancy(*self))
     }
 
     fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
@@ -350,6 +367,10 @@ impl VaryingBuoyancy {
 impl<D: Dim> SparkForce<D> for VaryingBuoyancy {
     fn validate(&self) -> Result<(), Vec<Problem>> {
         VaryingBuoyancy::validate(self)
+    }
+
+    fn builtin_law(&self) -> Option<BuiltinLaw> {
+        Some(BuiltinLaw::VaryingBuoyancy(*self))
     }
 
     fn update_state(&self, ctx: &ForceContext<'_, D>, state: &mut SparkStateMut<'_>) {
@@ -464,6 +485,10 @@ impl SparkVorticity {
 impl<D: Dim> SparkForce<D> for SparkVorticity {
     fn validate(&self) -> Result<(), Vec<Problem>> {
         SparkVorticity::validate(self)
+    }
+
+    fn builtin_law(&self) -> Option<BuiltinLaw> {
+        Some(BuiltinLaw::SparkVorticity(*self))
     }
 
     fn neighbour_radius(&self, shape: &GridShape) -> Option<Real> {

@@ -265,6 +265,16 @@ pub trait SparkForce<D: Dim = D2>: Send + Sync {
         &[]
     }
 
+    /// Which built-in law this force is, if it is one (the default: `None`). A
+    /// [`ForceSet`](crate::ForceSet) whose forces are all built-in laws offers them as
+    /// one list ([`ForceSet::builtin_laws`](crate::ForceSet::builtin_laws)), which a
+    /// simulation evaluates in one fused pass ([`BuiltinPass`](crate::BuiltinPass)) with
+    /// the same results; every other force keeps the batch calls below. A force that
+    /// returns `Some` here must compute exactly that law.
+    fn builtin_law(&self) -> Option<crate::BuiltinLaw> {
+        None
+    }
+
     /// Updates per-spark state this force owns (the default does nothing).
     fn update_state(&self, _ctx: &ForceContext<'_, D>, _state: &mut SparkStateMut<'_>) {}
 

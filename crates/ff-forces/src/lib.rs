@@ -34,6 +34,13 @@
 //! set runs one O(n) uniform-cell search ([`NeighbourGrid`]) at the largest radius asked
 //! for and hands every force each spark's nearest neighbour.
 //!
+//! **One fused pass for the built-in laws.** Each built-in force reports its law
+//! ([`SparkForce::builtin_law`]); a set of nothing else offers them as one list
+//! ([`ForceSet::builtin_laws`]) that a simulation evaluates spark by spark in one pass
+//! ([`BuiltinPass`]: the gather, every law's state and acceleration), with the same
+//! arithmetic and so the same bits as [`ForceSet::compute`]. A user force keeps the
+//! batch calls.
+//!
 //! **Same bits on any thread count.** Every per-spark pass runs over fixed chunks with
 //! rayon ([`for_each_item`]) and writes only its own spark's result: there is no float
 //! reduction across sparks, so a step gives identical bits on 1 or 64 threads.
@@ -109,6 +116,7 @@
 
 mod builtin;
 mod force;
+mod fused;
 mod neighbour;
 mod neighbour3;
 mod set;
@@ -125,6 +133,7 @@ pub use ff_grid::{
     Vector, Vector3,
 };
 pub use force::{FluidView, ForceContext, MassModel, SparkForce, SparkStateMut, sphere_volume};
+pub use fused::{BuiltinLaw, BuiltinPass, BuiltinSpark, Gathered, gather_spark, inv_t_max};
 pub use neighbour::{NO_NEIGHBOUR, NeighbourGrid};
 pub use set::{ForceSet, ForceTiming, ForceTimings};
 pub use spark::{NewSpark, ReorderScratch, SparkColumnsMut, SparkKind, SparkSet, StateColumn, StateColumns};

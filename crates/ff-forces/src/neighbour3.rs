@@ -1,5 +1,7 @@
-//! The 3D form of the nearest-neighbour search: cells at least as wide as the radius, a
-//! counting sort into them, and a query over the 3 x 3 x 3 cells around each spark.
+//! The 3D form of the nearest-neighbour search: cubic cells sized for about one spark
+//! each, a counting sort into them, and a query that searches rings of cells around each
+//! spark until nothing unsearched can be nearer than the best found (or within the
+//! radius).
 
 use ff_grid::par::{CHUNK, for_each_chunk, for_each_item};
 use ff_grid::{GridShape, Real, Vector3};
@@ -7,32 +9,51 @@ use ff_grid::{GridShape, Real, Vector3};
 use crate::neighbour::{NO_NEIGHBOUR, pair_key};
 
 /// Most cells along one axis of the 3D grid.
-const MAX_CELLS_PER_AXIS: usize = 512;
+const MAX_CELLS_PER_AXIS: usize = 1024;
 
-/// Relative margin by which a cell is wider than the radius, so that the 27 cells around
-/// a spark cover its whole search ball despite the rounding of the cell index.
-const CELL_MARGIN: f64 = 1e-3;
+/// Sparks per cell the cell size aims at, at the density a typical spark sees: one ring
+/// of 26 cells then almost always holds the nearest neighbour (beyond one cell side with
+/// probability `exp(-4 pi / 3)`, 1.5%).
+const SPARKS_PER_CELL: f64 = 1.0;
 
-/// Sparks per cell the cell size aims at, at the domain's mean density.
-const SPARKS_PER_CELL: f64 = 2.0;
+/// Cells per radius at most: bounds the rings of cells a query may search.
+const CELLS_PER_RADIUS: f64 = 8.0;
+
+/// Coarse cells per axis over which [`crowding`] counts its sample.
+const SAMPLE_CELLS: usize = 16;
+
+/// Sparks [`crowding`] samples, at most.
+const SAMPLE_SIZE: usize = 1 << 13;
+
+/// The relative slack by which a ring's bound on the squared distance undercuts the exact
+/// bound: it covers the rounding of the bound and of a computed `f32` squared distance,
+/// with room to spare (as in the 2D search).
+const RING_SLACK: f64 = 1e-5;
+
+/// [`pair_key`]s below this are at distance 0.
+const ZERO_KEYS: u64 = 1 << 32;
 
 /// The 3D search: see [`NeighbourGrid`](crate::NeighbourGrid) for the semantics, which
 /// are the same in both dimensions (inclusive radius, nearest wins, ties to the smaller
 /// index, non-finite positions have no neighbour and are nobody's).
 ///
-/// Cells are cubes no smaller than the radius (with margin; larger where sparks are few,
-/// about two per cell at the mean density, and capped at 512 per axis and `4 n` in
-/// total), so every spark within the radius of a query lies in the 27 cells around the
-/// query's cell. Sparks are counting-sorted into cells (positions copied into cell order
-/// for a contiguous scan); queries run in parallel over fixed chunks, each answer
-/// depending only on the positions.
+/// Cells are cubes of about [`SPARKS_PER_CELL`] spark's worth of volume at the density a
+/// typical spark sees (the mean density times a crowding factor estimated from a strided
+/// sample), no smaller than `radius / 8`, at most 1024 per axis and `4 n` in total.
+/// Sparks are counting-sorted into cells (positions copied into cell order for a
+/// contiguous scan). A query searches its own cell, then ring after ring of cells (the
+/// cells at Chebyshev distance 1, 2, ... from its own) until a lower bound on the distance
+/// to every unsearched cell exceeds the best found so far, which starts at the radius:
+/// the bound accounts for the rounding of the cell index and of the squared distance, so
+/// the answer is exactly the brute-force one. Queries run in slot order over fixed chunks,
+/// each answer depending only on the positions.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct SpaceGrid {
     cells: [usize; 3],
     inv_cell: Vector3,
     radius: Real,
-    /// Per spark: its bin.
-    bin: Vec<u32>,
+    /// Per spark: its bin while building, then its slot.
+    rank: Vec<u32>,
     /// `bin_start[b]..bin_start[b + 1]` are the slots of bin `b`; the last bin holds the
     /// non-finite positions.
     bin_start: Vec<u32>,
@@ -40,8 +61,10 @@ pub(crate) struct SpaceGrid {
     sorted: Vec<u32>,
     /// Positions by slot.
     sorted_pos: Vec<Vector3>,
-    /// Write cursors of the scatter.
-    cursor: Vec<u32>,
+    /// Query answers by slot.
+    found: Vec<u32>,
+    /// Sample counts per coarse cell, for [`crowding`].
+    sample: Vec<u32>,
 }
 
 impl SpaceGrid {
@@ -50,32 +73,36 @@ impl SpaceGrid {
         assert!(n < u32::MAX as usize, "NeighbourGrid holds fewer than u32::MAX sparks");
         self.radius = radius;
         let extent = shape.extent3();
-        self.cells = cell_counts(extent, radius, n);
+        let crowding = crowding(extent, positions, &mut self.sample);
+        self.cells = cell_counts(extent, radius, n, crowding);
         let [cx, cy, cz] = self.cells;
         self.inv_cell = Vector3::new(cx as Real / extent.x, cy as Real / extent.y, cz as Real / extent.z);
         let binner = Binner::new(self.inv_cell, self.cells);
         let n_bins = cx * cy * cz + 1;
 
-        self.bin.resize(n, 0);
-        for_each_item(&mut self.bin, |i, b| *b = binner.bin(positions[i]));
+        self.rank.resize(n, 0);
+        for_each_item(&mut self.rank, |i, b| *b = binner.bin(positions[i]));
         self.bin_start.clear();
         self.bin_start.resize(n_bins + 1, 0);
-        for &b in &self.bin {
+        for &b in &self.rank {
             self.bin_start[b as usize + 1] += 1;
         }
         for b in 0..n_bins {
             self.bin_start[b + 1] += self.bin_start[b];
         }
-        self.cursor.clear();
-        self.cursor.extend_from_slice(&self.bin_start[..n_bins]);
         self.sorted.resize(n, 0);
         self.sorted_pos.resize(n, Vector3::ZERO);
-        for (i, &b) in self.bin.iter().enumerate() {
-            let slot = &mut self.cursor[b as usize];
+        // Scatter with bin_start[b] as the cursor of bin b; afterwards it is the end of
+        // bin b, so shift back by one to restore the starts.
+        for (i, r) in self.rank.iter_mut().enumerate() {
+            let slot = &mut self.bin_start[*r as usize];
             self.sorted[*slot as usize] = i as u32;
             self.sorted_pos[*slot as usize] = positions[i];
+            *r = *slot;
             *slot += 1;
         }
+        self.bin_start.copy_within(..n_bins, 1);
+        self.bin_start[0] = 0;
     }
 
     pub(crate) fn find_nearest(
@@ -93,39 +120,85 @@ impl SpaceGrid {
             return;
         }
         let r2 = radius * radius;
-        let [cx, cy, cz] = self.cells;
+        let mut found = std::mem::take(&mut self.found);
+        found.clear();
+        found.resize(n, NO_NEIGHBOUR);
         let this = &*self;
-        // Each spark's query reads only the sorted positions: the same answer on any
-        // number of threads.
-        for_each_chunk(&mut out[..], |c, chunk| {
-            for (k, o) in chunk.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                let b = this.bin[i] as usize;
-                if b == cx * cy * cz {
-                    continue; // non-finite
+        let finite_end = this.bin_start[this.bin_start.len() - 2] as usize;
+        let binner = Binner::new(this.inv_cell, this.cells);
+        // Queries in slot order (neighbouring queries read neighbouring memory); each
+        // reads only the sorted positions: the same answer on any number of threads.
+        for_each_chunk(&mut found[..], |c, chunk| {
+            let base = c * CHUNK;
+            for (s, o) in (base..).zip(chunk.iter_mut()) {
+                if s >= finite_end {
+                    break; // non-finite positions: the last bin
                 }
-                let p = positions[i];
-                let (ci, cj, ck) = (b % cx, (b / cx) % cy, b / (cx * cy));
-                let mut best = u64::MAX;
-                for kk in ck.saturating_sub(1)..=(ck + 1).min(cz - 1) {
-                    for jj in cj.saturating_sub(1)..=(cj + 1).min(cy - 1) {
-                        let row = (kk * cy + jj) * cx;
-                        let lo = this.bin_start[row + ci.saturating_sub(1)] as usize;
-                        let hi = this.bin_start[row + (ci + 1).min(cx - 1) + 1] as usize;
-                        for s in lo..hi {
-                            let j = this.sorted[s];
-                            if j as usize != i {
-                                best = best.min(pair_key((this.sorted_pos[s] - p).length_squared(), j));
-                            }
+                let p = this.sorted_pos[s];
+                *o = this.nearest_of_slot(s, p, binner.bin(p) as usize, r2);
+            }
+        });
+        let (rank, found_ref) = (&self.rank, &found);
+        for_each_item(out, |i, o| *o = found_ref[rank[i] as usize]);
+        self.found = found;
+    }
+
+    /// The nearest other spark within `sqrt(r2)` of the spark in slot `slot` at `p`, in
+    /// bin `bin`.
+    #[inline]
+    fn nearest_of_slot(&self, slot: usize, p: Vector3, bin: usize, r2: Real) -> u32 {
+        let [cx, cy, cz] = self.cells;
+        let (ci, cj, ck) = (bin % cx, (bin / cx) % cy, bin / (cx * cy));
+        // Nothing found yet: the radius itself, with an index above any spark's, so that
+        // a candidate beats it exactly when it lies within the radius.
+        let mut best = pair_key(r2, NO_NEIGHBOUR);
+        // The own cell. A spark at distance 0 shares the cell (equal coordinates), and a
+        // cell lists its sparks by ascending index, so the first one found cannot be
+        // beaten.
+        let (lo, hi) = (self.bin_start[bin] as usize, self.bin_start[bin + 1] as usize);
+        for s in lo..hi {
+            if s != slot {
+                let key = pair_key((self.sorted_pos[s] - p).length_squared(), self.sorted[s]);
+                if key < ZERO_KEYS {
+                    return self.sorted[s];
+                }
+                best = best.min(key);
+            }
+        }
+        let bounds = RingBounds::new(p, self.inv_cell, [ci, cj, ck], self.cells);
+        let scan = |row: usize, first: usize, last: usize| {
+            let lo = self.bin_start[row * cx + first] as usize;
+            let hi = self.bin_start[row * cx + last + 1] as usize;
+            nearest_in(&self.sorted_pos[lo..hi], &self.sorted[lo..hi], p)
+        };
+        for ring in 1.. {
+            let Some(gap2) = bounds.gap2(ring) else {
+                break; // every cell searched
+            };
+            if f64::from(Real::from_bits((best >> 32) as u32)) < gap2 {
+                break; // nothing unsearched can be as near
+            }
+            let x0 = ci.saturating_sub(ring);
+            let x1 = (ci + ring).min(cx - 1);
+            for kk in ck.saturating_sub(ring)..=(ck + ring).min(cz - 1) {
+                let z_face = kk.abs_diff(ck) == ring;
+                for jj in cj.saturating_sub(ring)..=(cj + ring).min(cy - 1) {
+                    let row = kk * cy + jj;
+                    if z_face || jj.abs_diff(cj) == ring {
+                        best = best.min(scan(row, x0, x1));
+                    } else {
+                        if ci >= ring {
+                            best = best.min(scan(row, ci - ring, ci - ring));
+                        }
+                        if ci + ring < cx {
+                            best = best.min(scan(row, ci + ring, ci + ring));
                         }
                     }
                 }
-                let d2 = Real::from_bits((best >> 32) as u32);
-                if best != u64::MAX && d2 <= r2 {
-                    *o = best as u32;
-                }
             }
-        });
+        }
+        // The low half is the index, or NO_NEIGHBOUR when nothing was found.
+        best as u32
     }
 
     pub(crate) fn cells(&self) -> [usize; 3] {
@@ -145,18 +218,106 @@ impl SpaceGrid {
     }
 }
 
-/// Cells per axis: cubes of side about [`SPARKS_PER_CELL`] sparks' worth of volume at the
-/// mean density, but no less than the radius (with margin); at most
-/// [`MAX_CELLS_PER_AXIS`] per axis and `4 n` in total (cells then grow, still covering
-/// the radius).
-fn cell_counts(extent: Vector3, radius: Real, n: usize) -> [usize; 3] {
+/// The smallest [`pair_key`] among `positions` (with their `indices`) around `p`:
+/// branch-free, so the compiler may vectorise it.
+#[inline]
+fn nearest_in(positions: &[Vector3], indices: &[u32], p: Vector3) -> u64 {
+    positions
+        .iter()
+        .zip(indices)
+        .fold(u64::MAX, |best, (q, &j)| best.min(pair_key((*q - p).length_squared(), j)))
+}
+
+/// Lower bounds on the distance from a query to the sparks outside the cube of cells it
+/// has searched (the 3D form of the 2D search's ring bounds).
+///
+/// In cell units `u = x inv_x` (an exact product in `f64`), a spark binned into column
+/// `a` has `fl(u) >= a`, so `u >= a (1 - 2^-24)`, and, unless `a` is the last column
+/// (which also takes the positions clamped in from beyond), `fl(u) < a + 1`, so
+/// `u < a + 1`; the same along y and z. A query in column `ci` that has searched columns
+/// `ci - m ..= ci + m` is therefore more than `u - (ci - m)` cells from any spark below
+/// them and at least `(ci + m + 1)(1 - 2^-24) - u` cells from any spark above them;
+/// beyond the grid's faces there are no sparks.
+struct RingBounds {
+    /// Gap in cells, less the ring number, towards each side: -x, +x, -y, +y, -z, +z.
+    gap: [f64; 6],
+    /// Cells beyond the query's cell on each side.
+    room: [usize; 6],
+    /// Cell sides in domain units, along x, y and z.
+    side: [f64; 3],
+}
+
+impl RingBounds {
+    fn new(p: Vector3, inv_cell: Vector3, c: [usize; 3], cells: [usize; 3]) -> Self {
+        let (mut gap, mut room, mut side) = ([0.0; 6], [0; 6], [0.0; 3]);
+        for a in 0..3 {
+            let inv = f64::from(inv_cell[a]);
+            let du = f64::from(p[a]) * inv - c[a] as f64;
+            // `(c + m + 1) 2^-24 <= cells 2^-23`: the far faces' rounding, in cells.
+            let e = cells[a] as f64 * 2f64.powi(-23);
+            gap[2 * a] = du - 1.0;
+            gap[2 * a + 1] = -du - e;
+            room[2 * a] = c[a];
+            room[2 * a + 1] = cells[a] - 1 - c[a];
+            side[a] = 1.0 / inv;
+        }
+        Self { gap, room, side }
+    }
+
+    /// A lower bound on the squared distance, as an `f32` squared distance computes it,
+    /// from the query to any spark outside rings `0..ring` (the cube of Chebyshev radius
+    /// `ring - 1` cells around its own cell), or `None` when that cube covers the grid.
+    #[inline]
+    fn gap2(&self, ring: usize) -> Option<f64> {
+        let mut g = f64::INFINITY;
+        for d in 0..6 {
+            if self.room[d] >= ring {
+                g = g.min((self.gap[d] + ring as f64).max(0.0) * self.side[d / 2]);
+            }
+        }
+        (g < f64::INFINITY).then_some(g * g * (1.0 - RING_SLACK))
+    }
+}
+
+/// How much more crowded than an even spread over the domain the sparks are, as seen
+/// from a typical spark (at least 1): from an evenly strided sample binned into
+/// [`SAMPLE_CELLS`]^3 coarse cells, the chance that two sampled sparks share a coarse cell
+/// times the number of coarse cells. It only sizes the cells, so it need not be exact; it
+/// is deterministic.
+fn crowding(extent: Vector3, positions: &[Vector3], counts: &mut Vec<u32>) -> f64 {
+    const CELLS: usize = SAMPLE_CELLS * SAMPLE_CELLS * SAMPLE_CELLS;
+    counts.clear();
+    counts.resize(CELLS + 1, 0);
+    let s = SAMPLE_CELLS as Real;
+    let binner = Binner::new(Vector3::new(s / extent.x, s / extent.y, s / extent.z), [SAMPLE_CELLS; 3]);
+    let (mut sampled, mut pairs) = (0u64, 0u64);
+    for &p in positions.iter().step_by((positions.len() / SAMPLE_SIZE).max(1)) {
+        let b = binner.bin(p) as usize;
+        if b < CELLS {
+            pairs += u64::from(counts[b]);
+            counts[b] += 1;
+            sampled += 1;
+        }
+    }
+    if sampled < 2 {
+        return 1.0;
+    }
+    let shared = 2.0 * pairs as f64 / (sampled * (sampled - 1)) as f64;
+    (shared * CELLS as f64).max(1.0)
+}
+
+/// Cells per axis: cubes of about [`SPARKS_PER_CELL`] sparks' worth of volume at the
+/// density a typical spark sees (the mean density times `crowding`), no smaller than
+/// `radius / `[`CELLS_PER_RADIUS`]; at most [`MAX_CELLS_PER_AXIS`] per axis and `4 n` in
+/// total (cells then grow).
+fn cell_counts(extent: Vector3, radius: Real, n: usize, crowding: f64) -> [usize; 3] {
     if !(radius > 0.0 && radius.is_finite()) {
         return [1, 1, 1];
     }
     let r = f64::from(radius);
     let volume = f64::from(extent.x) * f64::from(extent.y) * f64::from(extent.z);
-    let spacing = (SPARKS_PER_CELL * volume / n.max(1) as f64).cbrt();
-    let side = spacing.max(r * (1.0 + CELL_MARGIN));
+    let spacing = (SPARKS_PER_CELL * volume / (n.max(1) as f64 * crowding)).cbrt();
+    let side = spacing.max(r / CELLS_PER_RADIUS);
     let axis = |e: Real| ((f64::from(e) / side).floor() as usize).clamp(1, MAX_CELLS_PER_AXIS);
     let mut c = [axis(extent.x), axis(extent.y), axis(extent.z)];
     let cap = n.saturating_mul(4).max(1);
@@ -167,7 +328,6 @@ fn cell_counts(extent: Vector3, radius: Real, n: usize) -> [usize; 3] {
     }
     c
 }
-
 /// Maps a position to its bin: the cell it lies in (clamped into the grid), x fastest,
 /// or the overflow bin for a non-finite position.
 #[derive(Debug, Clone, Copy)]
@@ -247,9 +407,8 @@ mod tests {
             let mut sorted = g.sorted_indices().to_vec();
             sorted.sort_unstable();
             assert!(sorted.iter().enumerate().all(|(k, &i)| k as u32 == i));
-            assert!(
-                g.cell_size().min_element() >= radius.min(e.min_element()) * 0.999 || g.cells() == [1, 1, 1]
-            );
+            let side = g.cell_size().min_element();
+            assert!(side >= (radius / 8.0).min(e.min_element()) * 0.999, "radius {radius}: cells of {side}");
         }
     }
 

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use ff_grid::{D2, Dim, Problem, Real, StepContext};
 
 use crate::force::{FluidView, ForceContext, MassModel, SparkForce, SparkStateMut};
+use crate::fused::{BuiltinLaw, gather_spark, inv_t_max};
 use crate::neighbour::NeighbourGrid;
 use crate::spark::{SparkSet, StateColumns};
 
@@ -58,6 +59,8 @@ pub struct ForceTimings {
 /// of threads. Once the buffers have grown to the spark count, a step allocates nothing.
 pub struct ForceSet<D: Dim = D2> {
     forces: Vec<Box<dyn SparkForce<D>>>,
+    /// The forces' built-in laws, in order, while every force is one.
+    laws: Option<Vec<BuiltinLaw>>,
     mass: MassModel,
     air_velocity: Vec<D>,
     curl: Vec<D::Curl>,
@@ -73,6 +76,7 @@ impl<D: Dim> Default for ForceSet<D> {
     fn default() -> Self {
         Self {
             forces: Vec::new(),
+            laws: Some(Vec::new()),
             mass: MassModel::default(),
             air_velocity: Vec::new(),
             curl: Vec::new(),
@@ -123,7 +127,45 @@ impl<D: Dim> ForceSet<D> {
             update_state: Duration::ZERO,
             accelerations: Duration::ZERO,
         });
+        self.laws = match (self.laws.take(), force.builtin_law()) {
+            (Some(mut laws), Some(law)) if force.state_columns().is_empty() => {
+                laws.push(law);
+                Some(laws)
+            }
+            _ => None,
+        };
         self.forces.push(force);
+    }
+
+    /// The forces as built-in laws, in order, when every force of the set is one
+    /// ([`SparkForce::builtin_law`]) and declares no named column; `None` when any is a
+    /// user force. A simulation then evaluates them in one fused pass
+    /// ([`BuiltinPass`](crate::BuiltinPass)), which gives the same bits as
+    /// [`ForceSet::compute`].
+    #[must_use]
+    pub fn builtin_laws(&self) -> Option<&[BuiltinLaw]> {
+        self.laws.as_deref()
+    }
+
+    /// The shared neighbour search of [`ForceSet::compute`] on its own: each spark's
+    /// nearest other spark within the largest [`SparkForce::neighbour_radius`] any force
+    /// asks for (empty when none asks). Records its time and radius in
+    /// [`ForceSet::timings`] (`neighbours`, `neighbour_radius`).
+    pub fn find_neighbours(&mut self, shape: &ff_grid::GridShape, positions: &[D]) -> &[u32] {
+        let t0 = Instant::now();
+        let radius = self
+            .forces
+            .iter()
+            .filter_map(|f| f.neighbour_radius(shape))
+            .filter(|r| *r > 0.0 && r.is_finite())
+            .reduce(Real::max);
+        self.timings.neighbour_radius = radius;
+        match radius {
+            Some(r) => self.neighbours.find_nearest(shape, positions, r, &mut self.nearest),
+            None => self.nearest.clear(),
+        }
+        self.timings.neighbours = t0.elapsed();
+        &self.nearest
     }
 
     /// Every problem of every force's parameters, each under the force's
@@ -172,6 +214,13 @@ impl<D: Dim> ForceSet<D> {
         &self.timings
     }
 
+    /// The nearest neighbours of the last search ([`ForceSet::find_neighbours`] or
+    /// [`ForceSet::compute`]), one per spark, or empty when no force asked for them.
+    #[must_use]
+    pub fn nearest(&self) -> &[u32] {
+        &self.nearest
+    }
+
     /// The total accelerations of the last [`ForceSet::compute`] (empty before the first).
     #[must_use]
     pub fn accelerations(&self) -> &[D] {
@@ -215,19 +264,7 @@ impl<D: Dim> ForceSet<D> {
         self.timings.gather = gathered - start;
 
         let shape = *fluid.shape();
-        let radius = self
-            .forces
-            .iter()
-            .filter_map(|f| f.neighbour_radius(&shape))
-            .filter(|r| *r > 0.0 && r.is_finite())
-            .reduce(Real::max);
-        self.timings.neighbour_radius = radius;
-        match radius {
-            Some(r) => self.neighbours.find_nearest(&shape, sparks.positions(), r, &mut self.nearest),
-            None => self.nearest.clear(),
-        }
-        let searched = Instant::now();
-        self.timings.neighbours = searched - gathered;
+        self.find_neighbours(&shape, sparks.positions());
 
         let Self { forces, air_velocity, curl, inv_mass, accel, eta_state, nearest, timings, .. } = self;
 
@@ -268,15 +305,12 @@ impl<D: Dim> ForceSet<D> {
         self.curl.resize(n, D::Curl::default());
         self.inv_mass.resize(n, 1.0);
         let mass = self.mass;
-        let inv_t_max = if fluid.t_max > 0.0 && fluid.t_max.is_finite() { 1.0 / fluid.t_max } else { 0.0 };
+        let inv_t_max = inv_t_max(fluid.t_max);
         let SparkSet { position, radius, temperature, .. } = sparks;
         let (position, radius) = (&position[..], &radius[..]);
         let one = |i: usize, t: &mut Real, u: &mut D, w: &mut D::Curl, m: &mut Real| {
-            let p = position[i];
-            let ti = D::sample(fluid.temperature, p) * inv_t_max;
-            *t = if ti.is_nan() { 0.0 } else { ti.clamp(0.0, 1.0) };
-            (*u, *w) = D::velocity_and_curl(fluid.velocity, p);
-            *m = mass.inv_mass(radius[i]);
+            let g = gather_spark(&fluid, mass, inv_t_max, position[i], radius[i]);
+            (*t, *u, *w, *m) = (g.temperature, g.air_velocity, g.curl, g.inv_mass);
         };
         let (t, u, w, m) =
             (&mut temperature[..], &mut self.air_velocity[..], &mut self.curl[..], &mut self.inv_mass[..]);

@@ -379,6 +379,23 @@ impl<D: Dim> SparkSet<D> {
         }
     }
 
+    /// Swaps the position and velocity columns with `positions` and `velocities`: a pass
+    /// that wrote every spark's new position and velocity into other buffers (reading the
+    /// old ones) hands them in and gets the old buffers back, to reuse (no copy, no
+    /// allocation).
+    ///
+    /// # Panics
+    ///
+    /// When either buffer's length is not the spark count.
+    pub fn swap_motion(&mut self, positions: &mut Vec<D>, velocities: &mut Vec<D>) {
+        assert!(
+            positions.len() == self.len() && velocities.len() == self.len(),
+            "swap_motion: one position and one velocity per spark"
+        );
+        std::mem::swap(&mut self.position, positions);
+        std::mem::swap(&mut self.velocity, velocities);
+    }
+
     /// Keeps spark `i` exactly where `keep[i]` is true and returns how many were removed.
     ///
     /// The survivors keep their relative order (a stable, in-place compaction): O(n), no

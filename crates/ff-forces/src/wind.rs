@@ -99,6 +99,10 @@ impl<D: Dim> SparkForce<D> for Wind {
         Wind::validate(self)
     }
 
+    fn builtin_law(&self) -> Option<crate::BuiltinLaw> {
+        Some(crate::BuiltinLaw::Wind(*self))
+    }
+
     fn add_accelerations(&self, ctx: &ForceContext<'_, D>, accel: &mut [D]) {
         let Some((dir, along)) = self.direction::<D>() else { return };
         let rate = self.rate(ctx.step.dt);

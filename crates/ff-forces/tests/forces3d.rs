@@ -2,8 +2,8 @@
 //! the literal cross products, and the 3D force pipeline (gather, neighbours, forces).
 
 use ff_forces::{
-    D3, Drag, FluidView, ForceSet, Lift, NewSpark, PairMember, SparkForce, SparkSet, SparkVorticity, Vector3,
-    sphere_volume,
+    D3, Drag, FluidView, ForceSet, Lift, NeighbourGrid, NewSpark, PairMember, SparkForce, SparkSet,
+    SparkVorticity, Vector3, sphere_volume,
 };
 use ff_grid::{Field, GridShape, Lattice, MacGrid, StepContext};
 use proptest::prelude::*;
@@ -134,4 +134,82 @@ fn ff_sim_free_preset() -> ForceSet<D3> {
         set.push(f);
     }
     set
+}
+
+/// The nearest other spark within `radius` by brute force, with the search's semantics.
+fn brute_force_nearest_3d(positions: &[Vector3], radius: f32) -> Vec<u32> {
+    let r2 = radius * radius;
+    (0..positions.len())
+        .map(|i| {
+            let p = positions[i];
+            let mut best: Option<(f32, u32)> = None;
+            if p.is_finite() {
+                for (j, q) in positions.iter().enumerate() {
+                    if j == i || !q.is_finite() {
+                        continue;
+                    }
+                    let d2 = (*q - p).length_squared();
+                    if d2 <= r2 && best.is_none_or(|(b, _)| d2 < b) {
+                        best = Some((d2, j as u32));
+                    }
+                }
+            }
+            best.map_or(ff_forces::NO_NEIGHBOUR, |(_, j)| j)
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// The ring search finds exactly the brute-force nearest neighbour: sparse and
+    /// clustered sets, sparks beyond the box, duplicates and radii from a fraction of a
+    /// cell to beyond the box.
+    #[test]
+    fn neighbour_grid_3d_matches_brute_force(
+        n in 0usize..400,
+        seed in any::<u64>(),
+        cluster in 0.02f32..1.0,
+        radius in prop_oneof![1e-4f32..0.02, 0.02f32..0.3, 0.3f32..3.0],
+        dims in (2usize..20, 2usize..20, 2usize..20),
+    ) {
+        let shape = GridShape::new_3d(dims.0, dims.1, dims.2).unwrap();
+        let e = shape.extent3();
+        let mut state = seed;
+        let mut next = || {
+            state = ff_grid::seed::splitmix64(state);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut positions: Vec<Vector3> = (0..n)
+            .map(|_| Vector3::new(next() * e.x, next() * e.y, next() * e.z) * cluster)
+            .collect();
+        if n > 3 {
+            positions[1] = positions[0]; // a duplicate
+            positions[2] = Vector3::new(-0.1, e.y * 1.2, 0.5 * e.z); // beyond the box
+            positions[3] += Vector3::splat(radius); // about the radius off its own spot
+        }
+        let mut grid = NeighbourGrid::<D3>::new();
+        let mut out = Vec::new();
+        grid.find_nearest(&shape, &positions, radius, &mut out);
+        prop_assert_eq!(&out, &brute_force_nearest_3d(&positions, radius));
+    }
+}
+
+/// A million-spark-like density at a smaller scale: many cells, many rings.
+#[test]
+fn neighbour_grid_3d_matches_brute_force_when_dense() {
+    let shape = GridShape::new_3d(32, 32, 32).unwrap();
+    let mut state = 7u64;
+    let mut next = || {
+        state = ff_grid::seed::splitmix64(state);
+        (state >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let positions: Vec<Vector3> =
+        (0..6000).map(|_| Vector3::new(next(), 0.6 * next(), next() * next())).collect();
+    for radius in [0.005, 1.0 / 32.0, 0.2] {
+        let mut grid = NeighbourGrid::<D3>::new();
+        let mut out = Vec::new();
+        grid.find_nearest(&shape, &positions, radius, &mut out);
+        assert_eq!(out, brute_force_nearest_3d(&positions, radius), "radius {radius}");
+    }
 }

@@ -6,8 +6,8 @@ use ff_chaos::{ChaosError, ChaosSparks, ChaoticAdvection};
 use ff_emit::{EmitError, EmitStats, Emitter, Spawn};
 use ff_fluid::{FluidError, FluidSim, StepStats};
 use ff_forces::{
-    Airflow, Buoyancy, Drag, FluidView, ForceSet, Lift, MassModel, NewSpark, ReorderScratch, SparkForce,
-    SparkKind, SparkSet, SparkVorticity, VaryingBuoyancy, Wind,
+    Airflow, BuiltinPass, Buoyancy, Drag, FluidView, ForceSet, Gathered, Lift, MassModel, NewSpark,
+    ReorderScratch, SparkForce, SparkKind, SparkSet, SparkVorticity, VaryingBuoyancy, Wind,
 };
 use ff_grid::par::{CHUNK, for_each_chunk, map_chunks};
 use ff_grid::{D2, Dim, Problem, Real, StepContext};
@@ -102,8 +102,14 @@ pub struct PhaseTimes {
     pub gather: f64,
     /// The shared neighbour search.
     pub neighbours: f64,
-    /// All forces' `update_state` and `add_accelerations`.
+    /// All forces' `update_state` and `add_accelerations` (the force-by-force path).
     pub forces: f64,
+    /// The fused pass of a force set of built-in laws only: the gather, every law, `v +=
+    /// dt a`, chaos, the speed limit, the motion and the cull test in one pass over the
+    /// sparks. Zero on the force-by-force path (a user force in the set), where
+    /// `gather`, `forces`, `chaos`, `integrate` and `cull` time those parts instead; on
+    /// the fused path they are zero but for `cull` (the compaction and the metrics).
+    pub fused: f64,
     /// Chaotic advection.
     pub chaos: f64,
     /// Velocity and position integration.
@@ -122,6 +128,7 @@ impl PhaseTimes {
             + self.gather
             + self.neighbours
             + self.forces
+            + self.fused
             + self.chaos
             + self.integrate
             + self.cull
@@ -135,6 +142,7 @@ impl PhaseTimes {
         self.gather += o.gather;
         self.neighbours += o.neighbours;
         self.forces += o.forces;
+        self.fused += o.fused;
         self.chaos += o.chaos;
         self.integrate += o.integrate;
         self.cull += o.cull;
@@ -233,6 +241,9 @@ impl<D: Dim> SimulationBuilder<D> {
             dispersed: Vec::new(),
             v_old: Vec::new(),
             partials: Vec::new(),
+            fused_parts: Vec::new(),
+            next_pos: Vec::new(),
+            next_vel: Vec::new(),
             bins: SpreadBins::default(),
             cool_tiles: CoolTiles::default(),
             order: Vec::new(),
@@ -280,6 +291,11 @@ pub fn preset_forces<D: Dim>(scene: &Scene) -> ForceSet<D> {
 /// 5. the speed limit clamps `|v|`; explicit Euler `x += dt v`; age grows;
 /// 6. sparks that left the domain, grew too old, cooled below the glow threshold or hold
 ///    a non-finite value are removed and counted by reason.
+///
+/// When every force is a built-in law ([`ForceSet::builtin_laws`]; both presets), steps
+/// 3 to 6 but the compaction run as one fused pass over the sparks after the neighbour
+/// search ([`PhaseTimes::fused`]), with exactly the bits of the pass-by-pass form that
+/// a set with a user force runs.
 pub struct Simulation<D: Dim = D2> {
     scene: Scene,
     /// Grid, `dt` and seed, fixed for the simulation's life; each step hands
@@ -297,6 +313,10 @@ pub struct Simulation<D: Dim = D2> {
     dispersed: Vec<bool>,
     v_old: Vec<D>,
     partials: Vec<(u64, f64)>,
+    fused_parts: Vec<FusedPart>,
+    /// The fused pass's new positions and velocities (swapped with the sparks' columns).
+    next_pos: Vec<D>,
+    next_vel: Vec<D>,
     bins: SpreadBins,
     cool_tiles: CoolTiles,
     order: Vec<u32>,
@@ -533,7 +553,6 @@ impl<D: Dim> Simulation<D> {
     }
 
     fn advance_sparks_in_pool(&mut self) -> StepReport {
-        let dt = self.scene.fluid.dt;
         let step = self.step;
         let ctx = self.ctx.at(step);
         let mut times = PhaseTimes::default();
@@ -564,8 +583,37 @@ impl<D: Dim> Simulation<D> {
         self.emitted_total += emission.emitted as u64;
         times.emission = secs(t0.elapsed());
 
-        let fluid_view = FluidView { velocity: vel, temperature: temp, t_max: self.scene.sparks.t_max };
-        self.forces.compute(&ctx, fluid_view, &mut self.sparks);
+        let (reversals, rise, removed, cull_start) = if self.forces.builtin_laws().is_some() {
+            self.fused_step(&ctx, &mut times)
+        } else {
+            self.step_by_force(&ctx, &mut times)
+        };
+
+        let metrics = self.measure(reversals, rise);
+        times.cull = secs(cull_start.elapsed());
+
+        self.step += 1;
+        self.removed_total.add(&removed);
+        StepReport {
+            step,
+            time: self.fluid.time(),
+            fluid: StepStats::default(),
+            emission,
+            live: self.sparks.len(),
+            removed,
+            metrics,
+            times,
+        }
+    }
+
+    /// The force-by-force step ([`ForceSet::compute`]: the gather, the neighbours, one
+    /// batch call per force), then `v += dt a`, the chaos term over all sparks, the speed
+    /// limit and the motion, and the cull: the path of any force set with a user force.
+    fn step_by_force(&mut self, ctx: &StepContext, times: &mut PhaseTimes) -> (u64, f64, Removed, Instant) {
+        let dt = self.scene.fluid.dt;
+        let (velocity, temperature) = (self.fluid.velocity(), self.fluid.temperature());
+        let fluid_view = FluidView { velocity, temperature, t_max: self.scene.sparks.t_max };
+        self.forces.compute(ctx, fluid_view, &mut self.sparks);
         let ft = self.forces.timings();
         times.gather = secs(ft.gather);
         times.neighbours = secs(ft.neighbours);
@@ -592,7 +640,7 @@ impl<D: Dim> Simulation<D> {
             self.dispersed.resize(n, false);
             let cols = self.sparks.columns_mut();
             chaos.apply(
-                &ctx,
+                ctx,
                 ChaosSparks {
                     ids: cols.ids,
                     temperature: cols.temperature,
@@ -619,31 +667,9 @@ impl<D: Dim> Simulation<D> {
             |_, (pos, vel, age, old)| {
                 let (mut rev, mut rise) = (0u64, 0.0f64);
                 for (((p, v), a), o) in pos.iter_mut().zip(vel.iter_mut()).zip(age.iter_mut()).zip(old) {
-                    let s = v.length();
-                    if s > limit {
-                        if s.is_finite() || !v.is_finite() {
-                            *v *= limit / s;
-                        } else {
-                            // |v|^2 overflowed f32: scale down first, keeping the direction.
-                            let largest = (0..D::DIM).fold(0.0, |m: Real, k| m.max(v.axis(k).abs()));
-                            let d = *v / largest;
-                            *v = d * (limit / d.length());
-                        }
-                    }
-                    let dy = dt * v.axis(1);
-                    *p += *v * dt;
-                    *a += dt;
-                    // A sideways reversal: v_x (or, in 3D, v_z) changes sign.
-                    let flips = |k: usize| {
-                        let (o, v) = (o.axis(k), v.axis(k));
-                        o.abs() > REVERSAL_DEADBAND && v.abs() > REVERSAL_DEADBAND && (o > 0.0) != (v > 0.0)
-                    };
-                    if flips(0) || (D::DIM == 3 && flips(2)) {
-                        rev += 1;
-                    }
-                    if dy > 0.0 {
-                        rise += f64::from(dy);
-                    }
+                    let (flip, dy) = finish_spark(p, v, a, *o, dt, limit);
+                    rev += u64::from(flip);
+                    rise += dy;
                 }
                 (rev, rise)
             },
@@ -653,21 +679,103 @@ impl<D: Dim> Simulation<D> {
 
         let t0 = Instant::now();
         let removed = self.cull();
-        let metrics = self.measure(reversals, rise);
-        times.cull = secs(t0.elapsed());
+        (reversals, rise, removed, t0)
+    }
 
-        self.step += 1;
-        self.removed_total.add(&removed);
-        StepReport {
-            step,
-            time: self.fluid.time(),
-            fluid: StepStats::default(),
-            emission,
-            live: self.sparks.len(),
-            removed,
-            metrics,
-            times,
+    /// The fused pass of a force set of built-in laws only: the neighbour search, then
+    /// one parallel pass over the sparks that gathers the flame, runs every law's state
+    /// update and acceleration ([`BuiltinPass`]), integrates `v += dt a`, adds the chaos
+    /// term, clamps the speed, moves the spark and tests it for culling, reading the
+    /// columns as they were at the start of the step and writing the new positions and
+    /// velocities into other buffers. The same bits as the force-by-force path
+    /// ([`Simulation::step_by_force`]); the compaction of the culled sparks follows.
+    fn fused_step(&mut self, ctx: &StepContext, times: &mut PhaseTimes) -> (u64, f64, Removed, Instant) {
+        let dt = self.scene.fluid.dt;
+        let (velocity, temperature) = (self.fluid.velocity(), self.fluid.temperature());
+        let fluid = FluidView { velocity, temperature, t_max: self.scene.sparks.t_max };
+        let shape = *self.fluid.shape();
+        self.forces.find_neighbours(&shape, self.sparks.positions());
+        times.neighbours = secs(self.forces.timings().neighbours);
+
+        let t0 = Instant::now();
+        let n = self.sparks.len();
+        let limit = self.scene.sparks.speed_limit;
+        let (max_age, glow) = (self.scene.sparks.max_age, self.scene.sparks.glow_threshold);
+        let chaos = self.chaos.as_ref().map(|c| c.at_step(ctx));
+        self.next_pos.resize(n, D::ZERO);
+        self.next_vel.resize(n, D::ZERO);
+        self.keep.clear();
+        self.keep.resize(n, false);
+        let Some(laws) = self.forces.builtin_laws() else {
+            unreachable!("fused_step runs only for built-in laws")
+        };
+        let cols = self.sparks.columns_mut();
+        let (ids, radius) = (cols.ids, &*cols.radius);
+        let pass = BuiltinPass {
+            laws,
+            fluid,
+            mass: self.forces.mass_model(),
+            dt,
+            positions: &*cols.position,
+            velocities: &*cols.velocity,
+            radii: radius,
+            nearest: self.forces.nearest(),
+        };
+        map_chunks(
+            (
+                (cols.temperature, cols.eta, cols.age, cols.kind),
+                (&mut self.next_pos[..], &mut self.next_vel[..], &mut self.keep[..]),
+            ),
+            &mut self.fused_parts,
+            |k, ((temp, eta, age, kind), (next_p, next_v, keep))| {
+                let mut part = FusedPart::default();
+                let base = k * CHUNK;
+                // The gather a block at a time first: its grid reads are independent, so
+                // they overlap; the laws, chaos and motion of the block follow.
+                let mut block = [Gathered::<D>::default(); GATHER_BLOCK];
+                for (off, t) in temp.iter_mut().enumerate() {
+                    let i = base + off;
+                    let b = off % GATHER_BLOCK;
+                    if b == 0 {
+                        let end = (off + GATHER_BLOCK).min(eta.len());
+                        for (g, j) in block.iter_mut().zip(base + off..base + end) {
+                            *g = pass.gather(j);
+                        }
+                    }
+                    let s = pass.laws_at(i, &block[b], eta[off]);
+                    (*t, eta[off]) = (s.temperature, s.eta);
+                    let v0 = pass.velocities[i];
+                    let mut v = v0 + s.accel * dt;
+                    if let Some(chaos) = &chaos {
+                        let term = chaos.term(ids[i], s.temperature, s.accel, v);
+                        if term.length() > v.length() {
+                            kind[off] = SparkKind::Dispersed;
+                        }
+                        v += term;
+                    }
+                    let mut p = pass.positions[i];
+                    let (flip, dy) = finish_spark(&mut p, &mut v, &mut age[off], v0, dt, limit);
+                    part.reversals += u64::from(flip);
+                    part.rise += dy;
+                    (next_p[off], next_v[off]) = (p, v);
+                    let state = [s.temperature, s.eta, age[off], radius[i]];
+                    keep[off] = cull_test(&shape, max_age, glow, p, v, state, &mut part.removed);
+                }
+                part
+            },
+        );
+        self.sparks.swap_motion(&mut self.next_pos, &mut self.next_vel);
+        let mut total = FusedPart::default();
+        for part in &self.fused_parts {
+            total.reversals += part.reversals;
+            total.rise += part.rise;
+            total.removed.add(&part.removed);
         }
+        times.fused = secs(t0.elapsed());
+
+        let t0 = Instant::now();
+        self.sparks.retain_mask(&self.keep);
+        (total.reversals, total.rise, total.removed, t0)
     }
 
     /// Sorts the sparks by the grid cell they are in (row-major; stable, so sparks in one
@@ -700,9 +808,9 @@ impl<D: Dim> Simulation<D> {
         self.sparks.reorder(&self.order, &mut self.reorder);
     }
 
-    /// Removes dead sparks, counting why. The test runs in parallel over fixed chunks
-    /// (integer counts: the order of adding them does not matter); the compaction after
-    /// it is one ordered pass.
+    /// Removes dead sparks, counting why. The test ([`cull_test`]) runs in parallel over
+    /// fixed chunks (integer counts: the order of adding them does not matter); the
+    /// compaction after it is one ordered pass.
     fn cull(&mut self) -> Removed {
         let shape = *self.fluid.shape();
         let (max_age, glow) = (self.scene.sparks.max_age, self.scene.sparks.glow_threshold);
@@ -714,29 +822,16 @@ impl<D: Dim> Simulation<D> {
             let mut removed = Removed::default();
             let base = k * CHUNK;
             for (i, keep) in (base..base + keep.len()).zip(keep.iter_mut()) {
-                let (p, v) = (s.positions()[i], s.velocities()[i]);
-                let (t, eta, age, r) = (s.temperatures()[i], s.etas()[i], s.ages()[i], s.radii()[i]);
-                let finite = p.is_finite()
-                    && v.is_finite()
-                    && t.is_finite()
-                    && eta.is_finite()
-                    && age.is_finite()
-                    && r.is_finite();
-                *keep = if !finite {
-                    removed.non_finite += 1;
-                    false
-                } else if !D::contains(&shape, p) {
-                    removed.left_domain += 1;
-                    false
-                } else if age > max_age {
-                    removed.too_old += 1;
-                    false
-                } else if t < glow {
-                    removed.cooled += 1;
-                    false
-                } else {
-                    true
-                };
+                let state = [s.temperatures()[i], s.etas()[i], s.ages()[i], s.radii()[i]];
+                *keep = cull_test(
+                    &shape,
+                    max_age,
+                    glow,
+                    s.positions()[i],
+                    s.velocities()[i],
+                    state,
+                    &mut removed,
+                );
             }
             removed
         });
@@ -781,6 +876,84 @@ impl<D: Dim> Simulation<D> {
     }
 }
 
+/// Sparks the fused pass gathers at a time before running their laws.
+const GATHER_BLOCK: usize = 64;
+
+/// What one chunk of the fused pass adds up: sideways reversals, rise, removals.
+#[derive(Debug, Clone, Copy, Default)]
+struct FusedPart {
+    reversals: u64,
+    rise: f64,
+    removed: Removed,
+}
+
+/// The end of a spark's step, shared by both paths: the speed limit on `v`, then
+/// `p += dt v` and `age += dt`. Returns whether the spark reversed sideways against its
+/// velocity `old` at the start of the step (`v_x`, or in 3D `v_z`, changed sign beyond
+/// the dead band) and its rise `dt v_y` where positive.
+#[inline]
+fn finish_spark<D: Dim>(p: &mut D, v: &mut D, age: &mut Real, old: D, dt: Real, limit: Real) -> (bool, f64) {
+    let s = v.length();
+    if s > limit {
+        if s.is_finite() || !v.is_finite() {
+            *v *= limit / s;
+        } else {
+            // |v|^2 overflowed f32: scale down first, keeping the direction.
+            let largest = (0..D::DIM).fold(0.0, |m: Real, k| m.max(v.axis(k).abs()));
+            let d = *v / largest;
+            *v = d * (limit / d.length());
+        }
+    }
+    let dy = dt * v.axis(1);
+    *p += *v * dt;
+    *age += dt;
+    // A sideways reversal: v_x (or, in 3D, v_z) changes sign.
+    let flips = |k: usize| {
+        let (o, v) = (old.axis(k), v.axis(k));
+        o.abs() > REVERSAL_DEADBAND && v.abs() > REVERSAL_DEADBAND && (o > 0.0) != (v > 0.0)
+    };
+    let flip = flips(0) || (D::DIM == 3 && flips(2));
+    (flip, if dy > 0.0 { f64::from(dy) } else { 0.0 })
+}
+
+/// Whether a spark stays, counting why in `removed` when it does not: a non-finite
+/// position, velocity, temperature, lifetime, age or radius (`state` is
+/// `[temperature, eta, age, radius]`), then outside the domain, older than `max_age`,
+/// cooler than `glow`, in that order.
+#[inline]
+fn cull_test<D: Dim>(
+    shape: &ff_grid::GridShape,
+    max_age: Real,
+    glow: Real,
+    p: D,
+    v: D,
+    state: [Real; 4],
+    removed: &mut Removed,
+) -> bool {
+    let [t, eta, age, r] = state;
+    let finite = p.is_finite()
+        && v.is_finite()
+        && t.is_finite()
+        && eta.is_finite()
+        && age.is_finite()
+        && r.is_finite();
+    if !finite {
+        removed.non_finite += 1;
+        false
+    } else if !D::contains(shape, p) {
+        removed.left_domain += 1;
+        false
+    } else if age > max_age {
+        removed.too_old += 1;
+        false
+    } else if t < glow {
+        removed.cooled += 1;
+        false
+    } else {
+        true
+    }
+}
+
 fn secs(d: Duration) -> f64 {
     d.as_secs_f64()
 }
@@ -799,11 +972,12 @@ mod tests {
             gather: 8.0,
             neighbours: 16.0,
             forces: 32.0,
+            fused: 512.0,
             chaos: 64.0,
             integrate: 128.0,
             cull: 256.0,
         };
-        assert_eq!(one.total(), 511.0);
+        assert_eq!(one.total(), 1023.0);
         let mut sum = PhaseTimes::default();
         sum.accumulate(&one);
         sum.accumulate(&one);

@@ -26,11 +26,11 @@ fn steps(name: &str) -> usize {
 /// [`scene`] sets it up. They change only when the numerics change on purpose: rerun with
 /// `FF_UPDATE_GOLDEN=1` to see the new values, then commit them.
 const GOLDEN: [(&str, u64); 5] = [
-    ("rising-flame", 0x8e7d_6a9b_74b6_076a),
-    ("campfire", 0x4bd9_aff8_7955_b3c0),
-    ("torch-in-crosswind", 0x899e_8cf8_9b23_8b45),
-    ("rising-flame-3d", 0x79eb_7eb0_9f56_c626),
-    ("campfire-3d", 0x7d1a_cf7d_fe0d_55d2),
+    ("rising-flame", 0x12ec_f5f8_471b_a974),
+    ("campfire", 0x54d7_8e6d_651e_4d0e),
+    ("torch-in-crosswind", 0x1b5f_5c34_84b9_1640),
+    ("rising-flame-3d", 0xe2cb_0718_5c3d_db61),
+    ("campfire-3d", 0xb325_2c21_002b_ecb2),
 ];
 
 /// Cells across for each scene: the scenes' own flames, sources, winds, methods and

@@ -695,6 +695,9 @@ const TARGET_STEP_256_MS: f64 = 2.0;
 const TARGET_STEP_RATIO: f64 = 20.0;
 /// `paper` at 1M sparks: at least this many spark-steps per second.
 const TARGET_SPARK_RATE: f64 = 30e6;
+
+/// The `paper` 3D spark update at 1M sparks, spark-steps per second (at least).
+const TARGET_SPARK_RATE_3D: f64 = 15e6;
 /// The default scene, 300 frames rendered: at most this many seconds.
 const TARGET_SCENE_S: f64 = 15.0;
 /// The 128^3 fluid step: at most this many ms.
@@ -1021,7 +1024,7 @@ fn spark_shares(runs: &[Value], suffix: &str, limits: Option<&Limits>, out: &mut
         let steps = r["steps"].as_f64().unwrap_or(1.0);
         let ph = |k: &str| r["phases_s"][k].as_f64().unwrap_or(0.0);
         let mut shares: Vec<(String, f64)> = Vec::new();
-        for k in ["emission", "sort", "gather", "neighbours"] {
+        for k in ["emission", "sort", "gather", "neighbours", "fused"] {
             shares.push((k.to_owned(), ph(k)));
         }
         let mut per_force = 0.0;
@@ -1197,7 +1200,8 @@ fn entries_3d(plan: &Plan, m: &Measured, limits: &Limits, out: &mut Vec<Entry>) 
                 "spark-steps/s",
             )
             .note(format!("paper, {k} 3D sparks over the held{held} 3D flame"))
-            .extra("step_ms", json!(t * 1e3)),
+            .extra("step_ms", json!(t * 1e3))
+            .target(Target::at_least(TARGET_SPARK_RATE_3D)),
         );
     }
     if let Some(runs) = m.sparks_3d.as_ref().and_then(|v| v["runs"].as_array()) {
@@ -1501,10 +1505,10 @@ mod tests {
         assert!((v(&e, "bytes_per_cell_3d") - 110.0).abs() < 1e-12);
         assert_eq!(find(&e, "bytes_per_cell_3d").pass(), Some(true));
         assert_eq!(find(&e, "bytes_per_cell_3d").extra["estimated_bytes_per_cell"], 115.0);
-        // No target for the 3D spark rate in this release: reported only.
+        // The 3D spark rate's target: at least 15 M spark-steps/s (10 M here misses it).
         let sparks = find(&e, "spark_steps_per_s_paper_3d_1m");
         assert!((sparks.value.unwrap() - 10e6).abs() < 1e-3);
-        assert!(sparks.target.is_none() && sparks.pass().is_none());
+        assert_eq!(sparks.pass(), Some(false));
         assert!(sparks.note.contains("64^3"), "{}", sparks.note);
         assert!((sparks.extra["step_ms"].as_f64().unwrap() - 100.0).abs() < 1e-9);
         let scene = find(&e, "default_scene_3d_s");
@@ -1643,6 +1647,8 @@ mod tests {
     #[test]
     fn missed_targets_are_listed_with_where_they_are_explained() {
         let (plan, mut m) = measured();
+        // 20 M 3D spark-steps/s: above its 15 M target (the synthetic 10 M misses it).
+        m.crit.insert(spark_3d_id(), 0.05);
         let md = markdown(&plan, &m, &entries(&plan, &m));
         assert!(!md.contains("## Missed targets"), "every synthetic target passes");
         // A 256^2 step of 19 ms: 9.5x over its 2 ms target.

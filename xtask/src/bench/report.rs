@@ -292,7 +292,8 @@ pub(super) fn shares_table(entries: &[Entry], columns: &[(String, String)]) -> O
         return None;
     }
     // The step's order: the fixed phases around every force seen, in first-seen order.
-    let mut phases: Vec<String> = ["emission", "sort", "gather", "neighbours"].map(String::from).to_vec();
+    let mut phases: Vec<String> =
+        ["emission", "sort", "gather", "neighbours", "fused"].map(String::from).to_vec();
     for e in &shares {
         if let Some(Value::String(p)) = e.extra.get("phase")
             && p.starts_with("force_")

@@ -250,6 +250,7 @@ fn spark_run<D: Dim>(sim: &mut Simulation<D>, set: SparkSet<D>, steps: usize) ->
             "gather": times.gather,
             "neighbours": times.neighbours,
             "forces": times.forces,
+            "fused": times.fused,
             "chaos": times.chaos,
             "integrate": times.integrate,
             "cull": times.cull,
