@@ -136,3 +136,84 @@ pub(crate) fn plume_sparks(temperature: &Field, n: usize) -> PlumeSparks {
     }
     s
 }
+
+/// The flame's temperature on a 2D grid of `shape` (y up): the plume's section through
+/// its axis, a hot column over the burner that sways, narrows into tongues and widens as
+/// it cools, well above [`T_MAX`] in the core.
+pub(crate) fn plume_temperature_2d(shape: GridShape) -> Field {
+    Field::from_fn(shape, Lattice::Centre, |p| {
+        let y = (p.y - 0.05).max(0.0);
+        if p.y < 0.0 {
+            return 0.0;
+        }
+        let q = Vector3::new(p.x, p.y, 0.37);
+        let warp = turbulence(q + Vector3::splat(3.1));
+        let x = p.x + warp * (0.02 + 0.1 * y);
+        let dx = x - (0.5 + 0.04 * (6.0 * y + 0.4).sin() * y);
+        let width = 0.1 - 0.08 * y + 0.16 * y * y;
+        let radial = (-dx * dx / (2.0 * width * width)).exp();
+        let along = (1.0 - (-(y + 0.05) / 0.05).exp()) * (-y / 0.45).exp();
+        let tongues = 1.0 + (0.2 + 1.0 * y) * (9.0 * dx / width - 7.0 * y).sin();
+        let detail = 1.0 + (0.35 + 1.2 * y) * turbulence(Vector3::new(x, p.y, 0.37) * 1.3);
+        (1.5 * T_MAX * radial * along * tongues.max(0.0) * detail).max(0.0)
+    })
+}
+
+/// `n` sparks of the 2D plume: the columns a 2D frame reads.
+#[derive(Debug, Clone)]
+pub(crate) struct PlumeSparks2 {
+    /// Positions.
+    pub(crate) positions: Vec<ff_grid::Vector>,
+    /// Velocities.
+    pub(crate) velocities: Vec<ff_grid::Vector>,
+    /// Radii.
+    pub(crate) radii: Vec<Real>,
+    /// Normalised gas temperature at each spark.
+    pub(crate) temperatures: Vec<Real>,
+    /// Kinds: those thrown out of the column dispersed.
+    pub(crate) kinds: Vec<SparkKind>,
+    /// Ages.
+    pub(crate) ages: Vec<Real>,
+}
+
+/// `n` sparks over the 2D plume of `temperature` (a unit-wide domain), spread as a
+/// default scene's are after a few seconds: nine in ten thrown out of the column and
+/// drifting over most of the frame in every direction, mostly in cool air, at 0.05 to
+/// 0.8 units a second (median about 0.3), the rest climbing the hot column; the
+/// emission's radii (0.002 to 0.006), ages up to the default 8 s life, more of them
+/// young; each glowing by the gas around it.
+pub(crate) fn plume_sparks_2d(temperature: &Field, n: usize) -> PlumeSparks2 {
+    use ff_grid::Vector;
+    let mut s = PlumeSparks2 {
+        positions: Vec::with_capacity(n),
+        velocities: Vec::with_capacity(n),
+        radii: Vec::with_capacity(n),
+        temperatures: Vec::with_capacity(n),
+        kinds: Vec::with_capacity(n),
+        ages: Vec::with_capacity(n),
+    };
+    for i in 0..n as u64 {
+        let u = |k: u64| unit(i * 8 + k);
+        let thrown = u(0) < 0.9;
+        let side = 2.0 * u(1) - 1.0;
+        let (p, v) = if thrown {
+            let y = 0.05 + 0.9 * u(2);
+            let x = 0.5 + (0.15 + 0.3 * y) * side * side.abs().sqrt().sqrt();
+            let speed = 0.04 + 0.75 * u(3).powf(1.3);
+            let (sn, cs) = (std::f32::consts::TAU * u(4)).sin_cos();
+            (Vector::new(x, y), Vector::new(speed * cs, speed * sn + 0.05))
+        } else {
+            let y = 0.04 + 0.56 * u(2);
+            let x = 0.5 + (0.03 + 0.1 * y) * side;
+            (Vector::new(x, y), Vector::new(0.15 * (2.0 * u(4) - 1.0), 0.3 + 0.5 * u(3)))
+        };
+        let p = Vector::new(p.x.clamp(0.001, 0.999), p.y);
+        s.positions.push(p);
+        s.velocities.push(v);
+        s.radii.push(0.002 + 0.004 * u(5));
+        s.temperatures.push((temperature.sample(p) / T_MAX).clamp(0.0, 1.0));
+        s.kinds.push(if thrown { SparkKind::Dispersed } else { SparkKind::NearFlame });
+        s.ages.push((0.1 + 6.5 * u(6).powf(1.5)).min(7.9));
+    }
+    s
+}
