@@ -387,7 +387,8 @@ pub struct Renderer {
     shape: GridShape,
     width: usize,
     height: usize,
-    hdr: Vec<[f32; 3]>,
+    /// The sparks' light: per band of rows, a plane of red, of green, of blue.
+    hdr: Vec<f32>,
     lut: Vec<[f32; 3]>,
     splats: Vec<Splat>,
     glow: Vec<[f32; 3]>,
@@ -406,7 +407,7 @@ impl Renderer {
             shape,
             width,
             height,
-            hdr: vec![[0.0; 3]; width * height],
+            hdr: vec![0.0; 3 * width * height],
             lut,
             splats: Vec::new(),
             glow: Vec::new(),
@@ -482,16 +483,20 @@ impl Renderer {
             let gy = (((h - y) as f32 - 0.5) / scale - 0.5).clamp(0.0, (gh - 1) as f32);
             bilinear(glow, gw, gh, gx, gy)
         };
-        let band = |band: usize, hdr: &mut [[f32; 3]], rgb: &mut [u8], mut lin: Option<LayerBand<'_>>| {
-            hdr.fill([0.0; 3]);
+        let band = |band: usize, hdr: &mut [f32], rgb: &mut [u8], mut lin: Option<LayerBand<'_>>| {
+            hdr.fill(0.0);
+            let n = hdr.len() / 3;
             let row0 = (band * BAND) as i32;
-            let row1 = row0 + (hdr.len() / w) as i32 - 1;
+            let row1 = row0 + (n / w) as i32 - 1;
             for s in splats {
                 if s.touches(row0, row1) {
                     splat(hdr, w, row0, row1, s);
                 }
             }
-            for (k, (px, out)) in hdr.iter().zip(rgb.chunks_exact_mut(3)).enumerate() {
+            let (r, gb) = hdr.split_at(n);
+            let (g, b) = gb.split_at(n);
+            for (k, out) in rgb.chunks_exact_mut(3).enumerate() {
+                let px = [r[k], g[k], b[k]];
                 let (x, y) = (k % w, row0 as usize + k / w);
                 let p =
                     Vector::new((x as f32 + 0.5) * to_domain, (h - y) as f32 * to_domain - 0.5 * to_domain);
@@ -500,14 +505,14 @@ impl Renderer {
                 let f = lut[lut_index(t, flame_heat)];
                 let g = glow_at(x, y);
                 let flame = std::array::from_fn(|c| (f[c] + g[c]) * flame_gain);
-                out.copy_from_slice(&compose(flame, *px));
+                out.copy_from_slice(&compose(flame, px));
                 if let Some(lin) = &mut lin {
-                    lin.set(k, flame, *px);
+                    lin.set(k, flame, px);
                 }
             }
         };
         let mut out = vec![0u8; w * h * 3];
-        let bands = self.hdr.par_chunks_mut(BAND * w).zip(out.par_chunks_mut(BAND * w * 3));
+        let bands = self.hdr.par_chunks_mut(3 * BAND * w).zip(out.par_chunks_mut(BAND * w * 3));
         match layers {
             None => bands.enumerate().for_each(|(b, (hdr, rgb))| band(b, hdr, rgb, None)),
             Some(layers) => {
@@ -686,45 +691,90 @@ fn add3(sum: &mut [f32; 3], v: [f32; 3]) {
     }
 }
 
-/// Adds one spark's light to the rows `row0..=row1` held in `hdr`.
-pub(crate) fn splat(hdr: &mut [[f32; 3]], w: usize, row0: i32, row1: i32, s: &Splat) {
-    splat_with(hdr, w, row0, row1, s, f32::exp);
-}
+/// Pixels of a row a splat weighs at once: [`splat`]'s weights are computed for this
+/// many pixels in a loop of its own (which vectorises), then added.
+const SPLAT_RUN: usize = 16;
 
-/// [`splat`] with the exponential `exp` (for arguments `<= 0`) of the Gaussian falloff.
-#[inline]
-pub(crate) fn splat_with(
-    hdr: &mut [[f32; 3]],
-    w: usize,
-    row0: i32,
-    row1: i32,
-    s: &Splat,
-    exp: impl Fn(f32) -> f32,
-) {
+/// Adds one spark's light to the rows `row0..=row1` held in `hdr`: three planes, red,
+/// green and blue, of those rows each.
+///
+/// Each pixel of the splat's bounds takes the core and the halo of the nearest point of
+/// the streak, brighter toward its head; a pixel the halo leaves under `1e-3` is left as
+/// it is. The Gaussians' exponentials are [`falloff`]. Each row is weighed
+/// [`SPLAT_RUN`] pixels at a time, branch-free, then the run's light is added to each
+/// plane: the same bits as one pixel at a time.
+pub(crate) fn splat(hdr: &mut [f32], w: usize, row0: i32, row1: i32, s: &Splat) {
     let ab = s.b - s.a;
     let len2 = ab.length_squared();
     let inv_len2 = if len2 > 1e-12 { 1.0 / len2 } else { 0.0 };
+    let (x0, x1) = (s.x0, s.x1);
+    if x0 > x1 {
+        return;
+    }
+    let plane = hdr.len() / 3;
     for y in s.y0.max(row0)..=s.y1.min(row1) {
-        let row = &mut hdr[(y - row0) as usize * w..][..w];
+        let at = (y - row0) as usize * w;
         let py = y as f32 + 0.5;
-        for x in s.x0..=s.x1 {
-            let p = Vector::new(x as f32 + 0.5, py);
-            let t = ((p - s.a).dot(ab) * inv_len2).clamp(0.0, 1.0);
-            // Brighter toward the head of the streak (the spark's position now).
-            let d2 = (p - (s.a + ab * t)).length_squared();
-            let head = 0.35 + 0.65 * t;
-            // A pixel the halo leaves dark is skipped before the core's exponential.
-            let glow = exp(-d2 * s.inv_2h2) * head;
-            if glow < 1e-3 {
-                continue;
+        let dot_y = (py - s.a.y) * ab.y;
+        let mut x = x0;
+        while x <= x1 {
+            let m = ((x1 - x + 1) as usize).min(SPLAT_RUN);
+            let (mut core, mut glow) = ([0.0f32; SPLAT_RUN], [0.0f32; SPLAT_RUN]);
+            for k in 0..SPLAT_RUN {
+                let px = (x + k as i32) as f32 + 0.5;
+                let t = (((px - s.a.x) * ab.x + dot_y) * inv_len2).clamp(0.0, 1.0);
+                // `p - (a + ab t)`, in that order.
+                let (dx, dy) = (px - (s.a.x + ab.x * t), py - (s.a.y + ab.y * t));
+                let d2 = dx * dx + dy * dy;
+                // Brighter toward the head of the streak (the spark's position now).
+                let head = 0.35 + 0.65 * t;
+                let g = falloff(-d2 * s.inv_2h2) * head;
+                let c = falloff(-d2 * s.inv_2s2) * head;
+                // A pixel the halo leaves dark gets nothing (adding a zero leaves it as it
+                // is); a NaN is not dark.
+                let dark = g < 1e-3;
+                glow[k] = if dark { 0.0 } else { g };
+                core[k] = if dark { 0.0 } else { c };
             }
-            let core = exp(-d2 * s.inv_2s2) * head;
-            let px = &mut row[x as usize];
-            for ((v, c), h) in px.iter_mut().zip(s.core).zip(s.halo) {
-                *v += c * core + h * glow;
+            let i = at + x as usize;
+            for (ch, (cc, h)) in s.core.into_iter().zip(s.halo).enumerate() {
+                let out = &mut hdr[ch * plane + i..][..m];
+                for ((v, &c), &g) in out.iter_mut().zip(&core).zip(&glow) {
+                    *v += cc * c + h * g;
+                }
             }
+            x += m as i32;
         }
     }
+}
+
+/// `exp(x)` for `x <= 0` to a relative 1e-5 (a splat's Gaussian falloff), 0 for NaN
+/// and for `x` below -86.6 (`2^-125`), so that it never returns a subnormal (whose
+/// arithmetic is many times slower): `2^y` with `y = x log2(e)` split into the nearest
+/// integer `i` (rounded by adding `1.5 * 2^23`, whose low mantissa bits then hold it) and
+/// a fraction in `[-0.5, 0.5]`, `2^i` going straight into the float's exponent bits and
+/// the fraction's power through a degree-5 polynomial.
+#[inline]
+pub(crate) fn falloff(x: f32) -> f32 {
+    const ROUND: f32 = 12_582_912.0;
+    let y = x * std::f32::consts::LOG2_E;
+    // NaN fails the comparison too.
+    let inside = y > -125.0;
+    let y = if inside { less(y, 0.0) } else { -125.0 };
+    let r = y + ROUND;
+    let i = r.to_bits() as i32 - ROUND.to_bits() as i32;
+    let f = y - (r - ROUND);
+    let p = 1.0
+        + f * (std::f32::consts::LN_2
+            + f * (0.240_226_5 + f * (0.055_504_1 + f * (0.009_618_13 + f * 0.001_333_36))));
+    let e = f32::from_bits(((i + 127) as u32) << 23) * p;
+    if inside { e } else { 0.0 }
+}
+
+/// The smaller of `a` and `b` (`b` where either is NaN), in one instruction.
+#[inline(always)]
+pub(crate) fn less(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
 }
 
 /// Light of a spark's core (its brightest channel) above which it marks the depth of the
@@ -840,6 +890,23 @@ mod tests {
         assert!(total(hot_ember) > 3 * total(cold_ember) / 2, "hot {hot_ember:?} vs cold {cold_ember:?}");
         assert!(hot_ember[1] > 2 * cold_ember[1], "hot {hot_ember:?} vs cold {cold_ember:?}");
     }
+    /// The splats' exponential is `exp` to a relative 1.5e-5 over the range they use.
+    #[test]
+    fn falloff_is_exp() {
+        for k in 0..=20_000 {
+            let x = -(k as f32) * 0.004;
+            let (got, want) = (falloff(x), x.exp());
+            assert!((got - want).abs() <= 1.5e-5 * want, "exp({x}): {got} vs {want}");
+        }
+        assert_eq!(falloff(0.0), 1.0);
+        assert_eq!([falloff(-1e30), falloff(f32::NEG_INFINITY), falloff(f32::NAN)], [0.0; 3]);
+        // Never subnormal.
+        for k in 0..=40_000 {
+            let v = falloff(-80.0 - k as f32 * 0.001);
+            assert!(v == 0.0 || v.is_normal(), "{v}");
+        }
+    }
+
     /// A synthetic frame: a warm column of gas and sparks of both kinds, of every age, hot
     /// and cold, some with an ember temperature, one with none set.
     fn synthetic_frame(color_by: ColorBy, scale: u32) -> RgbImage {

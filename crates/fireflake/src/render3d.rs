@@ -103,7 +103,7 @@ use rayon::prelude::*;
 
 use crate::render::{
     BAND, BlurScratch, LUT, LayerBand, RenderSettings, Splat, age_brightness, bilinear, box_blur, compose,
-    flame_look, flame_lut, glow_temperature, lut_index, spark_light, spark_sigma, splat_depth, splat_with,
+    flame_look, flame_lut, glow_temperature, less, lut_index, spark_light, spark_sigma, splat, splat_depth,
     streak_spread,
 };
 
@@ -291,7 +291,8 @@ pub struct Renderer3 {
     glow: Vec<[f32; 3]>,
     blur: BlurScratch,
     splats: Vec<Splat>,
-    hdr: Vec<[f32; 3]>,
+    /// The sparks' light: per band of rows, a plane of red, of green, of blue.
+    hdr: Vec<f32>,
 }
 
 impl Renderer3 {
@@ -354,7 +355,7 @@ impl Renderer3 {
             glow: Vec::new(),
             blur: BlurScratch::default(),
             splats: Vec::new(),
-            hdr: vec![[0.0; 3]; n],
+            hdr: vec![0.0; 3 * n],
         }
     }
 
@@ -478,31 +479,35 @@ impl Renderer3 {
         let (gw, gh) = glow_size(self.width, self.height);
         let (flame, depth, glow, splats) = (&self.flame, &self.depth, &self.glow, &self.splats);
         let down = GLOW_DOWN as f32;
-        let band = |band: usize, hdr: &mut [[f32; 3]], rgb: &mut [u8], mut lin: Option<LayerBand3<'_>>| {
-            hdr.fill([0.0; 3]);
+        let band = |band: usize, hdr: &mut [f32], rgb: &mut [u8], mut lin: Option<LayerBand3<'_>>| {
+            hdr.fill(0.0);
+            let n = hdr.len() / 3;
             let row0 = (band * BAND) as i32;
-            let row1 = row0 + (hdr.len() / w) as i32 - 1;
+            let row1 = row0 + (n / w) as i32 - 1;
             for s in splats {
                 if s.touches(row0, row1) {
-                    splat_with(hdr, w, row0, row1, s, falloff);
+                    splat(hdr, w, row0, row1, s);
                 }
             }
-            let flame = &flame[band * BAND * w..][..hdr.len()];
-            for (k, ((px, f), out)) in hdr.iter().zip(flame).zip(rgb.chunks_exact_mut(3)).enumerate() {
+            let flame = &flame[band * BAND * w..][..n];
+            let (r, gb) = hdr.split_at(n);
+            let (g, b) = gb.split_at(n);
+            for (k, (f, out)) in flame.iter().zip(rgb.chunks_exact_mut(3)).enumerate() {
+                let px = [r[k], g[k], b[k]];
                 let (x, y) = (k % w, row0 as usize + k / w);
                 let gx = ((x as f32 + 0.5) / down - 0.5).clamp(0.0, (gw - 1) as f32);
                 let gy = ((y as f32 + 0.5) / down - 0.5).clamp(0.0, (gh - 1) as f32);
                 let g = bilinear(glow, gw, gh, gx, gy);
                 let flame = std::array::from_fn(|c| f[c] + g[c]);
-                out.copy_from_slice(&compose(flame, *px));
+                out.copy_from_slice(&compose(flame, px));
                 if let Some(lin) = &mut lin {
-                    lin.light.set(k, flame, *px);
+                    lin.light.set(k, flame, px);
                 }
             }
             if let Some(lin) = lin {
                 // The flame's opacity and half-opacity depth, then the spark cores in
                 // front of it.
-                let depth = &depth[band * BAND * w..][..hdr.len()];
+                let depth = &depth[band * BAND * w..][..n];
                 for ((a, z), &[half, tr]) in lin.alpha.iter_mut().zip(lin.depth.iter_mut()).zip(depth) {
                     *a = 1.0 - tr;
                     *z = if half.is_finite() { half } else { DEPTH_FAR };
@@ -514,7 +519,7 @@ impl Renderer3 {
                 }
             }
         };
-        let bands = self.hdr.par_chunks_mut(BAND * w).zip(img.par_chunks_mut(BAND * w * 3));
+        let bands = self.hdr.par_chunks_mut(3 * BAND * w).zip(img.par_chunks_mut(BAND * w * 3));
         match layers {
             None => bands.enumerate().for_each(|(b, (hdr, rgb))| band(b, hdr, rgb, None)),
             Some(layers) => {
@@ -921,32 +926,6 @@ impl VolumeShared<'_> {
     }
 }
 
-/// `exp(x)` for `x <= 0` to a relative 1e-5 (a splat's Gaussian falloff; NaN and
-/// `x` below -87 read as about `2^-126`): `2^y` with `y = x log2(e)` split into the
-/// nearest integer `i` (rounded by adding `1.5 * 2^23`, whose low mantissa bits then hold
-/// it) and a fraction in `[-0.5, 0.5]`, `2^i` going straight into the float's exponent
-/// bits and the fraction's power through a degree-5 polynomial.
-#[inline]
-fn falloff(x: f32) -> f32 {
-    const ROUND: f32 = 12_582_912.0;
-    let y = x * std::f32::consts::LOG2_E;
-    // NaN fails the comparison too.
-    let y = if y > -126.0 { less(y, 0.0) } else { -126.0 };
-    let r = y + ROUND;
-    let i = r.to_bits() as i32 - ROUND.to_bits() as i32;
-    let f = y - (r - ROUND);
-    let p = 1.0
-        + f * (std::f32::consts::LN_2
-            + f * (0.240_226_5 + f * (0.055_504_1 + f * (0.009_618_13 + f * 0.001_333_36))));
-    f32::from_bits(((i + 127) as u32) << 23) * p
-}
-
-/// The smaller of `a` and `b` (`b` where either is NaN), in one instruction.
-#[inline(always)]
-fn less(a: f32, b: f32) -> f32 {
-    if a < b { a } else { b }
-}
-
 /// `x` clamped to `[0, 1]`, NaN read as 0.
 #[inline]
 #[expect(clippy::manual_clamp, reason = "`clamp` keeps a NaN; `max` drops it")]
@@ -1023,18 +1002,6 @@ fn frame_aspect(camera: &Camera, extent: Vector3) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The splats' exponential is `exp` to a relative 1.5e-5 over the range they use.
-    #[test]
-    fn falloff_is_exp() {
-        for k in 0..=20_000 {
-            let x = -(k as f32) * 0.004;
-            let (got, want) = (falloff(x), x.exp());
-            assert!((got - want).abs() <= 1.5e-5 * want, "exp({x}): {got} vs {want}");
-        }
-        assert_eq!(falloff(0.0), 1.0);
-        assert!(falloff(-1e30) < 1e-37 && falloff(f32::NEG_INFINITY) < 1e-37 && falloff(f32::NAN) < 1e-37);
-    }
 
     /// The first step at or past a distance, steps `s0 + n ds`.
     #[test]
