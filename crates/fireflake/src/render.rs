@@ -5,6 +5,17 @@
 //! each band adds every spark that touches it in the sparks' order, and each pixel's
 //! colour depends on nothing else.
 //!
+//! # The sparks' cost
+//!
+//! A spark is two Gaussian streaks: a narrow hot core (its sigma, 0.5 to 4 pixels, drawn
+//! out to 4.5 sigma) and a halo 3.2 times as wide (drawn out to 2.2 of its own sigmas).
+//! The halo covers most of a spark's pixels but is soft, so it is drawn at half the
+//! frame's resolution, a quarter of the pixels, and read back bilinearly;
+//! the core at full resolution. Each row of a streak is weighed 8 pixels at a time in a
+//! loop that vectorises, with a polynomial exponential, and added to the
+//! band's red, green and blue planes. A 256 x 256 frame of 50,000 sparks
+//! (`cargo bench -p fireflake --bench render`) is mostly this work.
+//!
 //! The pieces that do not depend on the dimension (the colour ramps, a spark's colour and
 //! fade, the streak splat, the glow's blur, the final composite) are shared with the 3D
 //! frames of [`crate::render3d`].
@@ -206,7 +217,8 @@ pub(crate) fn spark_light(
 }
 
 /// One spark, ready to splat: the streak from `a` to `b` in pixels, its colour and
-/// width, its pixel bounds.
+/// width, the pixel bounds of its core and the bounds of its halo in the texels of the
+/// half-resolution [`Halos`].
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Splat {
     a: Vector,
@@ -214,6 +226,7 @@ pub(crate) struct Splat {
     core: [f32; 3],
     halo: [f32; 3],
     inv_2s2: f32,
+    /// `1 / (2 sigma_halo^2)` in half-resolution texels.
     inv_2h2: f32,
     /// Camera-space depth of the streak's tail and head (3D; 0 in 2D).
     pub(crate) za: f32,
@@ -222,6 +235,30 @@ pub(crate) struct Splat {
     x1: i32,
     y0: i32,
     y1: i32,
+    hx0: i32,
+    hx1: i32,
+    hy0: i32,
+    hy1: i32,
+}
+
+/// The core's reach, in its sigmas: past it the core's light is under `4e-5` of its peak.
+const CORE_REACH: f32 = 4.5;
+/// The halo's width, in the core's sigmas.
+const HALO_SIGMA: f32 = 3.2;
+/// The halo's reach, in its own sigmas.
+const HALO_REACH: f32 = 2.2;
+
+/// The bounds `(x0, x1, y0, y1)` of the streak from `a` to `b` widened by `reach`,
+/// clipped to `w` x `h`; empty (`x0 > x1`) where it misses.
+fn bounds(a: Vector, b: Vector, reach: f32, (w, h): (i32, i32)) -> [i32; 4] {
+    let x0 = (a.x.min(b.x) - reach).floor() as i32;
+    let x1 = (a.x.max(b.x) + reach).ceil() as i32;
+    let y0 = (a.y.min(b.y) - reach).floor() as i32;
+    let y1 = (a.y.max(b.y) + reach).ceil() as i32;
+    if x1 < 0 || y1 < 0 || x0 >= w || y0 >= h {
+        return [0, -1, 0, -1];
+    }
+    [x0.max(0), x1.min(w - 1), y0.max(0), y1.min(h - 1)]
 }
 
 /// The columns of the live sparks a frame reads, borrowed from a [`SparkSet`] of either
@@ -315,6 +352,10 @@ impl Splat {
         x1: -1,
         y0: 0,
         y1: -1,
+        hx0: 0,
+        hx1: -1,
+        hy0: 0,
+        hy1: -1,
     };
 
     /// The streak from `a` to `b` (pixels) of core width `sigma` and the light
@@ -327,13 +368,12 @@ impl Splat {
         (core, halo): ([f32; 3], [f32; 3]),
         (width, height): (i32, i32),
     ) -> Option<Self> {
-        let halo_sigma = 3.2 * sigma;
-        let reach = halo_sigma * 2.2;
-        let x0 = (a.x.min(b.x) - reach).floor() as i32;
-        let x1 = (a.x.max(b.x) + reach).ceil() as i32;
-        let y0 = (a.y.min(b.y) - reach).floor() as i32;
-        let y1 = (a.y.max(b.y) + reach).ceil() as i32;
-        if x1 < 0 || y1 < 0 || x0 >= width || y0 >= height {
+        let [x0, x1, y0, y1] = bounds(a, b, CORE_REACH * sigma, (width, height));
+        // The halo in half-resolution texels: half the distances.
+        let halo_sigma = 0.5 * HALO_SIGMA * sigma;
+        let half = Halos::size((width, height));
+        let [hx0, hx1, hy0, hy1] = bounds(a * 0.5, b * 0.5, HALO_REACH * halo_sigma, half);
+        if x0 > x1 && hx0 > hx1 {
             return None;
         }
         Some(Self {
@@ -345,23 +385,33 @@ impl Splat {
             inv_2h2: 1.0 / (2.0 * halo_sigma * halo_sigma),
             za: 0.0,
             zb: 0.0,
-            x0: x0.max(0),
-            x1: x1.min(width - 1),
-            y0: y0.max(0),
-            y1: y1.min(height - 1),
+            x0,
+            x1,
+            y0,
+            y1,
+            hx0,
+            hx1,
+            hy0,
+            hy1,
         })
     }
 
-    /// Whether the splat touches a row of `row0..=row1`.
+    /// Whether the splat's core touches a row of `row0..=row1`.
     #[inline]
     pub(crate) fn touches(&self, row0: i32, row1: i32) -> bool {
         self.y1 >= row0 && self.y0 <= row1 && self.x0 <= self.x1
     }
 
+    /// Whether the splat's halo touches a half-resolution row of `row0..=row1`.
+    #[inline]
+    fn halo_touches(&self, row0: i32, row1: i32) -> bool {
+        self.hy1 >= row0 && self.hy0 <= row1 && self.hx0 <= self.hx1
+    }
+
     /// Whether the splat draws nothing.
     #[inline]
     pub(crate) fn is_none(&self) -> bool {
-        self.x0 > self.x1 || self.y0 > self.y1
+        (self.x0 > self.x1 || self.y0 > self.y1) && (self.hx0 > self.hx1 || self.hy0 > self.hy1)
     }
 }
 
@@ -391,6 +441,7 @@ pub struct Renderer {
     hdr: Vec<f32>,
     lut: Vec<[f32; 3]>,
     splats: Vec<Splat>,
+    halos: Halos,
     glow: Vec<[f32; 3]>,
     scratch: BlurScratch,
 }
@@ -410,6 +461,7 @@ impl Renderer {
             hdr: vec![0.0; 3 * width * height],
             lut,
             splats: Vec::new(),
+            halos: Halos::default(),
             glow: Vec::new(),
             scratch: BlurScratch::default(),
         }
@@ -473,7 +525,8 @@ impl Renderer {
         let (flame_gain, flame_heat) = flame_look(self.settings.color_by);
         let inv_tmax = if input.t_max > 0.0 { 1.0 / input.t_max } else { 0.0 };
         self.prepare_glow(input.temperature, inv_tmax, flame_heat);
-        let splats = &self.splats;
+        self.halos.draw((w, h), &self.splats);
+        let (splats, halos) = (&self.splats, &self.halos);
         let lut = &self.lut;
         let glow = &self.glow;
         let (gw, gh) = (self.shape.nx(), self.shape.ny());
@@ -496,8 +549,9 @@ impl Renderer {
             let (r, gb) = hdr.split_at(n);
             let (g, b) = gb.split_at(n);
             for (k, out) in rgb.chunks_exact_mut(3).enumerate() {
-                let px = [r[k], g[k], b[k]];
                 let (x, y) = (k % w, row0 as usize + k / w);
+                let halo = halos.at(x, y);
+                let px = [r[k] + halo[0], g[k] + halo[1], b[k] + halo[2]];
                 let p =
                     Vector::new((x as f32 + 0.5) * to_domain, (h - y) as f32 * to_domain - 0.5 * to_domain);
                 let t = input.temperature.sample(p) * inv_tmax;
@@ -691,60 +745,134 @@ fn add3(sum: &mut [f32; 3], v: [f32; 3]) {
     }
 }
 
-/// Pixels of a row a splat weighs at once: [`splat`]'s weights are computed for this
+/// Pixels of a row a splat weighs at once: [`streak`]'s weights are computed for this
 /// many pixels in a loop of its own (which vectorises), then added.
-const SPLAT_RUN: usize = 16;
+const SPLAT_RUN: usize = 8;
 
-/// Adds one spark's light to the rows `row0..=row1` held in `hdr`: three planes, red,
+/// Adds one spark's core to the rows `row0..=row1` held in `hdr`: three planes, red,
 /// green and blue, of those rows each.
-///
-/// Each pixel of the splat's bounds takes the core and the halo of the nearest point of
-/// the streak, brighter toward its head; a pixel the halo leaves under `1e-3` is left as
-/// it is. The Gaussians' exponentials are [`falloff`]. Each row is weighed
-/// [`SPLAT_RUN`] pixels at a time, branch-free, then the run's light is added to each
-/// plane: the same bits as one pixel at a time.
 pub(crate) fn splat(hdr: &mut [f32], w: usize, row0: i32, row1: i32, s: &Splat) {
-    let ab = s.b - s.a;
+    let rows = [s.y0.max(row0), s.y1.min(row1)];
+    streak(hdr, w, row0, rows, [s.x0, s.x1], (s.a, s.b), s.inv_2s2, s.core, 0.0);
+}
+
+/// The light of a streak from `a` to `b` with a Gaussian falloff `exp(-d^2 inv_2s2)`
+/// of the distance `d` to its nearest point, brighter toward its head (`b`), times
+/// `light`, added to the pixels of `rows` (inclusive) x `cols` (inclusive) of `planes`
+/// (three planes, red, green, blue, of rows from `row0`, `w` a row). Pixels whose weight
+/// is under `dark` are left as they are. Each row is weighed [`SPLAT_RUN`] pixels at a
+/// time, branch-free, with [`falloff`], then the run is added to each plane.
+#[expect(clippy::too_many_arguments, reason = "one streak's geometry, passed in registers")]
+#[inline]
+fn streak(
+    planes: &mut [f32],
+    w: usize,
+    row0: i32,
+    rows: [i32; 2],
+    [x0, x1]: [i32; 2],
+    (a, b): (Vector, Vector),
+    inv_2s2: f32,
+    light: [f32; 3],
+    dark: f32,
+) {
+    let ab = b - a;
     let len2 = ab.length_squared();
     let inv_len2 = if len2 > 1e-12 { 1.0 / len2 } else { 0.0 };
-    let (x0, x1) = (s.x0, s.x1);
     if x0 > x1 {
         return;
     }
-    let plane = hdr.len() / 3;
-    for y in s.y0.max(row0)..=s.y1.min(row1) {
+    let plane = planes.len() / 3;
+    for y in rows[0]..=rows[1] {
         let at = (y - row0) as usize * w;
         let py = y as f32 + 0.5;
-        let dot_y = (py - s.a.y) * ab.y;
+        let dot_y = (py - a.y) * ab.y;
         let mut x = x0;
         while x <= x1 {
             let m = ((x1 - x + 1) as usize).min(SPLAT_RUN);
-            let (mut core, mut glow) = ([0.0f32; SPLAT_RUN], [0.0f32; SPLAT_RUN]);
-            for k in 0..SPLAT_RUN {
+            let mut weight = [0.0f32; SPLAT_RUN];
+            for (k, out) in weight.iter_mut().enumerate() {
                 let px = (x + k as i32) as f32 + 0.5;
-                let t = (((px - s.a.x) * ab.x + dot_y) * inv_len2).clamp(0.0, 1.0);
-                // `p - (a + ab t)`, in that order.
-                let (dx, dy) = (px - (s.a.x + ab.x * t), py - (s.a.y + ab.y * t));
+                let t = (((px - a.x) * ab.x + dot_y) * inv_len2).clamp(0.0, 1.0);
+                let (dx, dy) = (px - (a.x + ab.x * t), py - (a.y + ab.y * t));
                 let d2 = dx * dx + dy * dy;
                 // Brighter toward the head of the streak (the spark's position now).
-                let head = 0.35 + 0.65 * t;
-                let g = falloff(-d2 * s.inv_2h2) * head;
-                let c = falloff(-d2 * s.inv_2s2) * head;
-                // A pixel the halo leaves dark gets nothing (adding a zero leaves it as it
-                // is); a NaN is not dark.
-                let dark = g < 1e-3;
-                glow[k] = if dark { 0.0 } else { g };
-                core[k] = if dark { 0.0 } else { c };
+                let g = falloff(-d2 * inv_2s2) * (0.35 + 0.65 * t);
+                // Adding a zero leaves a pixel as it is; a NaN is not dark.
+                *out = if g < dark { 0.0 } else { g };
             }
             let i = at + x as usize;
-            for (ch, (cc, h)) in s.core.into_iter().zip(s.halo).enumerate() {
-                let out = &mut hdr[ch * plane + i..][..m];
-                for ((v, &c), &g) in out.iter_mut().zip(&core).zip(&glow) {
-                    *v += cc * c + h * g;
+            for (ch, l) in light.into_iter().enumerate() {
+                for (v, &g) in planes[ch * plane + i..][..m].iter_mut().zip(&weight) {
+                    *v += l * g;
                 }
             }
             x += m as i32;
         }
+    }
+}
+
+/// Half-resolution rows per band of the parallel halo pass.
+const HALO_BAND: usize = 8;
+
+/// The sparks' halos, wide and soft, drawn at half the frame's resolution (a quarter of
+/// the pixels) and read back bilinearly: per band of [`HALO_BAND`] texel rows, a plane
+/// of red, of green, of blue. Kept between frames.
+#[derive(Debug, Default)]
+pub(crate) struct Halos {
+    w: usize,
+    h: usize,
+    light: Vec<f32>,
+}
+
+impl Halos {
+    /// Texels across and down for a `width` x `height` frame.
+    fn size((width, height): (i32, i32)) -> (i32, i32) {
+        ((width + 1) / 2, (height + 1) / 2)
+    }
+
+    /// Draws the halos of `splats` for a `width` x `height` frame: each band of texel
+    /// rows adds every halo that touches it in the splats' order, in parallel over the
+    /// bands (the same bits at any thread count). A texel the halo leaves under `1e-3`
+    /// is left as it is.
+    pub(crate) fn draw(&mut self, (width, height): (usize, usize), splats: &[Splat]) {
+        let (w, h) = Self::size((width as i32, height as i32));
+        let (w, h) = (w as usize, h as usize);
+        let bands = h.div_ceil(HALO_BAND);
+        (self.w, self.h) = (w, h);
+        self.light.resize(3 * HALO_BAND * w * bands, 0.0);
+        self.light.par_chunks_mut(3 * HALO_BAND * w).enumerate().for_each(|(band, planes)| {
+            planes.fill(0.0);
+            let row0 = (band * HALO_BAND) as i32;
+            let row1 = row0 + HALO_BAND as i32 - 1;
+            for s in splats {
+                if s.halo_touches(row0, row1) {
+                    let rows = [s.hy0.max(row0), s.hy1.min(row1)];
+                    let ends = (s.a * 0.5, s.b * 0.5);
+                    streak(planes, w, row0, rows, [s.hx0, s.hx1], ends, s.inv_2h2, s.halo, 1e-3);
+                }
+            }
+        });
+    }
+
+    /// The halos' light at the frame's pixel `(x, y)`: bilinear between the texels'
+    /// centres, clamped at the edges.
+    #[inline]
+    pub(crate) fn at(&self, x: usize, y: usize) -> [f32; 3] {
+        let (w, h) = (self.w, self.h);
+        let gx = ((x as f32 + 0.5) * 0.5 - 0.5).clamp(0.0, (w - 1) as f32);
+        let gy = ((y as f32 + 0.5) * 0.5 - 0.5).clamp(0.0, (h - 1) as f32);
+        let (i0, j0) = (gx as usize, gy as usize);
+        let (i1, j1) = ((i0 + 1).min(w - 1), (j0 + 1).min(h - 1));
+        let (fx, fy) = (gx - i0 as f32, gy - j0 as f32);
+        let plane = HALO_BAND * w;
+        let row = |j: usize| (j / HALO_BAND) * 3 * plane + (j % HALO_BAND) * w;
+        let (r0, r1) = (row(j0), row(j1));
+        std::array::from_fn(|c| {
+            let l = &self.light;
+            let (a, b) = (l[r0 + c * plane + i0], l[r0 + c * plane + i1]);
+            let (d, e) = (l[r1 + c * plane + i0], l[r1 + c * plane + i1]);
+            (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (d * (1.0 - fx) + e * fx) * fy
+        })
     }
 }
 
@@ -966,5 +1094,5 @@ mod tests {
     }
 
     const GOLDEN_FRAMES: [u64; 4] =
-        [0x3b07_21d1_e810_b3c2, 0x4788_08fb_fb9d_3f1b, 0x3e4a_d2c2_a3a0_c99f, 0x91a1_c1bf_5f6a_8240];
+        [0x93ac_7990_f358_6ed6, 0x8ec1_28f5_478c_e105, 0xdbc5_4715_c286_eba2, 0x8d39_c8d5_6f94_2ecf];
 }

@@ -39,7 +39,9 @@
 //! behind the flame's opaque core is dimmed by what the core lets through (the depth at
 //! which each pixel's ray became half opaque is kept for this). Sparks behind the camera,
 //! outside the frame, faded out, or with a non-finite position, velocity or age draw
-//! nothing; a NaN temperature reads as cold, a NaN radius as the smallest spark.
+//! nothing; a NaN temperature reads as cold, a NaN radius as the smallest spark. As in
+//! 2D, the cores are drawn at full resolution and the halos at half
+//! ([`crate::render`], "The sparks' cost").
 //!
 //! # Linear layers
 //!
@@ -102,9 +104,9 @@ use image::RgbImage;
 use rayon::prelude::*;
 
 use crate::render::{
-    BAND, BlurScratch, LUT, LayerBand, RenderSettings, Splat, age_brightness, bilinear, box_blur, compose,
-    flame_look, flame_lut, glow_temperature, less, lut_index, spark_light, spark_sigma, splat, splat_depth,
-    streak_spread,
+    BAND, BlurScratch, Halos, LUT, LayerBand, RenderSettings, Splat, age_brightness, bilinear, box_blur,
+    compose, flame_look, flame_lut, glow_temperature, less, lut_index, spark_light, spark_sigma, splat,
+    splat_depth, streak_spread,
 };
 
 /// What a 3D frame shows: the flame's temperature and the live sparks, one entry per spark
@@ -291,6 +293,7 @@ pub struct Renderer3 {
     glow: Vec<[f32; 3]>,
     blur: BlurScratch,
     splats: Vec<Splat>,
+    halos: Halos,
     /// The sparks' light: per band of rows, a plane of red, of green, of blue.
     hdr: Vec<f32>,
 }
@@ -355,6 +358,7 @@ impl Renderer3 {
             glow: Vec::new(),
             blur: BlurScratch::default(),
             splats: Vec::new(),
+            halos: Halos::default(),
             hdr: vec![0.0; 3 * n],
         }
     }
@@ -477,7 +481,9 @@ impl Renderer3 {
         self.prepare_splats(input);
         let w = self.width;
         let (gw, gh) = glow_size(self.width, self.height);
-        let (flame, depth, glow, splats) = (&self.flame, &self.depth, &self.glow, &self.splats);
+        self.halos.draw((w, self.height), &self.splats);
+        let (flame, depth, glow, splats, halos) =
+            (&self.flame, &self.depth, &self.glow, &self.splats, &self.halos);
         let down = GLOW_DOWN as f32;
         let band = |band: usize, hdr: &mut [f32], rgb: &mut [u8], mut lin: Option<LayerBand3<'_>>| {
             hdr.fill(0.0);
@@ -493,8 +499,9 @@ impl Renderer3 {
             let (r, gb) = hdr.split_at(n);
             let (g, b) = gb.split_at(n);
             for (k, (f, out)) in flame.iter().zip(rgb.chunks_exact_mut(3)).enumerate() {
-                let px = [r[k], g[k], b[k]];
                 let (x, y) = (k % w, row0 as usize + k / w);
+                let halo = halos.at(x, y);
+                let px = [r[k] + halo[0], g[k] + halo[1], b[k] + halo[2]];
                 let gx = ((x as f32 + 0.5) / down - 0.5).clamp(0.0, (gw - 1) as f32);
                 let gy = ((y as f32 + 0.5) / down - 0.5).clamp(0.0, (gh - 1) as f32);
                 let g = bilinear(glow, gw, gh, gx, gy);
