@@ -35,7 +35,8 @@ Sections (all by default):
   fluid    fluid step and projection, MGPCG and Jacobi, 128^2 to 1024^2
   sparks   spark update at 10k, 100k, 1M sparks for paper and kim2017, phase shares,
            bytes per spark
-  scene    the default 300-frame scene end to end, with and without frames
+  scene    the default 300-frame scene end to end, with and without frames, and one
+           256^2 frame of 50,000 sparks drawn
   3d       the 128^3 fluid step and its bytes per cell, the paper spark update at 1M
            3D sparks, and rising-flame-3d (240 frames) end to end with frames
   export   the default scene with --export usd, vdb and exr against the same run
@@ -185,6 +186,8 @@ const QUICK_FRAMES_3D: usize = 24;
 const FLUID_3D_N: usize = 128;
 /// 3D sparks of the `spark_update_3d` bench.
 const SPARKS_3D_N: usize = 1_000_000;
+/// Criterion id of the 2D frame of 50,000 sparks in `crates/fireflake/benches/render.rs`.
+const RENDER_50K_ID: &str = "render/frame_256px_50k_sparks";
 /// Criterion id of the 3D fluid step in `crates/ff-fluid/benches/fluid.rs`.
 const FLUID_STEP_3D_ID: &str = "fluid_step_3d_128";
 
@@ -451,6 +454,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         (s.limits, "ff-grid", "limits"),
         (s.fluid || s.d3, "ff-fluid", "fluid"),
         (s.sparks || s.d3, "ff-sim", "sparks"),
+        (s.scene, "fireflake", "render"),
     ] {
         if on {
             benches.extend(["-p", pkg, "--bench", bench]);
@@ -548,6 +552,17 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
         }
     }
     if s.scene {
+        let ids = [RENDER_50K_ID.to_owned()];
+        let filter = format!("^{RENDER_50K_ID}$");
+        let run = CriterionRun {
+            package: "fireflake",
+            bench: "render",
+            filter: &filter,
+            ids: &ids,
+            one_thread: false,
+        };
+        let r = ctx.criterion(&plan, &run, &mut m.crit);
+        attempt("render bench", r);
         let frames = (plan.frames, DEFAULT_FRAMES);
         match ctx.scene("render", &[], frames, None) {
             Ok(r) => m.scene = Some(r),
@@ -697,6 +712,8 @@ const TARGET_STEP_RATIO: f64 = 20.0;
 const TARGET_SPARK_RATE: f64 = 30e6;
 /// The default scene, 300 frames rendered: at most this many seconds.
 const TARGET_SCENE_S: f64 = 15.0;
+/// A 256^2 frame of 50,000 sparks: at most this many ms.
+const TARGET_RENDER_50K_MS: f64 = 15.0;
 /// The 128^3 fluid step: at most this many ms.
 const TARGET_STEP_3D_128_MS: f64 = 250.0;
 /// The 3D scene, 240 frames rendered: at most this many seconds.
@@ -1094,6 +1111,16 @@ fn scene_entries(plan: &Plan, m: &Measured, threads: usize, out: &mut Vec<Entry>
     let full = frames == DEFAULT_FRAMES;
     let timings = |r: &SceneRun| r.run_json["timings"].clone();
     let summary = scene_summary;
+    if let Some(&t) = m.crit.get(RENDER_50K_ID) {
+        out.push(
+            Entry::new("render_ms_50k_sparks", t * 1e3, "ms")
+                .target(Target::at_most(TARGET_RENDER_50K_MS))
+                .note(format!(
+                    "one warm 256^2 frame of a synthetic plume and 50,000 sparks, streaks and glow \
+                     (criterion {RENDER_50K_ID}, {threads} threads)"
+                )),
+        );
+    }
     if let Some(r) = &m.scene {
         let mut target = Target::at_most(TARGET_SCENE_S);
         target.judged = full;
@@ -1371,6 +1398,7 @@ mod tests {
             run_json: json!({"timings": {"wall": wall - 0.1, "simulate": 8.0, "render": 2.0, "write": 1.0,
                                           "peak_rss_bytes": 150e6}}),
         };
+        m.crit.insert(RENDER_50K_ID.to_owned(), 12e-3);
         m.scene = Some(run(12.0));
         m.scene_no_render = Some(run(9.0));
         m.scene_1t = Some(SceneRun { threads: Some(1), ..run(20.0) });
@@ -1421,6 +1449,7 @@ mod tests {
             "default_scene_s",
             "default_scene_no_render_s",
             "peak_rss_mb_default",
+            "render_ms_50k_sparks",
             "fluid_step_ratio_1024_256",
             "scaling_exponent_fluid_step",
             "scaling_exponent_projection",
@@ -1471,6 +1500,8 @@ mod tests {
         assert!((v("speedup_fluid_step_256") - 2.0).abs() < 1e-9);
         assert!((v("speedup_spark_paper_1m") - 2.0).abs() < 1e-9);
         assert!((v("default_scene_s") - 12.0).abs() < 1e-12);
+        assert!((v("render_ms_50k_sparks") - 12.0).abs() < 1e-9);
+        assert_eq!(find(&e, "render_ms_50k_sparks").pass(), Some(true));
         assert_eq!(find(&e, "default_scene_s").pass(), Some(true));
         assert!((v("peak_rss_mb_default") - 150.0).abs() < 1e-9);
         // The stencil limit is 1e9 cells/s: a 256^2 step of 1.5 ms is 1.5e6 cells' worth.
