@@ -27,7 +27,7 @@ fn run(method: Method, steps: usize) -> (u64, usize) {
 /// Committed hashes after 30 steps of [`scene`]. They change only when the numerics change
 /// on purpose: rerun with `FF_UPDATE_GOLDEN=1` to see the new values, then commit them.
 const GOLDEN: [(Method, u64); 2] =
-    [(Method::Paper, 0xda9b_ec59_df62_89af), (Method::Kim2017, 0xfa00_0b28_d095_cb4f)];
+    [(Method::Paper, 0x49e2_a0d8_34c5_0d34), (Method::Kim2017, 0x4875_72c5_555e_c0a9)];
 
 #[test]
 fn bit_identical_across_runs_and_thread_counts_and_golden() {
@@ -79,7 +79,7 @@ fn run_3d(method: Method, steps: usize) -> u64 {
 /// Committed hashes after 20 steps of [`scene_3d`], for the parallel and the sequential
 /// builds alike (CI runs this file with `--no-default-features` too).
 const GOLDEN_3D: [(Method, u64); 2] =
-    [(Method::Paper, 0x9a1d_b092_b220_575d), (Method::Kim2017, 0x4367_9fdc_e251_b98f)];
+    [(Method::Paper, 0xb7b6_4c97_4859_3b72), (Method::Kim2017, 0x4049_97c8_e5fc_ff74)];
 
 #[test]
 fn three_d_is_bit_identical_across_runs_and_thread_counts_and_golden() {

@@ -26,11 +26,11 @@ fn steps(name: &str) -> usize {
 /// [`scene`] sets it up. They change only when the numerics change on purpose: rerun with
 /// `FF_UPDATE_GOLDEN=1` to see the new values, then commit them.
 const GOLDEN: [(&str, u64); 5] = [
-    ("rising-flame", 0x12ec_f5f8_471b_a974),
-    ("campfire", 0x54d7_8e6d_651e_4d0e),
-    ("torch-in-crosswind", 0x1b5f_5c34_84b9_1640),
-    ("rising-flame-3d", 0xe2cb_0718_5c3d_db61),
-    ("campfire-3d", 0xb325_2c21_002b_ecb2),
+    ("rising-flame", 0xf990_c575_8cd4_4ab5),
+    ("campfire", 0x3884_bf94_8790_eebf),
+    ("torch-in-crosswind", 0x3ea0_9b35_aecb_9c22),
+    ("rising-flame-3d", 0xaee3_1a69_591e_6707),
+    ("campfire-3d", 0x5956_46ff_247b_03e7),
 ];
 
 /// Cells across for each scene: the scenes' own flames, sources, winds, methods and

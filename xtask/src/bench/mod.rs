@@ -1471,20 +1471,20 @@ mod tests {
             wall_s: wall,
             frames: 300,
             threads: None,
-            run_json: json!({"timings": {"wall": wall - 0.1, "simulate": 8.0, "render": 2.0, "write": 1.0,
+            run_json: json!({"timings": {"wall": wall - 0.1, "simulate": 1.6, "render": 0.4, "write": 0.2,
                                           "peak_rss_bytes": 150e6}}),
         };
         m.crit.insert(RENDER_50K_ID.to_owned(), 12e-3);
-        m.scene = Some(run(12.0));
-        m.scene_no_render = Some(run(9.0));
-        m.scene_1t = Some(SceneRun { threads: Some(1), ..run(20.0) });
+        m.scene = Some(run(2.4));
+        m.scene_no_render = Some(run(1.8));
+        m.scene_1t = Some(SceneRun { threads: Some(1), ..run(4.0) });
         measured_3d(&mut m);
         (plan, m)
     }
 
     /// Synthetic measurements of the `3d` section, every target met.
     fn measured_3d(m: &mut Measured) {
-        m.crit.insert(FLUID_STEP_3D_ID.to_owned(), 0.2);
+        m.crit.insert(FLUID_STEP_3D_ID.to_owned(), 0.08);
         m.crit.insert(spark_3d_id(), 1e6 / 10e6);
         m.fluid_3d = Some(json!({
             "threads": 2, "n": 128, "cells": 128 * 128 * 128, "bytes": 110 * 128 * 128 * 128,
@@ -1498,10 +1498,10 @@ mod tests {
             "forces_s": {"airflow": 0.01, "drag": 0.01},
         }]}));
         m.scene_3d = Some(SceneRun {
-            wall_s: 100.0,
+            wall_s: 50.0,
             frames: DEFAULT_FRAMES_3D,
             threads: None,
-            run_json: json!({"timings": {"wall": 99.0, "simulate": 80.0, "render": 15.0, "write": 2.0,
+            run_json: json!({"timings": {"wall": 49.0, "simulate": 40.0, "render": 7.5, "write": 1.0,
                                           "peak_rss_bytes": 900e6,
                                           "phases": {"fluid": 60.0, "emission": 4.0, "sort": 1.0, "gather": 5.0,
                                                      "neighbours": 4.0, "forces": 3.0, "chaos": 1.0,
@@ -1575,7 +1575,7 @@ mod tests {
         assert!((v("fluid_substep_ratio_1024_256") - 16.0).abs() < 1e-9);
         assert!((v("speedup_fluid_step_256") - 2.0).abs() < 1e-9);
         assert!((v("speedup_spark_paper_1m") - 2.0).abs() < 1e-9);
-        assert!((v("default_scene_s") - 12.0).abs() < 1e-12);
+        assert!((v("default_scene_s") - 2.4).abs() < 1e-12);
         assert!((v("render_ms_50k_sparks") - 12.0).abs() < 1e-9);
         assert_eq!(find(&e, "render_ms_50k_sparks").pass(), Some(true));
         assert_eq!(find(&e, "default_scene_s").pass(), Some(true));
@@ -1597,12 +1597,12 @@ mod tests {
         let (plan, mut m) = measured();
         let e = entries(&plan, &m);
         let v = |e: &[Entry], name: &str| find(e, name).value.unwrap();
-        assert!((v(&e, "fluid_step_ms_3d_128") - 200.0).abs() < 1e-9);
+        assert!((v(&e, "fluid_step_ms_3d_128") - 80.0).abs() < 1e-9);
         assert_eq!(find(&e, "fluid_step_ms_3d_128").pass(), Some(true));
         assert!(find(&e, "fluid_step_ms_3d_128").note.contains("9.0 pressure iterations over 1.5 substeps"));
-        // The stencil limit is 1e9 cells/s: 0.2 s is 200 M cells, 95.4 sweeps of 128^3.
+        // The stencil limit is 1e9 cells/s: 0.08 s is 80 M cells, 38.1 sweeps of 128^3.
         match find(&e, "fluid_step_ms_3d_128").vs_limit {
-            Some(VsLimit::Sweeps(s)) => assert!((s - 0.2 * 1e9 / 2_097_152.0).abs() < 1e-9),
+            Some(VsLimit::Sweeps(s)) => assert!((s - 0.08 * 1e9 / 2_097_152.0).abs() < 1e-9),
             ref other => panic!("{other:?}"),
         }
         assert!((v(&e, "bytes_per_cell_3d") - 110.0).abs() < 1e-12);
@@ -1615,7 +1615,7 @@ mod tests {
         assert!(sparks.note.contains("64^3"), "{}", sparks.note);
         assert!((sparks.extra["step_ms"].as_f64().unwrap() - 100.0).abs() < 1e-9);
         let scene = find(&e, "default_scene_3d_s");
-        assert!((scene.value.unwrap() - 100.0).abs() < 1e-12);
+        assert!((scene.value.unwrap() - 50.0).abs() < 1e-12);
         assert_eq!(scene.pass(), Some(true));
         assert_eq!(scene.extra["frames"], 240);
         assert_eq!(scene.extra["timings"]["phases"]["fluid"], 60.0);
@@ -1631,10 +1631,10 @@ mod tests {
         // The 3D gather is trilinear: not compared with the 2D gather limit.
         assert!(find(&e, "spark_gather_per_s_paper_3d_1m").vs_limit.is_none());
 
-        // Missed: a 300 ms step (1.2x), 130 bytes per cell, a 150 s scene.
-        m.crit.insert(FLUID_STEP_3D_ID.to_owned(), 0.3);
+        // Missed: a 120 ms step (1.2x), 130 bytes per cell, a 75 s scene.
+        m.crit.insert(FLUID_STEP_3D_ID.to_owned(), 0.12);
         m.fluid_3d.as_mut().unwrap()["bytes_per_cell"] = json!(130.0);
-        m.scene_3d.as_mut().unwrap().wall_s = 150.0;
+        m.scene_3d.as_mut().unwrap().wall_s = 75.0;
         let e = entries(&plan, &m);
         for name in ["fluid_step_ms_3d_128", "bytes_per_cell_3d", "default_scene_3d_s"] {
             assert_eq!(find(&e, name).pass(), Some(false), "{name}");
@@ -1745,6 +1745,30 @@ mod tests {
         assert!(s3.note.contains("not judged: the target is for 240 frames"), "{}", s3.note);
         assert!(s3.note.contains("24 frames"), "{}", s3.note);
         assert!(e.iter().all(|e| e.name != "fluid_step_ratio_1024_256"));
+    }
+
+    #[test]
+    fn the_policy_entries_come_from_their_measurements() {
+        let (plan, mut m) = measured();
+        m.crit.insert("fluid_step_split/256".to_owned(), 4.5e-3);
+        m.substeps = Some(json!({
+            "n": 256, "steps": 100, "scene_steps": 150,
+            "split": [{"step": 20, "velocity": 0.5, "temperature": 0.4},
+                      {"step": 100, "velocity": 1.3, "temperature": 0.6}],
+            "trace": [{"step": 20, "velocity": 0.6, "temperature": 0.5},
+                      {"step": 100, "velocity": 1.2, "temperature": 0.7}],
+            "metrics_split": {"cool_spread": 0.3}, "metrics_trace": {"cool_spread": 0.31},
+        }));
+        let e = entries(&plan, &m);
+        let split = find(&e, "fluid_step_split_ms_256");
+        assert!((split.value.unwrap() - 4.5).abs() < 1e-9);
+        // The synthetic new step is 1.5 ms: 3x.
+        assert!((split.extra["speedup"].as_f64().unwrap() - 3.0).abs() < 1e-9);
+        let p = find(&e, "substep_policy_error");
+        assert!((p.value.unwrap() - 1.2).abs() < 1e-12);
+        assert!(p.note.contains("trace velocity 1.200, temperature 0.700; split 1.300, 0.600"), "{}", p.note);
+        assert!(p.note.contains("after 20 steps: trace 0.600, 0.500; split 0.500, 0.400"), "{}", p.note);
+        assert_eq!(p.extra["metrics_trace"]["cool_spread"], 0.31);
     }
 
     #[test]
