@@ -802,7 +802,7 @@ impl FluidSim {
         let vel = &self.vel;
         let next = &mut self.vel_next;
         if let Some(scratch) = self.trace.as_deref_mut() {
-            crate::trace::advect(vel, next, &self.temp, &mut self.temp_next, scratch, dt, pieces, cool);
+            crate::trace::advect(vel, next, &self.temp, &mut self.temp_next, scratch, (dt, pieces), cool);
             std::mem::swap(&mut self.vel, &mut self.vel_next);
             std::mem::swap(&mut self.temp, &mut self.temp_next);
             return;

@@ -123,8 +123,7 @@ pub(crate) fn advect(
     temp: &Field,
     temp_next: &mut Field,
     s: &mut TraceScratch,
-    dt: Real,
-    pieces: usize,
+    (dt, pieces): (Real, usize),
     post: impl Fn(Real) -> Real + Sync + Send,
 ) {
     let shape = *temp.shape();
