@@ -24,7 +24,6 @@ use ff_grid::seed::{GAMMA, SplitMix64, mix64};
 ///
 /// ```
 /// use ff_chaos::SparkStream;
-/// use ff_grid::seed::{GAMMA, mix64};
 ///
 /// let mut s = SparkStream::new(42, 7, 3);
 /// let first = s.next_u32();

@@ -742,9 +742,10 @@ const TARGET_BYTES_PER_CELL_3D: f64 = 120.0;
 
 /// Per-spark bytes `Simulation` keeps besides the spark columns and the force scratch:
 /// the cull mask and dispersed flags (`bool`), the pre-force velocities (`Vector`), the
-/// sort order (`u32`), and the reorder scratch (one `u64`, `Vector`, `f32`, `SparkKind`
-/// and `bool` buffer).
+/// sort order (`u32`), the reorder scratch (one `u64`, `Vector`, `f32`, `SparkKind` and
+/// `bool` buffer), and the fused pass's new positions and velocities (two `Vector`s).
 const SIM_SCRATCH_BYTES_PER_SPARK: usize = 2 * size_of::<bool>()
+    + 2 * size_of::<ff_grid::Vector>()
     + size_of::<ff_grid::Vector>()
     + size_of::<u32>()
     + size_of::<u64>()
@@ -1822,7 +1823,8 @@ mod tests {
 
     #[test]
     fn simulation_scratch_is_counted_from_its_types() {
-        // keep + dispersed (1 + 1), v_old (8), order (4), reorder scratch (8 + 8 + 4 + 1 + 1).
-        assert_eq!(SIM_SCRATCH_BYTES_PER_SPARK, 36);
+        // keep + dispersed (1 + 1), the fused pass's positions and velocities (8 + 8), v_old (8),
+        // order (4), reorder scratch (8 + 8 + 4 + 1 + 1).
+        assert_eq!(SIM_SCRATCH_BYTES_PER_SPARK, 52);
     }
 }
