@@ -192,55 +192,46 @@ fn advect2(
         });
     }
     let (dx, dy) = (s.dx.as_slice(), s.dy.as_slice());
-    // Each field at the feet of its values.
-    let st = Sampler::new(temp);
-    field_rows(temp_next, |j, row| {
-        let y0 = j as Real + 0.5;
-        for i0 in (0..nx).step_by(LANES) {
-            let count = LANES.min(nx - i0);
-            let (mut x, mut y) = (xs(i0, count, 0.5), [0.0; LANES]);
-            let (ddx, ddy) = (load(dx, j * nx + i0, count), load(dy, j * nx + i0, count));
-            for k in 0..LANES {
-                x[k] += ddx[k];
-                y[k] = y0 + ddy[k];
-            }
-            let t = st.sample_lanes(&x, &y);
-            for k in 0..count {
-                row[i0 + k] = post(t[k]);
-            }
-        }
+    // Each field at the feet of its values: a centre's own displacement, a face's the mean
+    // of the two centres beside it.
+    at_feet2(temp, temp_next, (0.5, 0.5), post, |j, i0, count| {
+        (load(dx, j * nx + i0, count), load(dy, j * nx + i0, count))
     });
-    let su = Sampler::new(&vel.u);
-    field_rows(&mut next.u, |j, row| {
-        let y0 = j as Real + 0.5;
-        let w = nx + 1;
+    at_feet2(&vel.u, &mut next.u, (0.0, 0.5), &|v| v, |j, i0, count| {
+        (faces(dx, j * nx, i0, count, nx), faces(dy, j * nx, i0, count, nx))
+    });
+    at_feet2(&vel.v, &mut next.v, (0.5, 0.0), &|v| v, |j, i0, count| {
+        let (a, b) = (j.saturating_sub(1) * nx + i0, j.min(ny - 1) * nx + i0);
+        (between(dx, a, b, count), between(dy, a, b, count))
+    });
+}
+
+/// `out = post(src(p + d))` at every point `p = (i + ox, j + oy)` of `out`'s lattice (the
+/// same as `src`'s), the displacements `d` of each block of points `i0..i0 + count` of row
+/// `j` given by `feet(j, i0, count)`.
+fn at_feet2(
+    src: &Field,
+    out: &mut Field,
+    (ox, oy): (Real, Real),
+    post: &(impl Fn(Real) -> Real + Sync + Send),
+    feet: impl Fn(usize, usize, usize) -> (Lanes, Lanes) + Sync + Send,
+) {
+    let sampler = Sampler::new(src);
+    let w = out.width();
+    field_rows(out, |j, row| {
+        let y0 = j as Real + oy;
         for i0 in (0..w).step_by(LANES) {
             let count = LANES.min(w - i0);
-            let (mut x, mut y) = (xs(i0, count, 0.0), [0.0; LANES]);
-            let (fx, fy) = (faces(dx, j * nx, i0, count, nx), faces(dy, j * nx, i0, count, nx));
+            let (mut x, mut y) = (xs(i0, count, ox), [0.0; LANES]);
+            let (fx, fy) = feet(j, i0, count);
             for k in 0..LANES {
                 x[k] += fx[k];
                 y[k] = y0 + fy[k];
             }
-            let out = su.sample_lanes(&x, &y);
-            row[i0..i0 + count].copy_from_slice(&out[..count]);
-        }
-    });
-    let sv = Sampler::new(&vel.v);
-    field_rows(&mut next.v, |j, row| {
-        let y0 = j as Real;
-        let (jd, ju) = (j.saturating_sub(1), j.min(ny - 1));
-        for i0 in (0..nx).step_by(LANES) {
-            let count = LANES.min(nx - i0);
-            let (mut x, mut y) = (xs(i0, count, 0.5), [0.0; LANES]);
-            let (a, b) = (jd * nx + i0, ju * nx + i0);
-            let (fx, fy) = (between(dx, a, b, count), between(dy, a, b, count));
-            for k in 0..LANES {
-                x[k] += fx[k];
-                y[k] = y0 + fy[k];
+            let v = sampler.sample_lanes(&x, &y);
+            for (o, &v) in row[i0..i0 + count].iter_mut().zip(&v) {
+                *o = post(v);
             }
-            let out = sv.sample_lanes(&x, &y);
-            row[i0..i0 + count].copy_from_slice(&out[..count]);
         }
     });
 }
@@ -322,93 +313,56 @@ fn advect3(
         });
     }
     let (dx, dy, dz) = (s.dx.as_slice(), s.dy.as_slice(), s.dz.as_ref().expect("3D scratch").as_slice());
-    // Each field at the feet of its values.
-    let st = Sampler::new(temp);
-    let (su, sv, sw) = (Sampler::new(&vel.u), Sampler::new(&vel.v), Sampler::new(&vel.w));
-    // The temperature.
-    for_slabs(temp_next.as_mut_slice(), pc, |k, row| {
-        let z0 = k as Real + 0.5;
-        for j in 0..ny {
-            let y0 = j as Real + 0.5;
-            for i0 in (0..nx).step_by(LANES) {
-                let count = LANES.min(nx - i0);
-                let (mut x, mut y, mut z) = (xs(i0, count, 0.5), [0.0; LANES], [0.0; LANES]);
-                let c = k * pc + j * nx + i0;
-                let (ddx, ddy, ddz) = (load(dx, c, count), load(dy, c, count), load(dz, c, count));
-                for l in 0..LANES {
-                    x[l] += ddx[l];
-                    y[l] = y0 + ddy[l];
-                    z[l] = z0 + ddz[l];
-                }
-                let t = st.sample3_lanes(&x, &y, &z);
-                for l in 0..count {
-                    row[j * nx + i0 + l] = post(t[l]);
-                }
-            }
-        }
+    // Each field at the feet of its values: a centre's own displacement, a face's the mean
+    // of the two centres beside it.
+    let between3 = |a: usize, b: usize, count: usize| {
+        (between(dx, a, b, count), between(dy, a, b, count), between(dz, a, b, count))
+    };
+    at_feet3(temp, temp_next, (0.5, 0.5, 0.5), post, |k, j, i0, count| {
+        let c = k * pc + j * nx + i0;
+        (load(dx, c, count), load(dy, c, count), load(dz, c, count))
     });
-    // `u` on x faces: centres `i - 1` and `i` of the same row.
-    for_slabs(next.u.as_mut_slice(), pu, |k, row| {
-        let z0 = k as Real + 0.5;
-        for j in 0..ny {
-            let y0 = j as Real + 0.5;
-            for i0 in (0..wu).step_by(LANES) {
-                let count = LANES.min(wu - i0);
-                let (mut x, mut y, mut z) = (xs(i0, count, 0.0), [0.0; LANES], [0.0; LANES]);
-                let base = k * pc + j * nx;
-                let fx = faces(dx, base, i0, count, nx);
-                let (fy, fz) = (faces(dy, base, i0, count, nx), faces(dz, base, i0, count, nx));
+    at_feet3(&vel.u, &mut next.u, (0.0, 0.5, 0.5), &|v| v, |k, j, i0, count| {
+        let base = k * pc + j * nx;
+        (faces(dx, base, i0, count, nx), faces(dy, base, i0, count, nx), faces(dz, base, i0, count, nx))
+    });
+    at_feet3(&vel.v, &mut next.v, (0.5, 0.0, 0.5), &|v| v, |k, j, i0, count| {
+        between3(k * pc + j.saturating_sub(1) * nx + i0, k * pc + j.min(ny - 1) * nx + i0, count)
+    });
+    at_feet3(&vel.w, &mut next.w, (0.5, 0.5, 0.0), &|v| v, |k, j, i0, count| {
+        between3(k.saturating_sub(1) * pc + j * nx + i0, k.min(nz - 1) * pc + j * nx + i0, count)
+    });
+}
+
+/// [`at_feet2`] in 3D: `out = post(src(p + d))` at every point `p = (i + ox, j + oy, k +
+/// oz)`, the displacements of each block given by `feet(k, j, i0, count)`; z slabs in
+/// parallel.
+fn at_feet3(
+    src: &Field,
+    out: &mut Field,
+    (ox, oy, oz): (Real, Real, Real),
+    post: &(impl Fn(Real) -> Real + Sync + Send),
+    feet: impl Fn(usize, usize, usize, usize) -> (Lanes, Lanes, Lanes) + Sync + Send,
+) {
+    let sampler = Sampler::new(src);
+    let (w, h) = (out.width(), out.height());
+    for_slabs(out.as_mut_slice(), w * h, |k, slab| {
+        let z0 = k as Real + oz;
+        for j in 0..h {
+            let y0 = j as Real + oy;
+            for i0 in (0..w).step_by(LANES) {
+                let count = LANES.min(w - i0);
+                let (mut x, mut y, mut z) = (xs(i0, count, ox), [0.0; LANES], [0.0; LANES]);
+                let (fx, fy, fz) = feet(k, j, i0, count);
                 for l in 0..LANES {
                     x[l] += fx[l];
                     y[l] = y0 + fy[l];
                     z[l] = z0 + fz[l];
                 }
-                let out = su.sample3_lanes(&x, &y, &z);
-                row[j * wu + i0..j * wu + i0 + count].copy_from_slice(&out[..count]);
-            }
-        }
-    });
-    // `v` on y faces: centres of rows `j - 1` and `j`.
-    for_slabs(next.v.as_mut_slice(), pv, |k, row| {
-        let z0 = k as Real + 0.5;
-        for j in 0..=ny {
-            let y0 = j as Real;
-            let (jd, ju) = (j.saturating_sub(1), j.min(ny - 1));
-            for i0 in (0..nx).step_by(LANES) {
-                let count = LANES.min(nx - i0);
-                let (mut x, mut y, mut z) = (xs(i0, count, 0.5), [0.0; LANES], [0.0; LANES]);
-                let (a, b) = (k * pc + jd * nx + i0, k * pc + ju * nx + i0);
-                let (fx, fy, fz) =
-                    (between(dx, a, b, count), between(dy, a, b, count), between(dz, a, b, count));
-                for l in 0..LANES {
-                    x[l] += fx[l];
-                    y[l] = y0 + fy[l];
-                    z[l] = z0 + fz[l];
+                let v = sampler.sample3_lanes(&x, &y, &z);
+                for (o, &v) in slab[j * w + i0..j * w + i0 + count].iter_mut().zip(&v) {
+                    *o = post(v);
                 }
-                let out = sv.sample3_lanes(&x, &y, &z);
-                row[j * nx + i0..j * nx + i0 + count].copy_from_slice(&out[..count]);
-            }
-        }
-    });
-    // `w` on z faces: centres of slabs `k - 1` and `k`.
-    for_slabs(next.w.as_mut_slice(), pc, |k, row| {
-        let z0 = k as Real;
-        let (kd, ku) = (k.saturating_sub(1), k.min(nz - 1));
-        for j in 0..ny {
-            let y0 = j as Real + 0.5;
-            for i0 in (0..nx).step_by(LANES) {
-                let count = LANES.min(nx - i0);
-                let (mut x, mut y, mut z) = (xs(i0, count, 0.5), [0.0; LANES], [0.0; LANES]);
-                let (a, b) = (kd * pc + j * nx + i0, ku * pc + j * nx + i0);
-                let (fx, fy, fz) =
-                    (between(dx, a, b, count), between(dy, a, b, count), between(dz, a, b, count));
-                for l in 0..LANES {
-                    x[l] += fx[l];
-                    y[l] = y0 + fy[l];
-                    z[l] = z0 + fz[l];
-                }
-                let out = sw.sample3_lanes(&x, &y, &z);
-                row[j * nx + i0..j * nx + i0 + count].copy_from_slice(&out[..count]);
             }
         }
     });

@@ -224,21 +224,9 @@ impl Spectral {
                     }
                 }
             };
-            if !parallel(cells) {
-                self.a
-                    .chunks_mut(per_task * plane_len)
-                    .zip(self.planes.iter_mut())
-                    .enumerate()
-                    .for_each(|(n, (blk, s))| work(n * per_task, blk, s));
-            } else {
-                par_branch!(
-                    self.a
-                        .par_chunks_mut(per_task * plane_len)
-                        .zip(self.planes.par_iter_mut())
-                        .enumerate()
-                        .for_each(|(n, (blk, s))| work(n * per_task, blk, s))
-                );
-            }
+            for_blocks(&mut self.a, per_task * plane_len, &mut self.planes, parallel(cells), |n, blk, s| {
+                work(n * per_task, blk, s);
+            });
         }
 
         // (2) Thomas along y, a z-slab at a time, every x mode of the slab as a lane.
@@ -254,21 +242,9 @@ impl Spectral {
                     thomas(a, out, piv, lx, lam_z, (nx, ny, nz, k), (y_low, y_high));
                 }
             };
-            if !parallel(cells) {
-                self.t
-                    .chunks_mut(per_slab * nx * ny)
-                    .zip(self.pivots.iter_mut())
-                    .enumerate()
-                    .for_each(|(n, (s, p))| work(n * per_slab, s, p));
-            } else {
-                par_branch!(
-                    self.t
-                        .par_chunks_mut(per_slab * nx * ny)
-                        .zip(self.pivots.par_iter_mut())
-                        .enumerate()
-                        .for_each(|(n, (s, p))| work(n * per_slab, s, p))
-                );
-            }
+            for_blocks(&mut self.t, per_slab * nx * ny, &mut self.pivots, parallel(cells), |n, s, p| {
+                work(n * per_slab, s, p.as_mut_slice());
+            });
         }
 
         // (3) Inverse transforms, a y-plane at a time.
@@ -289,21 +265,9 @@ impl Spectral {
                     }
                 }
             };
-            if !parallel(cells) {
-                self.a
-                    .chunks_mut(per_task * plane_len)
-                    .zip(self.planes.iter_mut())
-                    .enumerate()
-                    .for_each(|(n, (blk, s))| work(n * per_task, blk, s));
-            } else {
-                par_branch!(
-                    self.a
-                        .par_chunks_mut(per_task * plane_len)
-                        .zip(self.planes.par_iter_mut())
-                        .enumerate()
-                        .for_each(|(n, (blk, s))| work(n * per_task, blk, s))
-                );
-            }
+            for_blocks(&mut self.a, per_task * plane_len, &mut self.planes, parallel(cells), |n, blk, s| {
+                work(n * per_task, blk, s);
+            });
         }
 
         // (4) Scaled into the padded solution, a padded row at a time.
@@ -320,6 +284,28 @@ impl Spectral {
                 *o = scale * v;
             }
         });
+    }
+}
+
+/// Calls `f(n, block, scratch)` for every block `n` of `block` values of `data` with the
+/// `n`-th scratch (there are at least as many scratches as blocks), on the pool when
+/// `parallel`. Each call writes only its block and its scratch.
+fn for_blocks<S: Send>(
+    data: &mut [f64],
+    block: usize,
+    scratch: &mut [S],
+    parallel: bool,
+    f: impl Fn(usize, &mut [f64], &mut S) + Sync + Send,
+) {
+    if !parallel {
+        data.chunks_mut(block).zip(scratch.iter_mut()).enumerate().for_each(|(n, (b, s))| f(n, b, s));
+    } else {
+        par_branch!(
+            data.par_chunks_mut(block)
+                .zip(scratch.par_iter_mut())
+                .enumerate()
+                .for_each(|(n, (b, s))| f(n, b, s))
+        );
     }
 }
 
