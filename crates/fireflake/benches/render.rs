@@ -9,23 +9,14 @@ mod plume;
 use criterion::{Criterion, criterion_group, criterion_main};
 use ff_export::exr::Layers;
 use ff_grid::GridShape;
-use fireflake::render::{FrameInput, RenderSettings, Renderer, SparkView};
+use fireflake::render::{RenderSettings, Renderer};
 
 fn frame(c: &mut Criterion) {
     let shape = GridShape::new(256, 256).unwrap();
     let temperature = plume::plume_temperature_2d(shape);
     let s = plume::plume_sparks_2d(&temperature, 50_000);
-    let sparks = SparkView {
-        positions: &s.positions,
-        velocities: &s.velocities,
-        radii: &s.radii,
-        temperatures: &s.temperatures,
-        kinds: &s.kinds,
-        ages: &s.ages,
-        ember: None,
-    };
     // The default scene's step and life.
-    let input = FrameInput { temperature: &temperature, sparks, t_max: plume::T_MAX, dt: 0.1, max_age: 8.0 };
+    let input = s.input(&temperature, 0.1, 8.0);
     let mut group = c.benchmark_group("render");
     group.sample_size(30);
     let mut r = Renderer::new(shape, RenderSettings::default());

@@ -7,25 +7,13 @@ mod plume;
 use criterion::{Criterion, criterion_group, criterion_main};
 use ff_grid::GridShape;
 use fireflake::render::RenderSettings;
-use fireflake::render3d::{FrameInput3, Renderer3};
+use fireflake::render3d::Renderer3;
 
 fn frame(c: &mut Criterion) {
     let shape = GridShape::new_3d(128, 128, 128).unwrap();
     let temperature = plume::plume_temperature(shape);
     let s = plume::plume_sparks(&temperature, 20_000);
-    let input = FrameInput3 {
-        temperature: &temperature,
-        positions: &s.positions,
-        velocities: &s.velocities,
-        radii: &s.radii,
-        temperatures: &s.temperatures,
-        kinds: &s.kinds,
-        ages: &s.ages,
-        ember: None,
-        t_max: plume::T_MAX,
-        dt: 1.0 / 24.0,
-        max_age: 8.0,
-    };
+    let input = s.input3(&temperature, 1.0 / 24.0, 8.0);
     let camera = ff_sim::Camera::framing(shape.extent3().to_array());
     let mut group = c.benchmark_group("render3d");
     group.sample_size(20);

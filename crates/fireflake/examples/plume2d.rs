@@ -15,7 +15,7 @@ mod plume;
 use std::time::Instant;
 
 use ff_grid::GridShape;
-use fireflake::render::{ColorBy, FrameInput, RenderSettings, Renderer, SparkView, encode_png};
+use fireflake::render::{ColorBy, RenderSettings, Renderer, encode_png};
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
@@ -27,16 +27,7 @@ fn main() -> anyhow::Result<()> {
     let shape = GridShape::new(cells, cells)?;
     let temperature = plume::plume_temperature_2d(shape);
     let s = plume::plume_sparks_2d(&temperature, n);
-    let sparks = SparkView {
-        positions: &s.positions,
-        velocities: &s.velocities,
-        radii: &s.radii,
-        temperatures: &s.temperatures,
-        kinds: &s.kinds,
-        ages: &s.ages,
-        ember: None,
-    };
-    let input = FrameInput { temperature: &temperature, sparks, t_max: plume::T_MAX, dt: 0.1, max_age: 8.0 };
+    let input = s.input(&temperature, 0.1, 8.0);
     for (name, color_by) in [("glow", ColorBy::Glow), ("kind", ColorBy::Kind), ("speed", ColorBy::Speed)] {
         let mut r = Renderer::new(shape, RenderSettings { color_by, scale, ..RenderSettings::default() });
         let mut img = r.render(&input);

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use ff_grid::GridShape;
 use fireflake::render::{ColorBy, RenderSettings, encode_png};
-use fireflake::render3d::{FrameInput3, Renderer3};
+use fireflake::render3d::Renderer3;
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
@@ -27,19 +27,7 @@ fn main() -> anyhow::Result<()> {
     let shape = GridShape::new_3d(cells, cells, cells)?;
     let temperature = plume::plume_temperature(shape);
     let s = plume::plume_sparks(&temperature, n);
-    let input = FrameInput3 {
-        temperature: &temperature,
-        positions: &s.positions,
-        velocities: &s.velocities,
-        radii: &s.radii,
-        temperatures: &s.temperatures,
-        kinds: &s.kinds,
-        ages: &s.ages,
-        ember: None,
-        t_max: plume::T_MAX,
-        dt: 1.0 / 24.0,
-        max_age: 8.0,
-    };
+    let input = s.input3(&temperature, 1.0 / 24.0, 8.0);
     let camera = ff_sim::Camera::framing(shape.extent3().to_array());
     for (name, color_by) in [("glow", ColorBy::Glow), ("kind", ColorBy::Kind), ("speed", ColorBy::Speed)] {
         let mut r =

@@ -264,19 +264,7 @@ fn plume_frame(threads: usize, color_by: ColorBy) -> RgbImage {
     let shape = GridShape::new_3d(40, 48, 36).unwrap();
     let temperature = plume::plume_temperature(shape);
     let s = plume::plume_sparks(&temperature, 3000);
-    let input = FrameInput3 {
-        temperature: &temperature,
-        positions: &s.positions,
-        velocities: &s.velocities,
-        radii: &s.radii,
-        temperatures: &s.temperatures,
-        kinds: &s.kinds,
-        ages: &s.ages,
-        ember: None,
-        t_max: plume::T_MAX,
-        dt: 0.05,
-        max_age: 3.0,
-    };
+    let input = s.input3(&temperature, 0.05, 3.0);
     let camera = Camera::framing(shape.extent3().to_array());
     in_pool(threads, || {
         Renderer3::new(shape, camera, RenderSettings { color_by, ..RenderSettings::default() }).render(&input)
@@ -454,19 +442,7 @@ fn warm_frames_do_not_allocate() {
     let shape = GridShape::new_3d(32, 40, 32).unwrap();
     let temperature = plume::plume_temperature(shape);
     let s = plume::plume_sparks(&temperature, 2000);
-    let input = FrameInput3 {
-        temperature: &temperature,
-        positions: &s.positions,
-        velocities: &s.velocities,
-        radii: &s.radii,
-        temperatures: &s.temperatures,
-        kinds: &s.kinds,
-        ages: &s.ages,
-        ember: None,
-        t_max: plume::T_MAX,
-        dt: 0.05,
-        max_age: 3.0,
-    };
+    let input = s.input3(&temperature, 0.05, 3.0);
     in_pool(1, || {
         let mut r =
             Renderer3::new(shape, Camera::framing(shape.extent3().to_array()), RenderSettings::default());

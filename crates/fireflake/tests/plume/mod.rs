@@ -6,6 +6,8 @@
 
 use ff_forces::SparkKind;
 use ff_grid::{Field, GridShape, Lattice, Real, Vector3};
+use fireflake::render::{FrameInput, SparkView};
+use fireflake::render3d::FrameInput3;
 
 /// The plume's hottest gas, in units of `T_MAX`.
 pub(crate) const T_MAX: Real = 5.0;
@@ -76,13 +78,14 @@ pub(crate) fn plume_temperature(shape: GridShape) -> Field {
     })
 }
 
-/// `n` sparks of the plume in a 3D grid of `shape`.
+/// `n` sparks of the plume: the columns a frame reads, `V` the vector of the dimension
+/// (3D by default; [`PlumeSparks2`] in 2D).
 #[derive(Debug, Clone)]
-pub(crate) struct PlumeSparks {
+pub(crate) struct PlumeSparks<V = Vector3> {
     /// Positions.
-    pub(crate) positions: Vec<Vector3>,
+    pub(crate) positions: Vec<V>,
     /// Velocities.
-    pub(crate) velocities: Vec<Vector3>,
+    pub(crate) velocities: Vec<V>,
     /// Radii.
     pub(crate) radii: Vec<Real>,
     /// Normalised gas temperature at each spark.
@@ -91,6 +94,60 @@ pub(crate) struct PlumeSparks {
     pub(crate) kinds: Vec<SparkKind>,
     /// Ages.
     pub(crate) ages: Vec<Real>,
+}
+
+/// The 2D plume's sparks.
+pub(crate) type PlumeSparks2 = PlumeSparks<ff_grid::Vector>;
+
+impl<V> PlumeSparks<V> {
+    /// No sparks, room for `n`.
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            positions: Vec::with_capacity(n),
+            velocities: Vec::with_capacity(n),
+            radii: Vec::with_capacity(n),
+            temperatures: Vec::with_capacity(n),
+            kinds: Vec::with_capacity(n),
+            ages: Vec::with_capacity(n),
+        }
+    }
+}
+
+impl PlumeSparks {
+    /// The 3D frame of these sparks over `temperature` (no ember column), a step of `dt`
+    /// and a life of `max_age` seconds.
+    pub(crate) fn input3<'a>(&'a self, temperature: &'a Field, dt: Real, max_age: Real) -> FrameInput3<'a> {
+        FrameInput3 {
+            temperature,
+            positions: &self.positions,
+            velocities: &self.velocities,
+            radii: &self.radii,
+            temperatures: &self.temperatures,
+            kinds: &self.kinds,
+            ages: &self.ages,
+            ember: None,
+            t_max: T_MAX,
+            dt,
+            max_age,
+        }
+    }
+}
+
+impl PlumeSparks2 {
+    /// The 2D frame of these sparks over `temperature` (no ember column), a step of `dt`
+    /// and a life of `max_age` seconds.
+    pub(crate) fn input<'a>(&'a self, temperature: &'a Field, dt: Real, max_age: Real) -> FrameInput<'a> {
+        let sparks = SparkView {
+            positions: &self.positions,
+            velocities: &self.velocities,
+            radii: &self.radii,
+            temperatures: &self.temperatures,
+            kinds: &self.kinds,
+            ages: &self.ages,
+            ember: None,
+        };
+        FrameInput { temperature, sparks, t_max: T_MAX, dt, max_age }
+    }
 }
 
 /// A small deterministic generator (SplitMix64) for the sparks' parameters.
@@ -104,14 +161,7 @@ fn unit(seed: u64) -> Real {
 /// `n` sparks climbing the plume of `temperature` on helices that open as they rise.
 pub(crate) fn plume_sparks(temperature: &Field, n: usize) -> PlumeSparks {
     let e = temperature.shape().extent3();
-    let mut s = PlumeSparks {
-        positions: Vec::with_capacity(n),
-        velocities: Vec::with_capacity(n),
-        radii: Vec::with_capacity(n),
-        temperatures: Vec::with_capacity(n),
-        kinds: Vec::with_capacity(n),
-        ages: Vec::with_capacity(n),
-    };
+    let mut s = PlumeSparks::with_capacity(n);
     for i in 0..n as u64 {
         let u = |k: u64| unit(i * 8 + k);
         let rise = 0.12 + 0.16 * u(0);
@@ -159,23 +209,6 @@ pub(crate) fn plume_temperature_2d(shape: GridShape) -> Field {
     })
 }
 
-/// `n` sparks of the 2D plume: the columns a 2D frame reads.
-#[derive(Debug, Clone)]
-pub(crate) struct PlumeSparks2 {
-    /// Positions.
-    pub(crate) positions: Vec<ff_grid::Vector>,
-    /// Velocities.
-    pub(crate) velocities: Vec<ff_grid::Vector>,
-    /// Radii.
-    pub(crate) radii: Vec<Real>,
-    /// Normalised gas temperature at each spark.
-    pub(crate) temperatures: Vec<Real>,
-    /// Kinds: those thrown out of the column dispersed.
-    pub(crate) kinds: Vec<SparkKind>,
-    /// Ages.
-    pub(crate) ages: Vec<Real>,
-}
-
 /// `n` sparks over the 2D plume of `temperature` (a unit-wide domain), spread as a
 /// default scene's are after a few seconds: nine in ten thrown out of the column and
 /// drifting over most of the frame in every direction, mostly in cool air, at 0.05 to
@@ -184,14 +217,7 @@ pub(crate) struct PlumeSparks2 {
 /// young; each glowing by the gas around it.
 pub(crate) fn plume_sparks_2d(temperature: &Field, n: usize) -> PlumeSparks2 {
     use ff_grid::Vector;
-    let mut s = PlumeSparks2 {
-        positions: Vec::with_capacity(n),
-        velocities: Vec::with_capacity(n),
-        radii: Vec::with_capacity(n),
-        temperatures: Vec::with_capacity(n),
-        kinds: Vec::with_capacity(n),
-        ages: Vec::with_capacity(n),
-    };
+    let mut s = PlumeSparks2::with_capacity(n);
     for i in 0..n as u64 {
         let u = |k: u64| unit(i * 8 + k);
         let thrown = u(0) < 0.9;
