@@ -1,4 +1,4 @@
-//! The command line: `run`, `compare`, `trace`, `scenes`, `validate`.
+//! The command line: `run`, `compare`, `trace`, `wedge`, `scenes`, `validate`.
 
 use std::path::PathBuf;
 
@@ -10,11 +10,12 @@ use crate::error::{CliError, CliResult};
 use crate::output::{FolderLock, Policy};
 use crate::render::{ColorBy, RenderSettings};
 use crate::resume;
-use crate::run::{Outputs, Resume, RunPlan, run};
-use crate::scene_file::{self, LoadedScene, SceneSource};
+use crate::run::{Outputs, RunPlan, run};
+use crate::scene_file;
 use crate::scenes::{self, BUILTINS};
 use crate::session::{self, Overrides, slug};
 use crate::trace::{TracePlan, run_trace};
+use crate::wedge::{self, Engine, WedgePlan};
 
 /// The exit codes, as `--help` shows them.
 pub const EXIT_CODES: &str = "\
@@ -25,6 +26,7 @@ Exit codes:
   4  I/O error: scene file missing, unreadable, not a regular file or over 1 MiB; output folder
      refused, in use by another run, or not writable
   5  the simulation diverged (the frames before it are kept)
+  6  `wedge`: some runs failed (each named, with its log)
   130  stopped by Ctrl-C after a whole frame (continue with `run --resume DIR`)";
 
 const ABOUT: &str = "Fire sparks over a simulated flame (Kim 2023, \"Chaotic Advection and Varying Buoyant \
@@ -83,6 +85,10 @@ pub enum Command {
     /// Release one spark at the flame's base and follow it (the paper's Fig. 2).
     #[command(after_help = TRACE_HELP)]
     Trace(TraceArgs),
+    /// Many runs of one scene (axes of scene values times seeds), on this machine or as a
+    /// Slurm job array; `wedge collect DIR` gathers them.
+    #[command(after_help = WEDGE_HELP, args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+    Wedge(WedgeArgs),
     /// List the built-in scenes, or print one as TOML.
     #[command(after_help = EXIT_CODES)]
     Scenes(ScenesArgs),
@@ -133,6 +139,71 @@ Output (DIR, default out/SCENE-NAME-trace-METHOD):
 
 Exit codes:
   0 success, 2 usage, 3 invalid scene, 4 I/O, 5 simulation diverged";
+
+const WEDGE_HELP: &str = "\
+A SPEC (TOML; `fireflake wedge --print-example` prints one; docs/wedge.md) names a base scene, the run \
+options and axes: dotted scene keys with lists of values or { from, to, steps }, plus seeds. The runs are \
+the product of the axes (zip = true pairs them), each under every seed; every run is validated before any \
+starts.
+
+Output (DIR):
+  runs/NNNN/         run NNNN's `run` outputs (run.json, frames/, exports) and its scene.toml
+  plan.json          each run's axis values and seed
+  logs/              NNNN.log (local), slurm-JOB_TASK.log (Slurm)
+  wedge.sbatch       with --engine slurm: the job array
+  wedge.csv, wedge.md, wedge.json, contact.png, plots/METRIC-vs-AXIS.png   (wedge collect)
+`--index N` runs run N alone: the command each local child, each Slurm task and any farm manager runs. \
+It is idempotent: a finished run is skipped, an interrupted one resumes from its checkpoint.
+
+Exit codes:
+  0 success, 2 usage (--index out of range), 3 invalid spec or run scene, 4 I/O (sbatch missing with \
+--submit, a run folder of another scene), 5 run N diverged (--index), 6 some runs failed, 130 interrupted";
+
+/// `fireflake wedge`.
+#[derive(Debug, Clone, Args)]
+pub struct WedgeArgs {
+    /// `collect DIR`.
+    #[command(subcommand)]
+    action: Option<WedgeAction>,
+    /// The wedge spec (TOML).
+    #[arg(value_name = "SPEC", required_unless_present = "print_example")]
+    spec: Option<PathBuf>,
+    /// The wedge's folder.
+    #[arg(long, short, value_name = "DIR", required_unless_present = "print_example")]
+    out: Option<PathBuf>,
+    /// Where the runs run: on this machine, or as a Slurm job array.
+    #[arg(long, value_enum, default_value_t = Engine::Local, value_name = "E")]
+    engine: Engine,
+    /// Runs at a time [default: local, the cores over the spec's `threads`; slurm, the
+    /// spec's `slurm.max_parallel`, else no limit].
+    #[arg(long, short, value_name = "K", value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    jobs: Option<u32>,
+    /// With --engine slurm: submit DIR/wedge.sbatch with `sbatch`.
+    #[arg(long)]
+    submit: bool,
+    /// With --submit: wait for the array to end, then collect; exit 6 naming the runs
+    /// that failed.
+    #[arg(long, requires = "submit")]
+    wait: bool,
+    /// Run only run N (from 0) into DIR/runs/NNNN: what each local child and each Slurm
+    /// task runs, and what another farm manager calls.
+    #[arg(long, value_name = "N", conflicts_with_all = ["engine", "jobs", "submit", "wait"])]
+    index: Option<u64>,
+    /// Print a commented spec to start from (six short runs of the default scene).
+    #[arg(long, exclusive = true)]
+    print_example: bool,
+}
+
+/// The actions of `fireflake wedge`.
+#[derive(Debug, Clone, Subcommand)]
+pub enum WedgeAction {
+    /// Gather a wedge's runs: wedge.csv, wedge.md, wedge.json, contact.png, plots/.
+    Collect {
+        /// The wedge's folder (the --out of `fireflake wedge`).
+        #[arg(value_name = "DIR")]
+        dir: PathBuf,
+    },
+}
 
 /// Scene selection and overrides, shared by `run`, `compare` and `trace`.
 #[derive(Debug, Clone, Args)]
@@ -317,7 +388,11 @@ pub const MAX_FRAME_PIXELS: u64 = 4096 * 4096;
 /// Refuses (exit 2) a `--scale` that would make frames of more than
 /// [`MAX_FRAME_PIXELS`] for this grid, before anything is allocated; `panels` frames sit
 /// side by side (2 under `compare`).
-fn check_frame_size(doc: &ff_sim::Scene, render: Option<&RenderSettings>, panels: u64) -> CliResult<()> {
+pub(crate) fn check_frame_size(
+    doc: &ff_sim::Scene,
+    render: Option<&RenderSettings>,
+    panels: u64,
+) -> CliResult<()> {
     let Some(r) = render else { return Ok(()) };
     let (w, h) = match doc.fluid.shape() {
         Ok(shape) if shape.is_3d() => {
@@ -458,12 +533,29 @@ pub fn execute(cli: Cli) -> CliResult<()> {
             Ok(())
         }
         Command::Validate(a) => validate(&a.scenes, quiet),
+        Command::Wedge(a) => match a.action {
+            Some(WedgeAction::Collect { dir }) => wedge::collect::collect(&dir, quiet).map(|_| ()),
+            None if a.print_example => {
+                print!("{}", wedge::EXAMPLE);
+                Ok(())
+            }
+            None => wedge::execute(&WedgePlan {
+                spec: a.spec.unwrap_or_default(),
+                out: a.out.unwrap_or_default(),
+                engine: a.engine,
+                jobs: a.jobs,
+                submit: a.submit,
+                wait: a.wait,
+                index: a.index,
+                threads_given: cli.threads.is_some(),
+                quiet,
+            }),
+        },
     }
 }
 
-/// The plan of `run --resume DIR`: everything from DIR's checkpoint but `--frames`,
-/// `--checkpoint-every` and `--quiet`; and DIR's lock, taken before the checkpoint is
-/// read (so no other run can change it meanwhile).
+/// The plan of `run --resume DIR`, and DIR's lock, taken before the checkpoint is read
+/// (so no other run can change it meanwhile).
 fn resume_plan(a: &RunArgs, quiet: bool) -> CliResult<(RunPlan, FolderLock)> {
     let dir = a.resume.clone().unwrap_or_default();
     // A folder without a checkpoint is refused as it is (not even locked).
@@ -473,41 +565,12 @@ fn resume_plan(a: &RunArgs, quiet: bool) -> CliResult<(RunPlan, FolderLock)> {
         return Err(resume::no_checkpoint(&dir));
     }
     let lock = FolderLock::take(&dir)?;
-    let (state, sim) = resume::read(&dir)?;
-    let file = dir.join(resume::CHECKPOINT_FILE);
-    let doc = scene_file::parse(&state.scene_toml)
-        .map_err(|p| scene_file::scene_error(&format!("{} (its scene)", file.display()), &p))?;
-    if doc.fingerprint() != state.scene_fingerprint {
-        return Err(CliError::io(format!(
-            "`{}`: the scene does not read back exactly as it was written; the checkpoint cannot \
-             continue the run bit for bit",
-            file.display()
-        )));
-    }
-    let problems = scene_file::problems(&doc, Some(&state.scene_toml));
-    if !problems.is_empty() {
-        return Err(scene_file::scene_error(&format!("{} (its scene)", file.display()), &problems));
-    }
-    let frames = a.frames.map_or(state.frames_requested, |f| f as usize);
-    if frames < state.frame {
-        return Err(CliError::usage(format!(
-            "the checkpoint in `{}` is at frame {}; --frames must be at least that",
-            dir.display(),
-            state.frame
-        )));
-    }
-    let plan = RunPlan {
-        scene: LoadedScene { doc, source: SceneSource::Checkpoint(state.scene_source.clone()), text: None },
-        out: dir,
-        policy: Policy::Resume,
-        frames,
-        render: state.render,
-        outputs: state.outputs,
-        gif: state.gif,
+    let plan = crate::run::resume_plan(
+        &lock,
+        a.frames.map(|f| f as usize),
+        a.checkpoint_every.map(|k| k as usize),
         quiet,
-        checkpoint_every: a.checkpoint_every.map(|k| k as usize).or(state.checkpoint_every),
-        resume: Some(Resume { state, sim }),
-    };
+    )?;
     Ok((plan, lock))
 }
 

@@ -65,6 +65,12 @@ const ROWS: &[(&str, &str, Claim)] = &[
     ("cool_fraction", "fraction of sparks in cool air (T_i < sparks.cool_threshold)", Claim::Info),
 ];
 
+/// The paper's metrics: each one's name in `RunMetrics` (and `run.json`) and what it
+/// measures, in the table's order.
+pub(crate) fn metric_rows() -> impl Iterator<Item = (&'static str, &'static str)> {
+    ROWS.iter().map(|(name, what, _)| (*name, *what))
+}
+
 fn metric(m: &RunMetrics, name: &str) -> f64 {
     match name {
         "cool_spread" => m.cool_spread,

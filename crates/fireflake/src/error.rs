@@ -14,6 +14,8 @@ pub enum ErrorKind {
     Io,
     /// The simulation diverged (exit 5).
     Diverged,
+    /// Some runs of a wedge failed (exit 6); the message names them.
+    RunsFailed,
     /// Stopped by Ctrl-C (exit 130, as a shell reports SIGINT).
     Interrupted,
 }
@@ -27,6 +29,7 @@ impl ErrorKind {
             ErrorKind::InvalidScene => 3,
             ErrorKind::Io => 4,
             ErrorKind::Diverged => 5,
+            ErrorKind::RunsFailed => 6,
             ErrorKind::Interrupted => 130,
         }
     }

@@ -62,5 +62,6 @@ pub mod scene_file;
 pub mod scenes;
 mod session;
 pub mod trace;
+pub mod wedge;
 
 pub use session::{FrameStats, FrameTimes, Overrides, Totals, VERSION};

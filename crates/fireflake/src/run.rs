@@ -13,7 +13,7 @@ use crate::output::{FolderLock, OutDir, Policy};
 use crate::preview::Preview;
 use crate::render::{RenderSettings, SparkView, encode_png};
 use crate::resume::{self, RunState};
-use crate::scene_file::{self, LoadedScene};
+use crate::scene_file::{self, LoadedScene, SceneSource};
 use crate::session::{self, FrameStats, Totals, VERSION, secs};
 use ff_sim::Scene;
 
@@ -256,6 +256,55 @@ impl Exporter {
         };
         Ok(Self { usd, manifest_written: false, vdb: Vec::new() })
     }
+}
+
+/// The plan of `run --resume DIR` for the folder `lock` holds: everything from its
+/// checkpoint but `frames` (default: the count the run was started with),
+/// `checkpoint_every` (default: the run's) and `quiet`. Exit 4 when the checkpoint is
+/// missing or damaged, 3 when its scene is invalid.
+pub fn resume_plan(
+    lock: &FolderLock,
+    frames: Option<usize>,
+    checkpoint_every: Option<usize>,
+    quiet: bool,
+) -> CliResult<RunPlan> {
+    let dir = lock.root().to_path_buf();
+    let (state, sim) = resume::read(&dir)?;
+    let file = dir.join(resume::CHECKPOINT_FILE);
+    let doc = scene_file::parse(&state.scene_toml)
+        .map_err(|p| scene_file::scene_error(&format!("{} (its scene)", file.display()), &p))?;
+    if doc.fingerprint() != state.scene_fingerprint {
+        return Err(CliError::io(format!(
+            "`{}`: the scene does not read back exactly as it was written; the checkpoint cannot \
+             continue the run bit for bit",
+            file.display()
+        )));
+    }
+    let problems = scene_file::problems(&doc, Some(&state.scene_toml));
+    if !problems.is_empty() {
+        return Err(scene_file::scene_error(&format!("{} (its scene)", file.display()), &problems));
+    }
+    let frames = frames.unwrap_or(state.frames_requested);
+    if frames < state.frame {
+        return Err(CliError::usage(format!(
+            "the checkpoint in `{}` is at frame {}; --frames must be at least that",
+            dir.display(),
+            state.frame
+        )));
+    }
+    let plan = RunPlan {
+        scene: LoadedScene { doc, source: SceneSource::Checkpoint(state.scene_source.clone()), text: None },
+        out: dir,
+        policy: Policy::Resume,
+        frames,
+        render: state.render,
+        outputs: state.outputs,
+        gif: state.gif,
+        quiet,
+        checkpoint_every: checkpoint_every.or(state.checkpoint_every),
+        resume: Some(Resume { state, sim }),
+    };
+    Ok(plan)
 }
 
 /// Runs the plan: exit 0, or the error (exit 4 on I/O, 5 on divergence, 130 when

@@ -98,7 +98,7 @@ pub fn load(arg: Option<&str>) -> CliResult<LoadedScene> {
             "scene file `{arg}` not found (and `{arg}` is not a built-in scene: {names})"
         )));
     }
-    let bytes = read_scene_file(arg, path)?;
+    let bytes = read_bounded("scene file", arg, path)?;
     let text = String::from_utf8(bytes).map_err(|e| {
         CliError::scene(format!(
             "{arg}: not UTF-8 text (invalid byte at offset {})",
@@ -109,25 +109,27 @@ pub fn load(arg: Option<&str>) -> CliResult<LoadedScene> {
     Ok(LoadedScene { doc, source: SceneSource::File(path.to_owned()), text: Some(text) })
 }
 
-/// Reads a scene file's bytes: a regular file (a symlink to one is followed) of at most
+/// Reads the bytes of a scene file (or, as `what` names it, another input of the same
+/// bounds, such as a wedge spec): a regular file (a symlink to one is followed) of at most
 /// [`MAX_FILE_BYTES`]; anything else is exit 4, naming the path and what it is. The type
 /// and size are checked before the file is opened (opening a FIFO with no writer would
 /// block), checked again on the opened file, and the read itself stops one byte past the
 /// limit.
-fn read_scene_file(arg: &str, path: &Path) -> CliResult<Vec<u8>> {
+pub(crate) fn read_bounded(what: &str, arg: &str, path: &Path) -> CliResult<Vec<u8>> {
     use std::io::Read;
     let not_a_file = |kind: std::fs::FileType| {
         CliError::io(format!(
-            "scene file `{arg}` is {}, not a regular file; a scene is a TOML file",
+            "{what} `{arg}` is {}, not a regular file; a {what} is a TOML file",
             file_kind(kind)
         ))
     };
     let too_large = |size: String| {
         CliError::io(format!(
-            "scene file `{arg}` is too large: {size}; a scene file holds at most {MAX_FILE_BYTES} bytes (1 MiB)"
+            "{what} `{arg}` is too large: {size}; a {what} holds at most {MAX_FILE_BYTES} bytes (1 MiB)"
         ))
     };
-    let meta = std::fs::metadata(path).map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
+    let cannot = format!("cannot read {what}");
+    let meta = std::fs::metadata(path).map_err(|e| CliError::io_at(&cannot, path, &e))?;
     if !meta.file_type().is_file() {
         return Err(not_a_file(meta.file_type()));
     }
@@ -140,16 +142,14 @@ fn read_scene_file(arg: &str, path: &Path) -> CliResult<Vec<u8>> {
     // without blocking (O_NONBLOCK; it has no effect on a regular file).
     #[cfg(any(target_os = "linux", target_os = "android"))]
     std::os::unix::fs::OpenOptionsExt::custom_flags(&mut options, 0o4000);
-    let file = options.open(path).map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
-    let meta = file.metadata().map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
+    let file = options.open(path).map_err(|e| CliError::io_at(&cannot, path, &e))?;
+    let meta = file.metadata().map_err(|e| CliError::io_at(&cannot, path, &e))?;
     if !meta.file_type().is_file() {
         return Err(not_a_file(meta.file_type()));
     }
     let cap = meta.len().min(MAX_FILE_BYTES) as usize + 1;
     let mut bytes = Vec::with_capacity(cap);
-    file.take(MAX_FILE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| CliError::io_at("cannot read scene file", path, &e))?;
+    file.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes).map_err(|e| CliError::io_at(&cannot, path, &e))?;
     if bytes.len() as u64 > MAX_FILE_BYTES {
         return Err(too_large(format!("more than {MAX_FILE_BYTES} bytes")));
     }

@@ -219,13 +219,21 @@ pub(crate) fn secs(d: Duration) -> f64 {
 /// A progress bar on stderr when it is a terminal and the command is not quiet.
 #[must_use]
 pub(crate) fn progress(len: u64, quiet: bool, what: &str) -> ProgressBar {
+    progress_of(len, quiet, what, "frames")
+}
+
+/// [`progress`] counting `unit` (`frames`, `runs`), with a message after the count.
+#[must_use]
+pub(crate) fn progress_of(len: u64, quiet: bool, what: &str, unit: &str) -> ProgressBar {
     if quiet || !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
-    let style = ProgressStyle::with_template("{prefix:>12.bold} [{bar:32}] {pos}/{len} frames, {eta} left")
-        .map(|s| s.progress_chars("=> "))
-        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    let style = ProgressStyle::with_template(&format!(
+        "{{prefix:>12.bold}} [{{bar:32}}] {{pos}}/{{len}} {unit}, {{eta}} left {{msg}}"
+    ))
+    .map(|s| s.progress_chars("=> "))
+    .unwrap_or_else(|_| ProgressStyle::default_bar());
     bar.set_style(style);
     bar.set_prefix(what.to_owned());
     bar
