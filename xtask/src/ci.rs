@@ -12,6 +12,9 @@ const STEPS: &[Step] = &[
     (&["cargo", "fmt", "--all", "--", "--check"], &[]),
     (&["cargo", "clippy", "--workspace", "--all-targets", "--", "-D", "warnings"], &[]),
     (&["cargo", "test", "--workspace"], &[]),
+    // `fireflake wedge` under a real single-node Slurm, against the same wedge run locally
+    // (installs slurm-wlm and munge when missing), with the binary the tests just built.
+    (&[".ci/slurm-test.sh"], &[("FIREFLAKE", "target/debug/fireflake")]),
     (&["cargo", "doc", "--workspace", "--no-deps"], &[("RUSTDOCFLAGS", "-D warnings")]),
     (&["cargo", "bench", "--workspace", "--no-run"], &[]),
     // Each library crate alone, as a single-crate user builds it: `cargo test
