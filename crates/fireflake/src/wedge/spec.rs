@@ -64,7 +64,7 @@ seeds = [1, 2]
 [axes]
 # A dotted scene key and its values: a list, or { from = A, to = B, steps = N }.
 "chaos.phi" = [0.0, 0.25, 0.5]
-# "forces.buoyancy.alpha" = { from = 0.5, to = 2.0, steps = 4 }
+# "forces.buoyancy.k_buoy" = { from = 0.1, to = 0.4, steps = 4 }
 
 [slurm]
 # The job array of `--engine slurm` (all optional).
@@ -598,13 +598,15 @@ pub fn axis_values(v: &Value) -> Result<Vec<Value>, String> {
             let n = (steps - 1) as f64;
             Ok((0..steps)
                 .map(|k| {
-                    // The ends exactly as written; the points between by one formula.
+                    // The ends exactly as written; the points between to 12 significant
+                    // digits (0.3, not 0.30000000000000004).
                     let x = if k == 0 {
                         a
                     } else if k == steps - 1 {
                         b
                     } else {
-                        a + (b - a) * (k as f64 / n)
+                        let x = a + (b - a) * (k as f64 / n);
+                        format!("{x:.11e}").parse().unwrap_or(x)
                     };
                     Value::Float(x)
                 })
@@ -835,6 +837,8 @@ mod tests {
         let v: Value =
             toml::from_str::<toml::Table>("r = { from = 0.5, to = 2.0, steps = 4 }").unwrap()["r"].clone();
         assert_eq!(axis_values(&v).unwrap(), [0.5, 1.0, 1.5, 2.0].map(Value::Float));
+        let v: Value = toml::from_str::<toml::Table>("r = { from = 0.1, to = 0.4, steps = 4 }").unwrap()["r"].clone();
+        assert_eq!(axis_values(&v).unwrap(), [0.1, 0.2, 0.3, 0.4].map(Value::Float));
         let v: Value =
             toml::from_str::<toml::Table>("r = { from = 64, to = 256, steps = 4 }").unwrap()["r"].clone();
         assert_eq!(axis_values(&v).unwrap(), [64, 128, 192, 256].map(Value::Integer));
