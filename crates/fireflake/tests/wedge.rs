@@ -95,7 +95,8 @@ fn a_local_wedge_runs_every_run_collects_and_is_idempotent() {
     assert_eq!(wj["runs"][1]["values"]["chaos.phi"], "0.0");
     assert!(wj["runs"][1]["metrics"]["coverage"].is_number());
     let contact = image::open(t.join("out/contact.png")).unwrap();
-    assert_eq!(contact.width(), 4 + 2 * (32 + 4), "2 x 2 thumbnails of 32-pixel frames");
+    // 2 x 2 thumbnails, each 32-pixel frame drawn 64 pixels wide (room for its label).
+    assert_eq!(contact.width(), 4 + 2 * (64 + 4));
     assert!(t.join("out/plots/cool_spread-vs-chaos-phi.png").is_file());
     assert!(t.join("out/plots/reversals_per_rise-vs-chaos-phi.png").is_file());
 

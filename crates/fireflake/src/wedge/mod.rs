@@ -66,6 +66,9 @@ pub struct WedgePlan {
 
 /// Runs `fireflake wedge`.
 pub fn execute(plan: &WedgePlan) -> CliResult<()> {
+    if plan.submit && plan.engine != Engine::Slurm {
+        return Err(CliError::usage("--submit hands the wedge to Slurm: it goes with --engine slurm"));
+    }
     let spec = Spec::load(&plan.spec)?;
     if let Some(index) = plan.index {
         let n = spec.runs();
@@ -81,9 +84,6 @@ pub fn execute(plan: &WedgePlan) -> CliResult<()> {
             let _ = rayon::ThreadPoolBuilder::new().num_threads(usize::from(spec.threads)).build_global();
         }
         return engine::run_index(&spec, &plan.out, index as usize, plan.quiet);
-    }
-    if plan.submit && plan.engine != Engine::Slurm {
-        return Err(CliError::usage("--submit hands the wedge to Slurm: it goes with --engine slurm"));
     }
     // Every run is resolved and validated before any starts.
     let runs = spec.resolve_all()?;

@@ -837,7 +837,8 @@ mod tests {
         let v: Value =
             toml::from_str::<toml::Table>("r = { from = 0.5, to = 2.0, steps = 4 }").unwrap()["r"].clone();
         assert_eq!(axis_values(&v).unwrap(), [0.5, 1.0, 1.5, 2.0].map(Value::Float));
-        let v: Value = toml::from_str::<toml::Table>("r = { from = 0.1, to = 0.4, steps = 4 }").unwrap()["r"].clone();
+        let v: Value =
+            toml::from_str::<toml::Table>("r = { from = 0.1, to = 0.4, steps = 4 }").unwrap()["r"].clone();
         assert_eq!(axis_values(&v).unwrap(), [0.1, 0.2, 0.3, 0.4].map(Value::Float));
         let v: Value =
             toml::from_str::<toml::Table>("r = { from = 64, to = 256, steps = 4 }").unwrap()["r"].clone();
