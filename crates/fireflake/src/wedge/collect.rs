@@ -278,7 +278,7 @@ fn contact_sheet(dir: &Path, plan: &PlanJson, rows: &[Row]) -> Option<RgbImage> 
     let first = frames.iter().flatten().next()?;
     let cols = (shown.len() as f64).sqrt().ceil().max(1.0) as u32;
     let rows_n = (shown.len() as u32).div_ceil(cols);
-    let tw = first.width().min(200).max(64);
+    let tw = first.width().clamp(64, 200);
     let th = ((u64::from(first.height()) * u64::from(tw) / u64::from(first.width().max(1))) as u32).max(1);
     let label_h = 2 * (font::HEIGHT + 2) + 2;
     let gap = 4;

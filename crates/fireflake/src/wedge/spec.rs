@@ -279,8 +279,7 @@ impl Spec {
         let scale = range("scale", file.scale, 1, MAX_SCALE).unwrap_or(1) as u32;
         let checkpoint_every =
             range("checkpoint_every", file.checkpoint_every, 1, Scene::MAX_FRAMES as i64).map(|k| k as usize);
-        let mut render = RenderSettings::default();
-        render.scale = scale;
+        let mut render = RenderSettings { scale, ..RenderSettings::default() };
         if let Some(s) = file.shutter {
             if (0.0..=1.0).contains(&s) {
                 render.shutter = s as f32;
@@ -659,7 +658,7 @@ pub fn run_count(axes: &[Axis], seeds: usize, zip: bool) -> Result<usize, String
     } else {
         axes.iter().try_fold(1usize, |n, a| n.checked_mul(a.values.len())).unwrap_or(usize::MAX)
     };
-    let n = combos.checked_mul(seeds.max(1)).unwrap_or(usize::MAX);
+    let n = combos.saturating_mul(seeds.max(1));
     if n > MAX_RUNS {
         let shown = if n == usize::MAX { "more than that".to_owned() } else { n.to_string() };
         return Err(format!(
