@@ -288,3 +288,28 @@ fn an_interrupted_run_resumes_to_the_same_bytes() {
     }
     assert_eq!(fs::read(a.join("scene.toml")).unwrap(), fs::read(b.join("scene.toml")).unwrap());
 }
+
+#[test]
+fn a_base_scene_file_is_found_beside_the_spec() {
+    let t = TempDir::new("wedge-base");
+    let o = fireflake(&["scenes", "--print", "campfire"], t.path());
+    assert_ok(&o);
+    fs::create_dir_all(t.join("specs")).unwrap();
+    fs::write(t.join("specs/base.toml"), stdout(&o)).unwrap();
+    write_spec(
+        &t,
+        "specs/w.toml",
+        "version = 1\nscene = \"base.toml\"\nframes = 2\nsize = 16\nno_render = true\nseeds = [5]\n",
+    );
+    // Run from another folder: the scene is the spec's neighbour, not the working folder's.
+    let o = fireflake(&["wedge", "specs/w.toml", "--out", "out", "--index", "0"], t.path());
+    assert_ok(&o);
+    let j = run_json(&t.join("out/runs/0000"));
+    assert_eq!((j["scene"]["name"].as_str(), j["seed"].as_u64()), (Some("campfire"), Some(5)));
+    assert!(j["scene_source"].as_str().unwrap().ends_with("specs/base.toml"), "{}", j["scene_source"]);
+    assert!(!t.join("out/runs/0000/frames").exists(), "no_render draws no frames");
+    write_spec(&t, "specs/w.toml", "version = 1\nscene = \"nope.toml\"\nseeds = [5]\n");
+    let o = fireflake(&["wedge", "specs/w.toml", "--out", "out2"], t.path());
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("nope.toml") && !t.join("out2").exists(), "{}", stderr(&o));
+}
