@@ -4,7 +4,7 @@
 //! of and what the project's figure task and tests drive directly: scene files
 //! ([`scene_file`]), the built-in scenes ([`scenes`]), the output folder rules
 //! ([`output`]), frame rendering ([`render`]; [`render3d`] for 3D grids), and the `run`,
-//! `compare` and `trace` commands. The export formats are written by the `ff-export`
+//! `compare`, `trace` and `wedge` ([`wedge`]: many runs of one scene) commands. The export formats are written by the `ff-export`
 //! crate; this crate decides which files a run writes and puts them on disk.
 //!
 //! # Design
