@@ -313,3 +313,19 @@ fn a_base_scene_file_is_found_beside_the_spec() {
     assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
     assert!(stderr(&o).contains("nope.toml") && !t.join("out2").exists(), "{}", stderr(&o));
 }
+
+#[test]
+fn index_refuses_a_folder_of_another_scene_and_keeps_the_plan() {
+    let t = TempDir::new("wedge-index-other");
+    write_spec(&t, "w.toml", SPEC);
+    let o = fireflake(&["wedge", "w.toml", "--out", "out", "--index", "0"], t.path());
+    assert_ok(&o);
+    let plan = fs::read(t.join("out/plan.json")).unwrap();
+    // The same folder under a spec whose run 0 is another scene: refused, nothing changed.
+    write_spec(&t, "w.toml", &SPEC.replace("frames = 6", "frames = 5"));
+    let o = fireflake(&["wedge", "w.toml", "--out", "out", "--index", "0"], t.path());
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("another scene"), "{}", stderr(&o));
+    assert_eq!(fs::read(t.join("out/plan.json")).unwrap(), plan);
+    assert_eq!(run_json(&t.join("out/runs/0000"))["frames_done"], 6);
+}

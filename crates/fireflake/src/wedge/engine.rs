@@ -24,11 +24,12 @@ pub fn run_index(spec: &Spec, dir: &Path, index: usize, quiet: bool) -> CliResul
             problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n")
         ))
     })?;
-    write_plan(spec, dir)?;
     let rdir = run_dir(dir, index);
-    // The status is read again once the folder is locked: another process may have
-    // finished the run meanwhile.
+    // A folder of another scene is refused before anything is written; the status is
+    // read again once the folder is locked (another process may have finished the run
+    // meanwhile).
     let _ = folder_status(dir, index, &resolved.toml)?;
+    write_plan(spec, dir)?;
     let lock = FolderLock::take(&rdir)?;
     let status = folder_status(dir, index, &resolved.toml)?;
     let label = spec.label(&resolved.point);
