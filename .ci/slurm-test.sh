@@ -200,6 +200,9 @@ for f in wedge.csv wedge.md wedge.json contact.png; do
 done
 ls "$T"/wedge-slurm/plots/cool_spread-vs-chaos-phi.png >/dev/null
 [[ $(grep -c ',done,' "$T/wedge-slurm/wedge.csv") == 6 ]]
+# The tables agree too, but for the wall times (wedge.csv's sixth column).
+cmp <(cut -d, -f1-5,7- "$T/wedge-slurm/wedge.csv") <(cut -d, -f1-5,7- "$T/wedge-local/wedge.csv") \
+  || { echo "slurm-test: wedge.csv differs beyond the wall times" >&2; exit 1; }
 
 # A task that fails is named: something in the way of run 4's frames makes that run
 # refuse its folder (exit 4); the array ends, and the wedge exits 6 naming run 0004.
