@@ -10,6 +10,8 @@
 #   .ci/slurm-test.sh            builds target/debug/fireflake (the test profile) first
 #   FIREFLAKE=path .ci/slurm-test.sh
 set -euo pipefail
+# A given binary's path, from where the script was started.
+if [[ -n ${FIREFLAKE:-} ]]; then FIREFLAKE=$(readlink -f "$FIREFLAKE"); fi
 cd "$(dirname "$0")/.."
 ROOT=$PWD
 
@@ -38,7 +40,7 @@ if [[ -z ${FIREFLAKE:-} ]]; then
   cargo build --profile test -p fireflake --bin fireflake
   FIREFLAKE=$ROOT/target/debug/fireflake
 fi
-FIREFLAKE=$(readlink -f "$FIREFLAKE")
+[[ -x $FIREFLAKE ]] || { echo "slurm-test: no fireflake binary at $FIREFLAKE" >&2; exit 1; }
 
 # --- a cluster of one node in a temporary folder ----------------------------------------
 T=$(mktemp -d /tmp/fireflake-slurm.XXXXXX)

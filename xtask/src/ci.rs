@@ -41,11 +41,15 @@ const STEPS: &[Step] = &[
 ];
 
 pub(crate) fn run() -> Result<()> {
+    // Every step from the workspace's root (the scripts' paths are relative to it).
+    let root =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().context("xtask lives in the workspace")?;
     for (argv, env) in STEPS {
         let line = argv.join(" ");
         eprintln!("==> {line}");
         let status = Command::new(argv[0])
             .args(&argv[1..])
+            .current_dir(root)
             .envs(env.iter().copied())
             .status()
             .with_context(|| format!("could not start `{line}`"))?;
