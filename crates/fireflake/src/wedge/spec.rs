@@ -740,8 +740,9 @@ fn set(root: &mut Value, key: &str, value: &Value) -> Result<(), String> {
             Seg::Index(i) => {
                 let Value::Array(a) = cur else { return Err(format!("`{at}` is not a list")) };
                 let n = a.len();
-                let item =
-                    a.get_mut(*i).ok_or_else(|| format!("`{at}` has {n} entries; there is no [{i}]"))?;
+                let item = a.get_mut(*i).ok_or_else(|| {
+                    format!("`{at}` has {n} {}; there is no [{i}]", if n == 1 { "entry" } else { "entries" })
+                })?;
                 at = format!("{at}[{i}]");
                 if last {
                     *item = value.clone();
@@ -916,6 +917,31 @@ mod tests {
             for i in 0..n * seeds.max(1) {
                 let p = point(&axes, &[], true, i);
                 prop_assert!(p.picks.iter().all(|&x| x == p.picks[0]));
+            }
+        }
+
+        #[test]
+        fn any_axis_key_and_value_is_an_answer_not_a_panic(
+            key in prop_oneof![
+                Just("chaos.phi".to_owned()), Just("fluid.nx".to_owned()), Just("method".to_owned()),
+                Just("fluid.sources[0].velocity".to_owned()), Just("fluid.sources[3].temperature".to_owned()),
+                Just("frames".to_owned()), Just("wind.speed".to_owned()), Just("fluid".to_owned()),
+                "[a-z_.\\[\\]0-9]{0,24}",
+            ],
+            value in prop_oneof![
+                Just("[0.1, 0.2]".to_owned()), Just("[-1, 1e9]".to_owned()), Just("[\"kim2017\"]".to_owned()),
+                Just("[[0.0, 0.5]]".to_owned()), Just("{ from = 0, to = 9, steps = 3 }".to_owned()),
+                Just("[{ a = 1 }]".to_owned()), Just("[true]".to_owned()), Just("[nan, inf]".to_owned()),
+                Just("{ from = 1.0, to = 2.0, steps = 0 }".to_owned()),
+            ],
+        ) {
+            let text = format!("version = 1\nsize = 16\n[axes]\n\"{key}\" = {value}\n");
+            if let Ok(spec) = spec(&text) {
+                for i in 0..spec.runs() {
+                    if let Err(p) = spec.resolve(i) {
+                        prop_assert!(p.iter().all(|l| l.starts_with(&format!("run {i} ("))), "{p:?}");
+                    }
+                }
             }
         }
 
