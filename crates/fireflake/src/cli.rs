@@ -547,7 +547,7 @@ pub fn execute(cli: Cli) -> CliResult<()> {
                 submit: a.submit,
                 wait: a.wait,
                 index: a.index,
-                threads_given: cli.threads.is_some(),
+                threads: cli.threads,
                 quiet,
             }),
         },

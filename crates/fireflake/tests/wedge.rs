@@ -236,6 +236,12 @@ fn slurm_writes_the_array_script_and_needs_sbatch_to_submit() {
         assert!(script.lines().any(|l| l == line), "`{line}` not in:\n{script}");
     }
     assert!(!t.join("out/runs").exists(), "nothing ran");
+    // --threads sets each run's threads and the tasks' CPUs.
+    let o = fireflake(&["--threads", "2", "wedge", "w.toml", "--out", "out2", "--engine", "slurm"], t.path());
+    assert_ok(&o);
+    let s2 = fs::read_to_string(t.join("out2/wedge.sbatch")).unwrap();
+    assert!(s2.contains("#SBATCH --cpus-per-task=2\n") && s2.contains("'--threads' '2'"), "{s2}");
+    assert!(s2.contains("#SBATCH --array=0-3\n"), "no limit without --jobs: {s2}");
     assert!(t.join("out/plan.json").is_file());
     // The task line, run as a task would run it, is run 3.
     let o = Command::new("bash")

@@ -58,8 +58,8 @@ pub struct WedgePlan {
     pub wait: bool,
     /// Run only this run.
     pub index: Option<u64>,
-    /// `--threads` was given (else a run uses the spec's `threads`).
-    pub threads_given: bool,
+    /// `--threads`: each run's worker threads, over the spec's `threads`.
+    pub threads: Option<u16>,
     /// Print nothing but errors.
     pub quiet: bool,
 }
@@ -69,7 +69,10 @@ pub fn execute(plan: &WedgePlan) -> CliResult<()> {
     if plan.submit && plan.engine != Engine::Slurm {
         return Err(CliError::usage("--submit hands the wedge to Slurm: it goes with --engine slurm"));
     }
-    let spec = Spec::load(&plan.spec)?;
+    let mut spec = Spec::load(&plan.spec)?;
+    if let Some(t) = plan.threads {
+        spec.threads = t;
+    }
     if let Some(index) = plan.index {
         let n = spec.runs();
         if index >= n as u64 {
@@ -79,7 +82,7 @@ pub fn execute(plan: &WedgePlan) -> CliResult<()> {
                 n - 1
             )));
         }
-        if !plan.threads_given {
+        if plan.threads.is_none() {
             // One pool for the process; a second call (tests) keeps the first.
             let _ = rayon::ThreadPoolBuilder::new().num_threads(usize::from(spec.threads)).build_global();
         }
