@@ -166,7 +166,7 @@ pub fn run_local(
         }
         running = still;
         let now: Vec<String> = running.iter().map(|(i, _)| format!("{i:04}")).collect();
-        bar.set_message(if now.is_empty() { String::new() } else { format!("running {}", now.join(" ")) });
+        bar.set_message(if now.is_empty() { String::new() } else { format!("(running {})", now.join(" ")) });
     }
     bar.finish_and_clear();
     if let Some(e) = start_error {
