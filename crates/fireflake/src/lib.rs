@@ -47,6 +47,7 @@
 
 pub mod cli;
 pub mod compare;
+mod deposit;
 pub mod error;
 pub mod figure;
 pub mod font;

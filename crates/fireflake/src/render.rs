@@ -35,6 +35,8 @@ use ff_export::exr::{Layers, light_of_display, spark_alpha};
 use ff_forces::{SparkKind, SparkSet};
 use ff_grid::{Dim, Field, GridShape, Real, Vector, Vector3};
 use image::RgbImage;
+
+use crate::deposit::{self, Light};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -228,6 +230,12 @@ pub(crate) struct Splat {
     inv_2s2: f32,
     /// `1 / (2 sigma_halo^2)` in half-resolution texels.
     inv_2h2: f32,
+    /// The core's sigma in pixels and the halo's in texels.
+    sigma: f32,
+    halo_sigma: f32,
+    /// Drawn as a deposit ([`crate::deposit`]): the core is at most
+    /// [`deposit::FINE_SIGMA`] wide.
+    fine: bool,
     /// Camera-space depth of the streak's tail and head (3D; 0 in 2D).
     pub(crate) za: f32,
     pub(crate) zb: f32,
@@ -251,10 +259,10 @@ const HALO_REACH: f32 = 2.2;
 /// The bounds `(x0, x1, y0, y1)` of the streak from `a` to `b` widened by `reach`,
 /// clipped to `w` x `h`; empty (`x0 > x1`) where it misses.
 fn bounds(a: Vector, b: Vector, reach: f32, (w, h): (i32, i32)) -> [i32; 4] {
-    let x0 = (a.x.min(b.x) - reach).floor() as i32;
-    let x1 = (a.x.max(b.x) + reach).ceil() as i32;
-    let y0 = (a.y.min(b.y) - reach).floor() as i32;
-    let y1 = (a.y.max(b.y) + reach).ceil() as i32;
+    let x0 = deposit::floor_i32(a.x.min(b.x) - reach);
+    let x1 = deposit::ceil_i32(a.x.max(b.x) + reach);
+    let y0 = deposit::floor_i32(a.y.min(b.y) - reach);
+    let y1 = deposit::ceil_i32(a.y.max(b.y) + reach);
     if x1 < 0 || y1 < 0 || x0 >= w || y0 >= h {
         return [0, -1, 0, -1];
     }
@@ -346,6 +354,9 @@ impl Splat {
         halo: [0.0; 3],
         inv_2s2: 0.0,
         inv_2h2: 0.0,
+        sigma: 0.0,
+        halo_sigma: 0.0,
+        fine: false,
         za: 0.0,
         zb: 0.0,
         x0: 0,
@@ -368,11 +379,18 @@ impl Splat {
         (core, halo): ([f32; 3], [f32; 3]),
         (width, height): (i32, i32),
     ) -> Option<Self> {
-        let [x0, x1, y0, y1] = bounds(a, b, CORE_REACH * sigma, (width, height));
         // The halo in half-resolution texels: half the distances.
         let halo_sigma = 0.5 * HALO_SIGMA * sigma;
+        // A NaN width is not fine: it keeps the exact streak's reach.
+        let fine = sigma <= deposit::FINE_SIGMA;
+        let (mut core_reach, mut halo_reach) = (CORE_REACH * sigma, HALO_REACH * halo_sigma);
+        if fine {
+            core_reach = core_reach.max(deposit::reach(deposit::CORE_MARGIN));
+            halo_reach = halo_reach.max(deposit::reach(deposit::HALO_MARGIN));
+        }
+        let [x0, x1, y0, y1] = bounds(a, b, core_reach, (width, height));
         let half = Halos::size((width, height));
-        let [hx0, hx1, hy0, hy1] = bounds(a * 0.5, b * 0.5, HALO_REACH * halo_sigma, half);
+        let [hx0, hx1, hy0, hy1] = bounds(a * 0.5, b * 0.5, halo_reach, half);
         if x0 > x1 && hx0 > hx1 {
             return None;
         }
@@ -383,6 +401,9 @@ impl Splat {
             halo,
             inv_2s2: 1.0 / (2.0 * sigma * sigma),
             inv_2h2: 1.0 / (2.0 * halo_sigma * halo_sigma),
+            sigma,
+            halo_sigma,
+            fine,
             za: 0.0,
             zb: 0.0,
             x0,
@@ -437,10 +458,11 @@ pub struct Renderer {
     shape: GridShape,
     width: usize,
     height: usize,
-    /// The sparks' light: per band of rows, a plane of red, of green, of blue.
-    hdr: Vec<f32>,
+    /// The sparks' light: per band of rows, [`core_band_len`] pixels.
+    hdr: Vec<Light>,
     lut: Vec<[f32; 3]>,
     splats: Vec<Splat>,
+    bands: Bands,
     halos: Halos,
     glow: Vec<[f32; 3]>,
     scratch: BlurScratch,
@@ -458,9 +480,10 @@ impl Renderer {
             shape,
             width,
             height,
-            hdr: vec![0.0; 3 * width * height],
+            hdr: vec![deposit::DARK; core_planes_len(width, height)],
             lut,
             splats: Vec::new(),
+            bands: Bands::default(),
             halos: Halos::default(),
             glow: Vec::new(),
             scratch: BlurScratch::default(),
@@ -526,7 +549,8 @@ impl Renderer {
         let inv_tmax = if input.t_max > 0.0 { 1.0 / input.t_max } else { 0.0 };
         self.prepare_glow(input.temperature, inv_tmax, flame_heat);
         self.halos.draw((w, h), &self.splats);
-        let (splats, halos) = (&self.splats, &self.halos);
+        self.bands.sort_cores(h, &self.splats);
+        let (splats, bands, halos) = (&self.splats, &self.bands, &self.halos);
         let lut = &self.lut;
         let glow = &self.glow;
         let (gw, gh) = (self.shape.nx(), self.shape.ny());
@@ -536,22 +560,16 @@ impl Renderer {
             let gy = (((h - y) as f32 - 0.5) / scale - 0.5).clamp(0.0, (gh - 1) as f32);
             bilinear(glow, gw, gh, gx, gy)
         };
-        let band = |band: usize, hdr: &mut [f32], rgb: &mut [u8], mut lin: Option<LayerBand<'_>>| {
-            hdr.fill(0.0);
-            let n = hdr.len() / 3;
-            let row0 = (band * BAND) as i32;
-            let row1 = row0 + (n / w) as i32 - 1;
-            for s in splats {
-                if s.touches(row0, row1) {
-                    splat(hdr, w, row0, row1, s);
-                }
-            }
-            let (r, gb) = hdr.split_at(n);
-            let (g, b) = gb.split_at(n);
+        let kernel = deposit::Kernel::core();
+        let band = |band: usize, hdr: &mut [Light], rgb: &mut [u8], mut lin: Option<LayerBand<'_>>| {
+            let row0 = band * BAND;
+            let core = cores(hdr, w, row0 as i32, BAND.min(h - row0), splats, bands.of(band), &kernel);
+            let row0 = row0 as i32;
             for (k, out) in rgb.chunks_exact_mut(3).enumerate() {
                 let (x, y) = (k % w, row0 as usize + k / w);
                 let halo = halos.at(x, y);
-                let px = [r[k] + halo[0], g[k] + halo[1], b[k] + halo[2]];
+                let c = deposit::rgb(core[k]);
+                let px = [c[0] + halo[0], c[1] + halo[1], c[2] + halo[2]];
                 let p =
                     Vector::new((x as f32 + 0.5) * to_domain, (h - y) as f32 * to_domain - 0.5 * to_domain);
                 let t = input.temperature.sample(p) * inv_tmax;
@@ -566,7 +584,7 @@ impl Renderer {
             }
         };
         let mut out = vec![0u8; w * h * 3];
-        let bands = self.hdr.par_chunks_mut(3 * BAND * w).zip(out.par_chunks_mut(BAND * w * 3));
+        let bands = self.hdr.par_chunks_mut(core_band_len(w)).zip(out.par_chunks_mut(BAND * w * 3));
         match layers {
             None => bands.enumerate().for_each(|(b, (hdr, rgb))| band(b, hdr, rgb, None)),
             Some(layers) => {
@@ -683,10 +701,13 @@ impl LayerBand<'_> {
 #[inline]
 pub(crate) fn compose(flame: [f32; 3], spark: [f32; 3]) -> [u8; 3] {
     std::array::from_fn(|c| {
-        // exp(-0) is exactly 1: most pixels hold no spark light.
-        let dark = if spark[c] == 0.0 { 1.0 } else { (-spark[c]).exp() };
+        // exp(-0) is exactly 1: most pixels hold no spark light. The polynomial
+        // exponential is exact to far below the 8-bit step; negative light (NaN too)
+        // reads as none.
+        let dark = if spark[c] > 0.0 { falloff(-spark[c]) } else { 1.0 };
         let v = 1.0 - (1.0 - flame[c]) * dark;
-        (v.clamp(0.0, 1.0) * 255.0).round() as u8
+        // Rounded to nearest (a non-negative value: no libm `roundf`).
+        (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
     })
 }
 
@@ -745,27 +766,140 @@ fn add3(sum: &mut [f32; 3], v: [f32; 3]) {
     }
 }
 
+/// For each band of rows, the splats that touch it, in the splats' order: a counting
+/// sort by band, so that a band visits its own splats rather than testing them all.
+/// Kept between frames.
+#[derive(Debug, Default)]
+pub(crate) struct Bands {
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Bands {
+    /// Sorts `splats` into `count` bands; `span` gives the first and last band a splat
+    /// touches (clipped to the bands), `None` for none.
+    pub(crate) fn sort(
+        &mut self,
+        count: usize,
+        splats: &[Splat],
+        span: impl Fn(&Splat) -> Option<(usize, usize)>,
+    ) {
+        self.start.clear();
+        self.start.resize(count + 1, 0);
+        for s in splats {
+            if let Some((b0, b1)) = span(s) {
+                for b in b0..=b1.min(count - 1) {
+                    self.start[b + 1] += 1;
+                }
+            }
+        }
+        for b in 0..count {
+            self.start[b + 1] += self.start[b];
+        }
+        self.items.resize(self.start[count] as usize, 0);
+        // Fill each band from its start, in the splats' order (`start[b]` advances).
+        for (i, s) in splats.iter().enumerate() {
+            if let Some((b0, b1)) = span(s) {
+                for b in b0..=b1.min(count - 1) {
+                    self.items[self.start[b] as usize] = i as u32;
+                    self.start[b] += 1;
+                }
+            }
+        }
+        // Each start now holds the next band's start: shift them back.
+        for b in (1..=count).rev() {
+            self.start[b] = self.start[b - 1];
+        }
+        self.start[0] = 0;
+    }
+
+    /// The splats of band `b`.
+    #[inline]
+    pub(crate) fn of(&self, b: usize) -> &[u32] {
+        &self.items[self.start[b] as usize..self.start[b + 1] as usize]
+    }
+
+    /// Sorts `splats` into the bands of [`BAND`] rows of a frame `height` pixels high by
+    /// their cores.
+    pub(crate) fn sort_cores(&mut self, height: usize, splats: &[Splat]) {
+        self.sort(height.div_ceil(BAND), splats, |s| {
+            (s.x0 <= s.x1 && s.y0 <= s.y1 && s.y1 >= 0)
+                .then(|| (s.y0.max(0) as usize / BAND, s.y1 as usize / BAND))
+        });
+    }
+}
+
+/// Rows of one plane of a band of cores ([`cores`]).
+const CORE_PLANE_ROWS: usize = deposit::plane_rows(BAND, deposit::CORE_MARGIN);
+
+/// The pixels of one band's light for [`cores`] in a frame `w` pixels wide.
+pub(crate) fn core_band_len(w: usize) -> usize {
+    CORE_PLANE_ROWS * w
+}
+
+/// The pixels of the light of every band of a `w` x `h` frame, [`core_band_len`] each.
+pub(crate) fn core_planes_len(w: usize, h: usize) -> usize {
+    h.div_ceil(BAND) * core_band_len(w)
+}
+
+/// Draws the cores of the splats `band` (indices into `splats`, in order) on the `rows`
+/// rows from `row0` of a frame `w` pixels wide, in one band's light `px`
+/// ([`core_band_len`] long): the narrow ones deposited and blurred by `kernel`
+/// ([`crate::deposit`]), then the wide ones as exact streaks. Returns the band's light,
+/// `rows * w` pixels.
+pub(crate) fn cores<'p>(
+    px: &'p mut [Light],
+    w: usize,
+    row0: i32,
+    rows: usize,
+    splats: &[Splat],
+    band: &[u32],
+    kernel: &deposit::Kernel,
+) -> &'p [Light] {
+    px.fill(deposit::DARK);
+    let row1 = row0 + rows as i32 - 1;
+    let m = deposit::CORE_MARGIN;
+    let mut deposited = false;
+    let splats = || band.iter().map(|&i| &splats[i as usize]);
+    for s in splats() {
+        if s.fine && s.touches(row0, row1) {
+            let first = row0 - m as i32;
+            let streak = deposit::Streak::new((s.a, s.b), (s.sigma, deposit::CORE_SPACING), s.core);
+            deposit::deposit(px, w, first, (rows + 2 * m) as i32, &streak);
+            deposited = true;
+        }
+    }
+    if deposited {
+        deposit::blur(px, w, rows, kernel);
+    }
+    for s in splats() {
+        if !s.fine && s.touches(row0, row1) {
+            splat(px, w, row0, row1, s);
+        }
+    }
+    &px[..rows * w]
+}
+
 /// Pixels of a row a splat weighs at once: [`streak`]'s weights are computed for this
 /// many pixels in a loop of its own (which vectorises), then added.
 const SPLAT_RUN: usize = 8;
 
-/// Adds one spark's core to the rows `row0..=row1` held in `hdr`: three planes, red,
-/// green and blue, of those rows each.
-pub(crate) fn splat(hdr: &mut [f32], w: usize, row0: i32, row1: i32, s: &Splat) {
+/// Adds one spark's core to the rows `row0..=row1` held in `hdr`, `w` pixels a row.
+pub(crate) fn splat(hdr: &mut [Light], w: usize, row0: i32, row1: i32, s: &Splat) {
     let rows = [s.y0.max(row0), s.y1.min(row1)];
     streak(hdr, w, row0, rows, [s.x0, s.x1], (s.a, s.b), s.inv_2s2, s.core, 0.0);
 }
 
 /// The light of a streak from `a` to `b` with a Gaussian falloff `exp(-d^2 inv_2s2)`
 /// of the distance `d` to its nearest point, brighter toward its head (`b`), times
-/// `light`, added to the pixels of `rows` (inclusive) x `cols` (inclusive) of `planes`
-/// (three planes, red, green, blue, of rows from `row0`, `w` a row). Pixels whose weight
-/// is under `dark` are left as they are. Each row is weighed [`SPLAT_RUN`] pixels at a
-/// time, branch-free, with [`falloff`], then the run is added to each plane.
+/// `light`, added to the pixels of `rows` (inclusive) x `cols` (inclusive) of `px`
+/// (rows from `row0`, `w` a row). Pixels whose weight is under `dark` are left as they
+/// are. Each row is weighed [`SPLAT_RUN`] pixels at a time, branch-free, with
+/// [`falloff`], then the run is added.
 #[expect(clippy::too_many_arguments, reason = "one streak's geometry, passed in registers")]
 #[inline]
 fn streak(
-    planes: &mut [f32],
+    px: &mut [Light],
     w: usize,
     row0: i32,
     rows: [i32; 2],
@@ -781,7 +915,7 @@ fn streak(
     if x0 > x1 {
         return;
     }
-    let plane = planes.len() / 3;
+    let light = deposit::light(light);
     for y in rows[0]..=rows[1] {
         let at = (y - row0) as usize * w;
         let py = y as f32 + 0.5;
@@ -801,10 +935,8 @@ fn streak(
                 *out = if g < dark { 0.0 } else { g };
             }
             let i = at + x as usize;
-            for (ch, l) in light.into_iter().enumerate() {
-                for (v, &g) in planes[ch * plane + i..][..m].iter_mut().zip(&weight) {
-                    *v += l * g;
-                }
+            for (p, &g) in px[i..][..m].iter_mut().zip(&weight) {
+                deposit::add_light(p, &light, g);
             }
             x += m as i32;
         }
@@ -814,6 +946,9 @@ fn streak(
 /// Half-resolution rows per band of the parallel halo pass.
 const HALO_BAND: usize = 8;
 
+/// Rows of one plane of a band of halos.
+const HALO_PLANE_ROWS: usize = deposit::plane_rows(HALO_BAND, deposit::HALO_MARGIN);
+
 /// The sparks' halos, wide and soft, drawn at half the frame's resolution (a quarter of
 /// the pixels) and read back bilinearly: per band of [`HALO_BAND`] texel rows, a plane
 /// of red, of green, of blue. Kept between frames.
@@ -821,7 +956,8 @@ const HALO_BAND: usize = 8;
 pub(crate) struct Halos {
     w: usize,
     h: usize,
-    light: Vec<f32>,
+    light: Vec<Light>,
+    bands: Bands,
 }
 
 impl Halos {
@@ -839,16 +975,38 @@ impl Halos {
         let (w, h) = (w as usize, h as usize);
         let bands = h.div_ceil(HALO_BAND);
         (self.w, self.h) = (w, h);
-        self.light.resize(3 * HALO_BAND * w * bands, 0.0);
-        self.light.par_chunks_mut(3 * HALO_BAND * w).enumerate().for_each(|(band, planes)| {
-            planes.fill(0.0);
+        let plane = HALO_PLANE_ROWS * w;
+        self.light.resize(plane * bands, deposit::DARK);
+        let kernel = deposit::Kernel::halo();
+        let m = deposit::HALO_MARGIN;
+        self.bands.sort(bands, splats, |s| {
+            (s.hx0 <= s.hx1 && s.hy0 <= s.hy1 && s.hy1 >= 0)
+                .then(|| (s.hy0.max(0) as usize / HALO_BAND, s.hy1 as usize / HALO_BAND))
+        });
+        let lists = &self.bands;
+        self.light.par_chunks_mut(plane).enumerate().for_each(|(band, px)| {
+            px.fill(deposit::DARK);
             let row0 = (band * HALO_BAND) as i32;
             let row1 = row0 + HALO_BAND as i32 - 1;
-            for s in splats {
-                if s.halo_touches(row0, row1) {
+            let mut deposited = false;
+            let splats = || lists.of(band).iter().map(|&i| &splats[i as usize]);
+            for s in splats() {
+                if s.fine && s.halo_touches(row0, row1) {
+                    let (first, rows) = (row0 - m as i32, (HALO_BAND + 2 * m) as i32);
+                    let ends = (s.a * 0.5, s.b * 0.5);
+                    let streak = deposit::Streak::new(ends, (s.halo_sigma, deposit::HALO_SPACING), s.halo);
+                    deposit::deposit(px, w, first, rows, &streak);
+                    deposited = true;
+                }
+            }
+            if deposited {
+                deposit::blur(px, w, HALO_BAND, &kernel);
+            }
+            for s in splats() {
+                if !s.fine && s.halo_touches(row0, row1) {
                     let rows = [s.hy0.max(row0), s.hy1.min(row1)];
                     let ends = (s.a * 0.5, s.b * 0.5);
-                    streak(planes, w, row0, rows, [s.hx0, s.hx1], ends, s.inv_2h2, s.halo, 1e-3);
+                    streak(px, w, row0, rows, [s.hx0, s.hx1], ends, s.inv_2h2, s.halo, 1e-3);
                 }
             }
         });
@@ -864,15 +1022,14 @@ impl Halos {
         let (i0, j0) = (gx as usize, gy as usize);
         let (i1, j1) = ((i0 + 1).min(w - 1), (j0 + 1).min(h - 1));
         let (fx, fy) = (gx - i0 as f32, gy - j0 as f32);
-        let plane = HALO_BAND * w;
-        let row = |j: usize| (j / HALO_BAND) * 3 * plane + (j % HALO_BAND) * w;
+        let plane = HALO_PLANE_ROWS * w;
+        let row = |j: usize| (j / HALO_BAND) * plane + (j % HALO_BAND) * w;
         let (r0, r1) = (row(j0), row(j1));
-        std::array::from_fn(|c| {
-            let l = &self.light;
-            let (a, b) = (l[r0 + c * plane + i0], l[r0 + c * plane + i1]);
-            let (d, e) = (l[r1 + c * plane + i0], l[r1 + c * plane + i1]);
-            (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (d * (1.0 - fx) + e * fx) * fy
-        })
+        let l = &self.light;
+        let (a, b, d, e) = (l[r0 + i0], l[r0 + i1], l[r1 + i0], l[r1 + i1]);
+        let (gx, hx) = (wide::f32x4::splat(1.0 - fx), wide::f32x4::splat(fx));
+        let (gy, hy) = (wide::f32x4::splat(1.0 - fy), wide::f32x4::splat(fy));
+        deposit::rgb((a * gx + b * hx) * gy + (d * gx + e * hx) * hy)
     }
 }
 
@@ -1094,5 +1251,5 @@ mod tests {
     }
 
     const GOLDEN_FRAMES: [u64; 4] =
-        [0x93ac_7990_f358_6ed6, 0x8ec1_28f5_478c_e105, 0xdbc5_4715_c286_eba2, 0x8d39_c8d5_6f94_2ecf];
+        [0x235f_3747_f6c7_c553, 0x78c2_7d19_5032_daed, 0x7f91_e875_7e38_1562, 0x96c3_a279_a743_dc95];
 }

@@ -103,10 +103,11 @@ use ff_sim::Camera;
 use image::RgbImage;
 use rayon::prelude::*;
 
+use crate::deposit::{self, Light};
 use crate::render::{
-    BAND, BlurScratch, Halos, LUT, LayerBand, RenderSettings, Splat, age_brightness, bilinear, box_blur,
-    compose, flame_look, flame_lut, glow_temperature, less, lut_index, spark_light, spark_sigma, splat,
-    splat_depth, streak_spread,
+    BAND, Bands, BlurScratch, Halos, LUT, LayerBand, RenderSettings, Splat, age_brightness, bilinear,
+    box_blur, compose, core_band_len, core_planes_len, cores, flame_look, flame_lut, glow_temperature, less,
+    lut_index, spark_light, spark_sigma, splat_depth, streak_spread,
 };
 
 /// What a 3D frame shows: the flame's temperature and the live sparks, one entry per spark
@@ -294,8 +295,10 @@ pub struct Renderer3 {
     blur: BlurScratch,
     splats: Vec<Splat>,
     halos: Halos,
-    /// The sparks' light: per band of rows, a plane of red, of green, of blue.
-    hdr: Vec<f32>,
+    /// The splats of each band of rows.
+    bands: Bands,
+    /// The sparks' light: per band of rows, `render::core_band_len` pixels.
+    hdr: Vec<Light>,
 }
 
 impl Renderer3 {
@@ -359,7 +362,8 @@ impl Renderer3 {
             blur: BlurScratch::default(),
             splats: Vec::new(),
             halos: Halos::default(),
-            hdr: vec![0.0; 3 * n],
+            bands: Bands::default(),
+            hdr: vec![deposit::DARK; core_planes_len(width, height)],
         }
     }
 
@@ -482,26 +486,24 @@ impl Renderer3 {
         let w = self.width;
         let (gw, gh) = glow_size(self.width, self.height);
         self.halos.draw((w, self.height), &self.splats);
-        let (flame, depth, glow, splats, halos) =
-            (&self.flame, &self.depth, &self.glow, &self.splats, &self.halos);
+        self.bands.sort_cores(self.height, &self.splats);
+        let (flame, depth, glow, splats, bands, halos) =
+            (&self.flame, &self.depth, &self.glow, &self.splats, &self.bands, &self.halos);
         let down = GLOW_DOWN as f32;
-        let band = |band: usize, hdr: &mut [f32], rgb: &mut [u8], mut lin: Option<LayerBand3<'_>>| {
-            hdr.fill(0.0);
-            let n = hdr.len() / 3;
-            let row0 = (band * BAND) as i32;
-            let row1 = row0 + (n / w) as i32 - 1;
-            for s in splats {
-                if s.touches(row0, row1) {
-                    splat(hdr, w, row0, row1, s);
-                }
-            }
+        let kernel = deposit::Kernel::core();
+        let height = self.height;
+        let band = |band: usize, hdr: &mut [Light], rgb: &mut [u8], mut lin: Option<LayerBand3<'_>>| {
+            let row0 = band * BAND;
+            let rows = BAND.min(height - row0);
+            let n = rows * w;
+            let core = cores(hdr, w, row0 as i32, rows, splats, bands.of(band), &kernel);
+            let (row0, row1) = (row0 as i32, (row0 + rows) as i32 - 1);
             let flame = &flame[band * BAND * w..][..n];
-            let (r, gb) = hdr.split_at(n);
-            let (g, b) = gb.split_at(n);
             for (k, (f, out)) in flame.iter().zip(rgb.chunks_exact_mut(3)).enumerate() {
                 let (x, y) = (k % w, row0 as usize + k / w);
                 let halo = halos.at(x, y);
-                let px = [r[k] + halo[0], g[k] + halo[1], b[k] + halo[2]];
+                let c = deposit::rgb(core[k]);
+                let px = [c[0] + halo[0], c[1] + halo[1], c[2] + halo[2]];
                 let gx = ((x as f32 + 0.5) / down - 0.5).clamp(0.0, (gw - 1) as f32);
                 let gy = ((y as f32 + 0.5) / down - 0.5).clamp(0.0, (gh - 1) as f32);
                 let g = bilinear(glow, gw, gh, gx, gy);
@@ -519,14 +521,14 @@ impl Renderer3 {
                     *a = 1.0 - tr;
                     *z = if half.is_finite() { half } else { DEPTH_FAR };
                 }
-                for s in splats {
+                for s in bands.of(band).iter().map(|&i| &splats[i as usize]) {
                     if s.touches(row0, row1) {
                         splat_depth(lin.depth, w, row0, row1, s);
                     }
                 }
             }
         };
-        let bands = self.hdr.par_chunks_mut(3 * BAND * w).zip(img.par_chunks_mut(BAND * w * 3));
+        let bands = self.hdr.par_chunks_mut(core_band_len(w)).zip(img.par_chunks_mut(BAND * w * 3));
         match layers {
             None => bands.enumerate().for_each(|(b, (hdr, rgb))| band(b, hdr, rgb, None)),
             Some(layers) => {
