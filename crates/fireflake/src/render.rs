@@ -2,19 +2,26 @@
 //! additively as small glowing points with a motion-blur streak along their velocity.
 //!
 //! Rendering is deterministic at any thread count: the image is cut into bands of rows,
-//! each band adds every spark that touches it in the sparks' order, and each pixel's
-//! colour depends on nothing else.
+//! each band adds every spark that touches it in the sparks' order (a deposited spark's
+//! samples in a margin around the band too), and each pixel's colour depends on nothing
+//! else.
 //!
 //! # The sparks' cost
 //!
-//! A spark is two Gaussian streaks: a narrow hot core (its sigma, 0.5 to 4 pixels, drawn
-//! out to 4.5 sigma) and a halo 3.2 times as wide (drawn out to 2.2 of its own sigmas).
-//! The halo covers most of a spark's pixels but is soft, so it is drawn at half the
-//! frame's resolution, a quarter of the pixels, and read back bilinearly;
-//! the core at full resolution. Each row of a streak is weighed 8 pixels at a time in a
-//! loop that vectorises, with a polynomial exponential, and added to the
-//! band's red, green and blue planes. A 256 x 256 frame of 50,000 sparks
-//! (`cargo bench -p fireflake --bench render`) is mostly this work.
+//! A spark is two Gaussian streaks: a narrow hot core (its sigma, 0.5 to 4 pixels) and a
+//! halo 3.2 times as wide. The halo is soft, so it is drawn at half the frame's
+//! resolution, a quarter of the pixels, and read back bilinearly; the core at full
+//! resolution. Each band of rows visits only the splats sorted into it ([`Bands`]).
+//!
+//! Most sparks are narrower than a pixel (a core of at most [`deposit::FINE_SIGMA`]):
+//! those are drawn as deposits ([`crate::deposit`]): their streak sampled about a pixel
+//! apart, each sample adding its share of the streak's light to the four pixels around
+//! it, and each band's deposits blurred once by a small Gaussian, so the spark is a
+//! Gaussian of 0.6 pixels with the light its capsule had. The cost is a few additions
+//! per pixel of streak and one pass per pixel, not a Gaussian per pixel per spark. Wider
+//! sparks are weighed exactly, 8 pixels of a row at a time in a loop that vectorises,
+//! with a polynomial exponential. A 256 x 256 frame of 50,000 sparks
+//! (`cargo bench -p fireflake --bench render`) is mostly the deposits.
 //!
 //! The pieces that do not depend on the dimension (the colour ramps, a spark's colour and
 //! fade, the streak splat, the glow's blur, the final composite) are shared with the 3D
@@ -548,6 +555,7 @@ impl Renderer {
         let (flame_gain, flame_heat) = flame_look(self.settings.color_by);
         let inv_tmax = if input.t_max > 0.0 { 1.0 / input.t_max } else { 0.0 };
         self.prepare_glow(input.temperature, inv_tmax, flame_heat);
+        self.bands.order_by_rows(h, &mut self.splats);
         self.halos.draw((w, h), &self.splats);
         self.bands.sort_cores(h, &self.splats);
         let (splats, bands, halos) = (&self.splats, &self.bands, &self.halos);
@@ -773,6 +781,8 @@ fn add3(sum: &mut [f32; 3], v: [f32; 3]) {
 pub(crate) struct Bands {
     start: Vec<u32>,
     items: Vec<u32>,
+    /// The splats in the order of [`Bands::order_by_rows`].
+    ordered: Vec<Splat>,
 }
 
 impl Bands {
@@ -817,6 +827,35 @@ impl Bands {
     #[inline]
     pub(crate) fn of(&self, b: usize) -> &[u32] {
         &self.items[self.start[b] as usize..self.start[b + 1] as usize]
+    }
+
+    /// Puts `splats` in the order of the band of [`BAND`] rows of a frame `height`
+    /// pixels high where each streak starts (its top), keeping the order of those that
+    /// start in the same band (a counting sort: the same order at any thread count). A
+    /// band then reads its splats, and those of the halos' bands, from one stretch of
+    /// memory rather than from all over a frame's splats.
+    pub(crate) fn order_by_rows(&mut self, height: usize, splats: &mut Vec<Splat>) {
+        let count = height.div_ceil(BAND).max(1);
+        let band = |s: &Splat| (deposit::floor_i32(s.a.y.min(s.b.y)).max(0) as usize / BAND).min(count - 1);
+        self.start.clear();
+        self.start.resize(count + 1, 0);
+        for s in splats.iter() {
+            self.start[band(s) + 1] += 1;
+        }
+        for b in 0..count {
+            self.start[b + 1] += self.start[b];
+        }
+        self.ordered.clear();
+        // As much room as the splats have, which the two then swap: a warm frame
+        // allocates neither.
+        self.ordered.reserve(splats.capacity());
+        self.ordered.resize(splats.len(), Splat::NONE);
+        for s in splats.iter() {
+            let at = &mut self.start[band(s)];
+            self.ordered[*at as usize] = *s;
+            *at += 1;
+        }
+        std::mem::swap(splats, &mut self.ordered);
     }
 
     /// Sorts `splats` into the bands of [`BAND`] rows of a frame `height` pixels high by

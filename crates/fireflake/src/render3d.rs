@@ -485,6 +485,7 @@ impl Renderer3 {
         self.prepare_splats(input);
         let w = self.width;
         let (gw, gh) = glow_size(self.width, self.height);
+        self.bands.order_by_rows(self.height, &mut self.splats);
         self.halos.draw((w, self.height), &self.splats);
         self.bands.sort_cores(self.height, &self.splats);
         let (flame, depth, glow, splats, bands, halos) =
