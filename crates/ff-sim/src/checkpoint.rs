@@ -248,6 +248,37 @@ impl<D: Dim> Simulation<D> {
     /// scene. Everything is checked before anything changes: on an error the simulation
     /// is as it was.
     pub fn restore_checkpoint(&mut self, bytes: &[u8]) -> Result<(), CheckpointError> {
+        self.restore(bytes, true)
+    }
+
+    /// Restores a state written by [`Simulation::checkpoint`] of a simulation of another
+    /// scene on the same grid, which then goes on from it under this simulation's own
+    /// scene: another method, chaos term, emission thresholds or inlets, from the same
+    /// flame and sparks (an interactive viewer changing them mid-run). Everything but the
+    /// scene fingerprint is checked as [`Simulation::restore_checkpoint`] checks it; a
+    /// checkpoint of another grid is refused as damaged. On an error the simulation is as
+    /// it was.
+    ///
+    /// ```
+    /// use ff_sim::{Method, Scene, Simulation};
+    ///
+    /// let mut scene = Scene::default();
+    /// (scene.fluid.nx, scene.fluid.ny) = (24, 24);
+    /// let mut paper = Simulation::new(scene.clone())?;
+    /// for _ in 0..4 {
+    ///     paper.step()?;
+    /// }
+    /// let mut kim = Simulation::new(Scene { method: Method::Kim2017, ..scene })?;
+    /// assert!(kim.restore_checkpoint(&paper.checkpoint()).is_err(), "another scene");
+    /// kim.adopt_checkpoint(&paper.checkpoint())?;
+    /// assert_eq!((kim.steps(), kim.sparks().ids()), (4, paper.sparks().ids()));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn adopt_checkpoint(&mut self, bytes: &[u8]) -> Result<(), CheckpointError> {
+        self.restore(bytes, false)
+    }
+
+    fn restore(&mut self, bytes: &[u8], same_scene: bool) -> Result<(), CheckpointError> {
         if bytes.len() < 12 || &bytes[..8] != MAGIC {
             return Err(CheckpointError::NotACheckpoint);
         }
@@ -269,7 +300,7 @@ impl<D: Dim> Simulation<D> {
         }
         let mut r = Reader { bytes: payload, at: 0 };
         let fingerprint = r.u64("the scene fingerprint")?;
-        if fingerprint != self.scene_fingerprint() {
+        if same_scene && fingerprint != self.scene_fingerprint() {
             return Err(CheckpointError::SceneMismatch {
                 found: fingerprint,
                 expected: self.scene_fingerprint(),

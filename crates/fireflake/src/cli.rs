@@ -1,4 +1,4 @@
-//! The command line: `run`, `compare`, `trace`, `scenes`, `validate`.
+//! The command line: `run`, `compare`, `trace`, `view`, `scenes`, `validate`.
 
 use std::path::PathBuf;
 
@@ -15,6 +15,7 @@ use crate::scene_file::{self, LoadedScene, SceneSource};
 use crate::scenes::{self, BUILTINS};
 use crate::session::{self, Overrides, slug};
 use crate::trace::{TracePlan, run_trace};
+use crate::view::{ViewPlan, view};
 
 /// The exit codes, as `--help` shows them.
 pub const EXIT_CODES: &str = "\
@@ -83,6 +84,9 @@ pub enum Command {
     /// Release one spark at the flame's base and follow it (the paper's Fig. 2).
     #[command(after_help = TRACE_HELP)]
     Trace(TraceArgs),
+    /// Watch and steer a scene live in a window (keys: `h` in the window, or below).
+    #[command(after_help = VIEW_HELP)]
+    View(ViewArgs),
     /// List the built-in scenes, or print one as TOML.
     #[command(after_help = EXIT_CODES)]
     Scenes(ScenesArgs),
@@ -133,6 +137,30 @@ Output (DIR, default out/SCENE-NAME-trace-METHOD):
 
 Exit codes:
   0 success, 2 usage, 3 invalid scene, 4 I/O, 5 simulation diverged";
+
+const VIEW_HELP: &str = "\
+Keys and mouse:
+  space        pause or resume
+  .            one step (pauses)
+  m            switch method (paper, kim2017), from the current state
+  b            both methods side by side (paper left), from the current state
+  c            next colour mode (glow, kind, speed)
+  left drag    move the flame source (3D: across the floor)
+  right drag   orbit the camera (3D); the wheel zooms
+  r            restart from an empty flame with the current values
+  s            save the frame as view_NNNNN.png in the working folder (never replacing a file;
+               without the overlay: the picture `run` writes for that frame)
+  + -          chaos phi up, down (by 0.05)
+  [ ]          emission k_e down, up (by 0.1)
+  h            show or hide the keys
+  q, Esc       close
+
+The overlay shows frames per second, the step time, live sparks, the frame, and the values the keys \
+change. Needs a display (X11 or Wayland); drawn on the CPU.
+
+Exit codes:
+  0 success (window closed, or --quit-after frames shown), 2 usage (or a build without the `view` \
+feature), 3 invalid scene, 4 no display";
 
 /// Scene selection and overrides, shared by `run`, `compare` and `trace`.
 #[derive(Debug, Clone, Args)]
@@ -295,6 +323,24 @@ pub struct TraceArgs {
     out: OutArgs,
 }
 
+/// `fireflake view`.
+#[derive(Debug, Clone, Args)]
+pub struct ViewArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Spark method at the start [default: the scene's].
+    #[arg(long, value_parser = parse_method, value_name = "M")]
+    method: Option<Method>,
+    #[command(flatten)]
+    render: RenderArgs,
+    /// Close after N simulated frames and print `frames N, mean fps X, mean step ms Y`.
+    #[arg(long, value_name = "N", help_heading = "View", value_parser = clap::value_parser!(u64).range(1..=ff_sim::Scene::MAX_FRAMES as u64))]
+    quit_after: Option<u64>,
+    /// Start paused, on the flame before its first step (`.` steps, space runs).
+    #[arg(long, help_heading = "View")]
+    paused: bool,
+}
+
 /// `fireflake scenes`.
 #[derive(Debug, Clone, Args)]
 pub struct ScenesArgs {
@@ -435,6 +481,19 @@ pub fn execute(cli: Cli) -> CliResult<()> {
                 quiet,
             };
             run_trace(&plan)
+        }
+        Command::View(a) => {
+            let scene = session::load_valid(a.scene.scene.as_deref(), &overrides(&a.scene, a.method, None))?;
+            let plan = ViewPlan {
+                scene,
+                render: a.render.settings(),
+                quit_after: a.quit_after,
+                paused: a.paused,
+                save_dir: PathBuf::from("."),
+                quiet,
+            };
+            check_frame_size(&plan.scene.doc, Some(&plan.render), 1)?;
+            view(&plan)
         }
         Command::Scenes(a) => {
             match a.print {

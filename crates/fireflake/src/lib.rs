@@ -4,7 +4,7 @@
 //! of and what the project's figure task and tests drive directly: scene files
 //! ([`scene_file`]), the built-in scenes ([`scenes`]), the output folder rules
 //! ([`output`]), frame rendering ([`render`]; [`render3d`] for 3D grids), and the `run`,
-//! `compare` and `trace` commands. The export formats are written by the `ff-export`
+//! `compare`, `trace` and `view` commands. The export formats are written by the `ff-export`
 //! crate; this crate decides which files a run writes and puts them on disk.
 //!
 //! # Design
@@ -26,8 +26,10 @@
 //!
 //! # Features
 //!
-//! None of its own: it turns on `serde` of every library crate, and `parallel` of each
-//! that has it.
+//! - `view` (default): `fireflake view`, the live window (winit and softbuffer, drawn
+//!   on the CPU). Without it, [`view::view`] refuses with exit 2.
+//!
+//! It turns on `serde` of every library crate, and `parallel` of each that has it.
 //!
 //! # Example
 //!
@@ -62,5 +64,6 @@ pub mod scene_file;
 pub mod scenes;
 mod session;
 pub mod trace;
+pub mod view;
 
 pub use session::{FrameStats, FrameTimes, Overrides, Totals, VERSION};
