@@ -33,6 +33,8 @@ const STEPS: &[Step] = &[
     // Without `parallel`, the same golden hashes: sequential results are the same bits.
     (&["cargo", "test", "-p", "ff-fluid", "--no-default-features", "--test", "fluid"], &[]),
     (&["cargo", "test", "-p", "fireflake-tests", "--no-default-features", "--test", "determinism"], &[]),
+    // `fireflake view` in a window on Xvfb (installs xvfb, xdotool, ImageMagick when missing).
+    (&["bash", ".ci/view-tests"], &[]),
     // The exports read back by usd-core, OpenVDB and OpenEXR (installs them when missing).
     (&["cargo", "xtask", "interop"], &[]),
 ];

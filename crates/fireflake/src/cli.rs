@@ -24,7 +24,7 @@ Exit codes:
   2  usage error: unknown command or flag, bad flag value
   3  invalid scene: TOML syntax, unknown key, wrong type, a value out of range
   4  I/O error: scene file missing, unreadable, not a regular file or over 1 MiB; output folder
-     refused, in use by another run, or not writable
+     refused, in use by another run, or not writable; no display for `view`
   5  the simulation diverged (the frames before it are kept)
   130  stopped by Ctrl-C after a whole frame (continue with `run --resume DIR`)";
 

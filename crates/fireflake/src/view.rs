@@ -267,19 +267,19 @@ impl<D: Dim> Viewer<D> {
     }
 
     /// Draws the current state into [`Viewer::image`].
+    ///
+    /// On a worker of the rayon pool (as `Simulation::step` runs), so the renderer's
+    /// parallel passes are not each handed over from this thread.
     fn draw(&mut self) {
-        let images: Vec<RgbImage> = match (self.sims.as_slice(), self.renderers.as_mut_slice()) {
-            ([a, b], [ra, rb]) => {
-                let (ia, ib) = rayon::join(|| ra.render(&Frame::of(a)), || rb.render(&Frame::of(b)));
-                vec![ia, ib]
-            }
-            _ => self
-                .sims
-                .iter()
-                .zip(self.renderers.iter_mut())
-                .map(|(s, r)| r.render(&Frame::of(s)))
-                .collect(),
-        };
+        let (sims, renderers) = (&self.sims, &mut self.renderers);
+        let images: Vec<RgbImage> =
+            ff_grid::par::in_pool(|| match (sims.as_slice(), renderers.as_mut_slice()) {
+                ([a, b], [ra, rb]) => {
+                    let (ia, ib) = rayon::join(|| ra.render(&Frame::of(a)), || rb.render(&Frame::of(b)));
+                    vec![ia, ib]
+                }
+                _ => sims.iter().zip(renderers.iter_mut()).map(|(s, r)| r.render(&Frame::of(s))).collect(),
+            });
         self.image = match images.as_slice() {
             [a, b] => side_by_side(a, b, [METHODS[0].as_str(), METHODS[1].as_str()]),
             _ => images.into_iter().next().unwrap_or_else(|| RgbImage::new(1, 1)),
