@@ -143,6 +143,51 @@ impl FrameRenderer {
     }
 }
 
+/// A copy of what a frame of a simulation shows (its flame's temperature and its
+/// sparks), so that the simulation can go on while the frame is drawn (`run` and `view`
+/// draw frame k while they simulate frame k + 1).
+#[derive(Debug, Clone)]
+pub struct FrameCopy<D: Dim> {
+    temperature: Field,
+    sparks: ff_forces::SparkSet<D>,
+    t_max: Real,
+    dt: Real,
+    max_age: Real,
+}
+
+impl<D: Dim> FrameCopy<D> {
+    /// What a frame of `sim` shows now, copied.
+    #[must_use]
+    pub fn of(sim: &Simulation<D>) -> Self {
+        let frame = Frame::of(sim);
+        Self {
+            temperature: frame.temperature.clone(),
+            sparks: sim.sparks().clone(),
+            t_max: frame.t_max,
+            dt: frame.dt,
+            max_age: frame.max_age,
+        }
+    }
+
+    /// The frame this copy shows.
+    #[must_use]
+    pub fn frame(&self) -> Frame<'_, D> {
+        Frame {
+            temperature: &self.temperature,
+            sparks: SparkView::of(&self.sparks),
+            t_max: self.t_max,
+            dt: self.dt,
+            max_age: self.max_age,
+        }
+    }
+
+    /// Live sparks in the frame.
+    #[must_use]
+    pub fn live(&self) -> usize {
+        self.sparks.len()
+    }
+}
+
 /// What a frame shows, in either dimension.
 #[derive(Debug, Clone, Copy)]
 pub struct Frame<'a, D> {

@@ -8,10 +8,10 @@ use image::RgbImage;
 use serde::Serialize;
 
 use crate::error::{CliError, CliResult};
-use crate::frames::{Frame, FrameRenderer};
+use crate::frames::{Frame, FrameCopy, FrameRenderer};
 use crate::output::{FolderLock, OutDir, Policy};
 use crate::preview::Preview;
-use crate::render::{RenderSettings, SparkView, encode_png};
+use crate::render::{RenderSettings, encode_png};
 use crate::resume::{self, RunState};
 use crate::scene_file::{self, LoadedScene};
 use crate::session::{self, FrameStats, Totals, VERSION, secs};
@@ -534,35 +534,16 @@ fn reload_preview(preview: &mut Preview, root: &std::path::Path, upto: usize) {
 struct Pending<D: Dim> {
     k: usize,
     stats: FrameStats,
-    temperature: ff_grid::Field,
-    sparks: ff_forces::SparkSet<D>,
-    t_max: ff_grid::Real,
-    dt: ff_grid::Real,
-    max_age: ff_grid::Real,
+    copy: FrameCopy<D>,
 }
 
 impl<D: Dim> Pending<D> {
     fn new(sim: &Simulation<D>, k: usize, stats: FrameStats) -> Self {
-        let frame = Frame::of(sim);
-        Self {
-            k,
-            stats,
-            temperature: frame.temperature.clone(),
-            sparks: sim.sparks().clone(),
-            t_max: frame.t_max,
-            dt: frame.dt,
-            max_age: frame.max_age,
-        }
+        Self { k, stats, copy: FrameCopy::of(sim) }
     }
 
     fn frame(&self) -> Frame<'_, D> {
-        Frame {
-            temperature: &self.temperature,
-            sparks: SparkView::of(&self.sparks),
-            t_max: self.t_max,
-            dt: self.dt,
-            max_age: self.max_age,
-        }
+        self.copy.frame()
     }
 }
 

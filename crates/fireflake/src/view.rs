@@ -17,7 +17,7 @@ use image::RgbImage;
 use crate::compare::{METHODS, side_by_side};
 use crate::error::{CliError, CliResult};
 use crate::font;
-use crate::frames::{Frame, FrameRenderer};
+use crate::frames::{FrameCopy, FrameRenderer};
 use crate::render::{ColorBy, RenderSettings, encode_png};
 use crate::scene_file::LoadedScene;
 use crate::session::{self, secs};
@@ -173,6 +173,9 @@ pub struct Viewer<D: Dim> {
     /// The 3D camera (`None` in 2D).
     camera: Option<Camera>,
     frame: u64,
+    /// The frame [`Viewer::image`] shows, and its live sparks.
+    drawn_frame: u64,
+    drawn_live: usize,
     step_ms: f64,
     paused: bool,
     diverged: Option<String>,
@@ -218,6 +221,8 @@ impl<D: Dim> Viewer<D> {
             settings,
             camera,
             frame: 0,
+            drawn_frame: 0,
+            drawn_live: 0,
             step_ms: 0.0,
             paused,
             diverged: None,
@@ -253,8 +258,8 @@ impl<D: Dim> Viewer<D> {
     #[must_use]
     pub fn status(&self) -> Status {
         Status {
-            frame: self.frame,
-            live: self.sims[0].sparks().len(),
+            frame: self.drawn_frame,
+            live: self.drawn_live,
             step_ms: self.step_ms,
             method: self.sims[0].scene().method,
             both: self.sims.len() == 2,
@@ -267,40 +272,41 @@ impl<D: Dim> Viewer<D> {
     }
 
     /// Draws the current state into [`Viewer::image`].
-    ///
-    /// On a worker of the rayon pool (as `Simulation::step` runs), so the renderer's
-    /// parallel passes are not each handed over from this thread.
     fn draw(&mut self) {
-        let (sims, renderers) = (&self.sims, &mut self.renderers);
-        let images: Vec<RgbImage> =
-            ff_grid::par::in_pool(|| match (sims.as_slice(), renderers.as_mut_slice()) {
-                ([a, b], [ra, rb]) => {
-                    let (ia, ib) = rayon::join(|| ra.render(&Frame::of(a)), || rb.render(&Frame::of(b)));
-                    vec![ia, ib]
-                }
-                _ => sims.iter().zip(renderers.iter_mut()).map(|(s, r)| r.render(&Frame::of(s))).collect(),
-            });
+        let copies: Vec<FrameCopy<D>> = self.sims.iter().map(FrameCopy::of).collect();
+        let renderers = &mut self.renderers;
+        let images = ff_grid::par::in_pool(|| render_all(renderers, &copies));
+        self.show(images, &copies);
+        self.drawn_frame = self.frame;
+    }
+
+    /// Puts the drawn frames of `copies` in [`Viewer::image`] (both methods side by side
+    /// under `b`, labelled as `compare` labels them).
+    fn show(&mut self, images: Vec<RgbImage>, copies: &[FrameCopy<D>]) {
+        self.drawn_live = copies.first().map_or(0, FrameCopy::live);
         self.image = match images.as_slice() {
             [a, b] => side_by_side(a, b, [METHODS[0].as_str(), METHODS[1].as_str()]),
             _ => images.into_iter().next().unwrap_or_else(|| RgbImage::new(1, 1)),
         };
     }
 
-    /// One step of every simulation, then the frame is drawn. A divergence pauses the
-    /// view and says so (`r` restarts).
-    pub fn step(&mut self) {
-        if self.diverged.is_some() {
-            return;
-        }
+    /// Steps every simulation; returns the step's seconds. A divergence pauses the view
+    /// and says so (`r` restarts).
+    fn step_sims(sims: &mut [Simulation<D>]) -> (Vec<Result<ff_sim::StepReport, ff_sim::Diverged>>, f64) {
         let t0 = Instant::now();
-        let results: Vec<_> = match self.sims.as_mut_slice() {
+        let results = match sims {
             [a, b] => {
                 let (ra, rb) = rayon::join(|| a.step(), || b.step());
                 vec![ra, rb]
             }
             sims => sims.iter_mut().map(Simulation::step).collect(),
         };
-        self.step_ms = secs(t0.elapsed()) * 1e3;
+        (results, secs(t0.elapsed()))
+    }
+
+    /// Records the step's results: the frame count, or the divergence.
+    fn stepped(&mut self, results: &[Result<ff_sim::StepReport, ff_sim::Diverged>], step_s: f64) -> bool {
+        self.step_ms = step_s * 1e3;
         for (r, sim) in results.iter().zip(&self.sims) {
             if let Err(d) = r {
                 let what = format!("{} ({})", self.scene.name, sim.scene().method);
@@ -309,8 +315,48 @@ impl<D: Dim> Viewer<D> {
         }
         if self.diverged.is_none() {
             self.frame += 1;
+        }
+        self.diverged.is_none()
+    }
+
+    /// One step of every simulation, then its frame is drawn (a single step, `.`).
+    pub fn step(&mut self) {
+        if self.diverged.is_some() {
+            return;
+        }
+        let (results, step_s) = Self::step_sims(&mut self.sims);
+        if self.stepped(&results, step_s) {
             self.draw();
         }
+    }
+
+    /// One step of every simulation while the frame before it is drawn, as `run` draws
+    /// frame k while it simulates frame k + 1: [`Viewer::image`] is then the frame before
+    /// the simulation's state, and [`Viewer::status`] describes that frame. The next
+    /// action (or [`Viewer::flush`]) first draws the state itself.
+    pub fn advance(&mut self) {
+        if self.diverged.is_some() {
+            return;
+        }
+        let copies: Vec<FrameCopy<D>> = self.sims.iter().map(FrameCopy::of).collect();
+        let drawn = self.frame;
+        let (sims, renderers) = (&mut self.sims, &mut self.renderers);
+        let ((results, step_s), images) = ff_grid::par::in_pool(|| {
+            rayon::join(|| Self::step_sims(sims), || render_all(renderers, &copies))
+        });
+        self.show(images, &copies);
+        self.drawn_frame = drawn;
+        self.stepped(&results, step_s);
+    }
+
+    /// Draws the simulation's state if the frame shown is an earlier one
+    /// ([`Viewer::advance`]); `true` if it drew.
+    pub fn flush(&mut self) -> bool {
+        if self.drawn_frame == self.frame {
+            return false;
+        }
+        self.draw();
+        true
     }
 
     /// Rebuilds every simulation under `scene` (each keeping its own method), from its
@@ -330,6 +376,13 @@ impl<D: Dim> Viewer<D> {
     /// Applies one action; returns whether the frame changed (and a line to show, if
     /// any). `save_dir` is where `s` saves.
     pub fn apply(&mut self, action: Action, save_dir: &Path) -> (bool, Option<String>) {
+        // Every action sees the state it acts on drawn.
+        let flushed = self.flush();
+        let (changed, note) = self.apply_drawn(action, save_dir);
+        (changed || flushed, note)
+    }
+
+    fn apply_drawn(&mut self, action: Action, save_dir: &Path) -> (bool, Option<String>) {
         match action {
             Action::TogglePause => {
                 self.paused = !self.paused;
@@ -485,6 +538,17 @@ impl<D: Dim> Viewer<D> {
     }
 }
 
+/// Draws each copy with its renderer (both at once under `b`).
+fn render_all<D: Dim>(renderers: &mut [FrameRenderer], copies: &[FrameCopy<D>]) -> Vec<RgbImage> {
+    match (renderers, copies) {
+        ([ra, rb], [a, b]) => {
+            let (ia, ib) = rayon::join(|| ra.render(&a.frame()), || rb.render(&b.frame()));
+            vec![ia, ib]
+        }
+        (renderers, copies) => renderers.iter_mut().zip(copies).map(|(r, c)| r.render(&c.frame())).collect(),
+    }
+}
+
 /// `x` rounded to a multiple of `step` (so repeated key presses stay on round values).
 fn round_to(x: Real, step: Real) -> Real {
     (x / step).round() * step
@@ -633,6 +697,28 @@ mod tests {
         }
         assert_eq!(v.image(), &render_now(&sim, settings));
         assert_eq!(v.status().frame, 6);
+    }
+
+    #[test]
+    fn running_draws_each_frame_while_the_next_is_simulated() {
+        let doc = small();
+        let settings = RenderSettings::default();
+        let mut v = Viewer::<ff_sim::D2>::new(&doc, settings, false).unwrap();
+        let mut sim = Simulation::<ff_sim::D2>::from_scene(doc).unwrap();
+        for _ in 0..5 {
+            v.advance();
+            sim.step().unwrap();
+        }
+        // The frame shown is frame 4, the state frame 5.
+        assert_eq!(v.status().frame, 4);
+        assert!(v.flush());
+        assert_eq!((v.status().frame, v.status().live), (5, sim.sparks().len()));
+        assert_eq!(v.image(), &render_now(&sim, settings));
+        assert!(!v.flush(), "nothing left to draw");
+        v.advance();
+        v.apply(Action::TogglePause, &std::env::temp_dir());
+        sim.step().unwrap();
+        assert_eq!(v.image(), &render_now(&sim, settings), "pausing shows the state itself");
     }
 
     #[test]

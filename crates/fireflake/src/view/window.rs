@@ -161,7 +161,7 @@ impl Job {
                 }
             }
             if viewer.running() {
-                viewer.step();
+                viewer.advance();
                 if !self.send(&viewer, note, true) {
                     return;
                 }
