@@ -7,6 +7,7 @@
 
 mod analysis;
 mod report;
+mod view;
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -41,6 +42,8 @@ Sections (all by default):
            3D sparks, and rising-flame-3d (240 frames) end to end with frames
   export   the default scene with --export usd, vdb and exr against the same run
            without: the cost of each export on the run's wall clock
+  view     frames per second of `fireflake view` on the default scene, in a window on
+           a virtual X server (Xvfb, started and stopped here; not measured without it)
 
 Options:
   --quick          a shorter run (under two minutes of measuring on two cores without
@@ -72,12 +75,22 @@ struct Sections {
     d3: bool,
     /// `export`: the default scene with each export format.
     export: bool,
+    /// `view`: the live window's frame rate.
+    view: bool,
 }
 
 impl Sections {
-    const ALL: Self = Self { limits: true, fluid: true, sparks: true, scene: true, d3: true, export: true };
-    const NONE: Self =
-        Self { limits: false, fluid: false, sparks: false, scene: false, d3: false, export: false };
+    const ALL: Self =
+        Self { limits: true, fluid: true, sparks: true, scene: true, d3: true, export: true, view: true };
+    const NONE: Self = Self {
+        limits: false,
+        fluid: false,
+        sparks: false,
+        scene: false,
+        d3: false,
+        export: false,
+        view: false,
+    };
 
     fn parse(list: &str) -> Result<Self> {
         let mut s = Self::NONE;
@@ -89,13 +102,16 @@ impl Sections {
                 "scene" => s.scene = true,
                 "3d" => s.d3 = true,
                 "export" => s.export = true,
+                "view" => s.view = true,
                 other => {
-                    bail!("unknown section `{other}` (expected limits, fluid, sparks, scene, 3d, export)")
+                    bail!(
+                        "unknown section `{other}` (expected limits, fluid, sparks, scene, 3d, export, view)"
+                    )
                 }
             }
         }
         if s == Self::NONE {
-            bail!("--only needs at least one section (limits, fluid, sparks, scene, 3d, export)");
+            bail!("--only needs at least one section (limits, fluid, sparks, scene, 3d, export, view)");
         }
         Ok(s)
     }
@@ -232,6 +248,8 @@ struct Measured {
     /// `export`: the default scene without exports, then with each format (name, run).
     export_base: Option<SceneRun>,
     exports: Vec<(&'static str, SceneRun)>,
+    /// `view`: the window's frame rate, or why it was not measured.
+    view: Option<view::ViewRun>,
     build_s: f64,
     measure_s: f64,
 }
@@ -440,7 +458,7 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
 
     // Build everything first, so the measuring phase times no compiler.
     let t0 = Instant::now();
-    if s.scene || s.d3 || s.export {
+    if s.scene || s.d3 || s.export || s.view {
         ctx.run(
             "build fireflake (release)",
             &mut ctx.cargo(&["build", "--release", "-p", "fireflake"]),
@@ -658,6 +676,13 @@ pub(crate) fn run(args: &[String]) -> Result<()> {
             }
         }
     }
+    if s.view {
+        let bin = ctx.target.join("release").join(format!("fireflake{}", std::env::consts::EXE_SUFFIX));
+        match view::measure(&bin, plan.quick) {
+            Ok(r) => m.view = Some(r),
+            Err(e) => attempt("view", Err(e)),
+        }
+    }
     m.measure_s = t0.elapsed().as_secs_f64();
     if m.threads.is_none() {
         m.threads = std::env::var("RAYON_NUM_THREADS")
@@ -768,6 +793,7 @@ fn entries(plan: &Plan, m: &Measured) -> Vec<Entry> {
     scene_entries(plan, m, threads, &mut out);
     entries_3d(plan, m, &limits, &mut out);
     export_entries(m, &mut out);
+    view::entries(m.view.as_ref(), threads, &mut out);
     out.push(Entry {
         value: None,
         unit: "",
