@@ -335,7 +335,12 @@ fn in_3d_the_right_drag_orbits_and_the_wheel_zooms() {
     let zoomed = w.shot("zoomed");
     assert!(differing(&orbited, &zoomed) > 100, "the camera moved in");
     assert!(flame_pixels(&zoomed) > 0);
+    // Closed while it runs (mid-step, most likely): exit 0 at once.
+    w.keys(&["space"]);
+    std::thread::sleep(Duration::from_millis(300));
+    let t0 = Instant::now();
     assert_ok(&w.close());
+    assert!(t0.elapsed() < Duration::from_secs(5), "closing took {:?}", t0.elapsed());
 }
 
 #[test]
