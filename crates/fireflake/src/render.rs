@@ -11,10 +11,10 @@
 //! A spark is two Gaussian streaks: a narrow hot core (its sigma, 0.5 to 4 pixels) and a
 //! halo 3.2 times as wide. The halo is soft, so it is drawn at half the frame's
 //! resolution, a quarter of the pixels, and read back bilinearly; the core at full
-//! resolution. Each band of rows visits only the splats sorted into it ([`Bands`]).
+//! resolution. Each band of rows visits only the splats sorted into it.
 //!
-//! Most sparks are narrower than a pixel (a core of at most [`deposit::FINE_SIGMA`]):
-//! those are drawn as deposits ([`crate::deposit`]): their streak sampled about a pixel
+//! Most sparks are narrower than a pixel (a core of at most 0.75 pixels): those are
+//! drawn as deposits (the private `deposit` module): their streak sampled about a pixel
 //! apart, each sample adding its share of the streak's light to the four pixels around
 //! it, and each band's deposits blurred once by a small Gaussian, so the spark is a
 //! Gaussian of 0.6 pixels with the light its capsule had. The cost is a few additions
