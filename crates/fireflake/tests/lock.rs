@@ -10,7 +10,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{TempDir, assert_ok, fireflake, stderr};
+use common::{TempDir, assert_ok, files, fireflake, run_json, stderr};
 
 const LOCK: &str = ".fireflake-lock";
 const MANIFEST: &str = ".fireflake-manifest";
@@ -44,28 +44,6 @@ fn wait_for(what: &str, mut cond: impl FnMut() -> bool) {
         assert!(Instant::now() < deadline, "{what}: not within 120 s");
         std::thread::sleep(Duration::from_millis(10));
     }
-}
-
-fn run_json(dir: &Path) -> serde_json::Value {
-    serde_json::from_slice(&fs::read(dir.join("run.json")).expect("run.json exists"))
-        .expect("run.json is valid JSON")
-}
-
-/// Every file under `root`, relative, `/`-separated.
-fn files(root: &Path) -> BTreeSet<String> {
-    let mut out = BTreeSet::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.insert(p.strip_prefix(root).unwrap().to_string_lossy().replace('\\', "/"));
-            }
-        }
-    }
-    out
 }
 
 /// The files of a finished `run_args(frames)` run: its frames, run.json, the manifest and

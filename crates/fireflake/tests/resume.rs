@@ -7,13 +7,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 
 mod common;
-use common::{TempDir, assert_ok, fireflake, stderr};
+use common::{TempDir, assert_ok, fireflake, run_json, stderr};
 use std::time::{Duration, Instant};
-
-fn run_json(dir: &Path) -> serde_json::Value {
-    serde_json::from_slice(&fs::read(dir.join("run.json")).expect("run.json exists"))
-        .expect("run.json is valid JSON")
-}
 
 fn frame_count(dir: &Path) -> usize {
     fs::read_dir(dir.join("frames")).map_or(0, |d| {

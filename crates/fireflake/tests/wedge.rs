@@ -3,12 +3,11 @@
 //! anything starts. (A real Slurm runs the same wedge in `.ci/slurm-test.sh`.)
 
 use std::fs;
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{TempDir, assert_ok, fireflake, stderr, stdout};
+use common::{TempDir, assert_ok, files, fireflake, run_json, stderr, stdout};
 
 /// Four short runs: two values of `chaos.phi` times two seeds on a small grid.
 const SPEC: &str = r#"version = 1
@@ -28,28 +27,6 @@ time = "00:10:00"
 fn write_spec(t: &TempDir, name: &str, text: &str) -> String {
     fs::write(t.join(name), text).unwrap();
     name.to_owned()
-}
-
-fn run_json(dir: &Path) -> serde_json::Value {
-    serde_json::from_slice(&fs::read(dir.join("run.json")).expect("run.json exists")).expect("valid JSON")
-}
-
-/// A run's files (relative paths), sorted.
-fn files(dir: &Path) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push(p.strip_prefix(dir).unwrap().display().to_string());
-            }
-        }
-    }
-    out.sort();
-    out
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! What the binary's end-to-end tests share: temporary folders and running `fireflake`.
 #![allow(dead_code, reason = "each test file uses its own subset of these helpers")]
 
+use std::collections::BTreeSet;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -57,4 +58,27 @@ pub(crate) fn stdout(o: &Output) -> String {
 pub(crate) fn assert_ok(o: &Output) {
     assert!(o.status.success(), "exit {:?}\nstderr:\n{}", o.status.code(), stderr(o));
     assert!(!stderr(o).contains("panicked"), "{}", stderr(o));
+}
+
+/// The `run.json` of the run folder `dir`.
+pub(crate) fn run_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&fs::read(dir.join("run.json")).expect("run.json exists"))
+        .expect("run.json is valid JSON")
+}
+
+/// Every file under `root`, relative, `/`-separated, sorted.
+pub(crate) fn files(root: &Path) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.insert(p.strip_prefix(root).unwrap().to_string_lossy().replace('\\', "/"));
+            }
+        }
+    }
+    out
 }
