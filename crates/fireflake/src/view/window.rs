@@ -366,6 +366,11 @@ impl App {
 
     /// Takes the frames the worker has drawn and shows the newest.
     fn take_frames(&mut self, event_loop: &ActiveEventLoop) {
+        // Once `--quit-after` is reached the loop is closing, but the worker's next
+        // frame can still wake it: it is not shown, nor counted.
+        if self.quit_after.is_some_and(|n| self.frames_shown >= n) {
+            return;
+        }
         while let Ok(shown) = self.frames.try_recv() {
             let now = Instant::now();
             if shown.stepped {
